@@ -1,0 +1,10 @@
+"""Control laws, observer and predictor for the quarter-car rig: pure numpy and scipy.
+
+Nothing here imports MuJoCo, Rerun or `qcsim`: controllers receive the plant description
+(parameters, A, b, F) as arguments, and talk to the simulation only through `Measurement`.
+"""
+
+from controllers.base import Controller, Measurement
+from controllers.passive import PassiveController
+
+__all__ = ["Controller", "Measurement", "PassiveController"]

@@ -1,0 +1,47 @@
+"""The interface between a control law and whatever plant it drives.
+
+A controller is any object with:
+  * `reset()`: forget all state, before a run;
+  * `__call__(measurement) -> float`: one call per control period Δt, returning the force u to
+    command, in newtons (+u on the car body m1, −u on the wheel m2, eq. 2-3);
+  * `signal_names`: names (with units) of internal signals it exposes, and `signals()`: their
+    values after the last call, recorded beside the plant signals (for instance s, u_E, ŵ).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """What the rig's sensors report at one sampling instant (paper, section 2: S1-S6, S7-S8).
+
+    Attributes:
+      t_s: time, s.
+      acc_z1_m_per_s2: car body acceleration z̈1 (accelerometer S1, gravity removed), m/s².
+      vel_z1_m_per_s, vel_z2_m_per_s: body and wheel velocities ż1, ż2 (S2, S3), m/s.
+      z1_m, z2_m: body and wheel displacements (encoders S4, S5), m.
+      u_applied_N: force the pneumatic actuator applies now (after the delay), N.
+      w_true_m: the true road w = f_e/K; for "observer off" runs only (the paper estimates it).
+    """
+
+    t_s: float
+    acc_z1_m_per_s2: float
+    vel_z1_m_per_s: float
+    z1_m: float
+    vel_z2_m_per_s: float
+    z2_m: float
+    u_applied_N: float
+    w_true_m: float
+
+
+class Controller(Protocol):
+    signal_names: tuple[str, ...]
+
+    def reset(self) -> None: ...
+
+    def __call__(self, measurement: Measurement) -> float: ...
+
+    def signals(self) -> tuple[float, ...]: ...

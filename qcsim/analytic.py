@@ -1,0 +1,83 @@
+"""The analytic rig in scipy: the 3-DOF equations (2)-(4) and the reduced 2-DOF equations (2), (5).
+
+Both use the piecewise suspension spring of eq. 1 and displacements from static equilibrium (the
+spring preloads cancel gravity exactly, so gravity does not appear). They are the independent
+answer the MuJoCo engine is tested against, and the 2-DOF one is also a plant (`--plant 2dof`).
+
+State layouts:
+  3-DOF: y = [z1, ż1, z2, ż2, w', ẇ']   (m, m/s)
+  2-DOF: y = [z1, ż1, z2, ż2]            (m, m/s)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from qcsim.equations import suspension_force
+from qcsim.params import RigParameters
+
+# DOP853 at these tolerances is ~1e-10 relative on this rig: far below MuJoCo's O(h²) error.
+RTOL, ATOL = 1e-10, 1e-13
+
+
+def rhs_3dof(t, y, params: RigParameters, road, u_N: float):
+    """dy/dt of eq. 2-4: m1z̈1 = −c(ż1−ż2) − f + u; m2z̈2 = c(ż1−ż2) + f − k2'(z2−w') − u;
+    m3ẅ' = −k2'(w'−z2) − Kw' + f_e with f_e = K·w(t)."""
+    z1, v1, z2, v2, wp, vp = y
+    p = params
+    f = suspension_force(z1 - z2, p)
+    damp = p.c_Ns_per_m * (v1 - v2)
+    tire = p.k2_tire_N_per_m * (z2 - wp)
+    f_e = p.K_support_N_per_m * road(t)
+    return np.array([
+        v1, (-damp - f + u_N) / p.m1_kg,
+        v2, (damp + f - tire - u_N) / p.m2_kg,
+        vp, (tire - p.K_support_N_per_m * wp + f_e) / p.m3_kg,
+    ])
+
+
+def rhs_2dof(t, y, params: RigParameters, road, u_N: float):
+    """dy/dt of eq. 2 and 5 (m3 neglected): m2z̈2 = c(ż1−ż2) + f − k2(z2 − w) − u."""
+    z1, v1, z2, v2 = y
+    p = params
+    f = suspension_force(z1 - z2, p)
+    damp = p.c_Ns_per_m * (v1 - v2)
+    return np.array([
+        v1, (-damp - f + u_N) / p.m1_kg,
+        v2, (damp + f - p.k2_N_per_m * (z2 - road(t)) - u_N) / p.m2_kg,
+    ])
+
+
+RHS = {3: rhs_3dof, 2: rhs_2dof}
+
+
+def integrate_interval(dof: int, y0, t0: float, t1: float, params: RigParameters, road, u_N: float):
+    """Integrate one interval with a constant actuator force; returns y(t1)."""
+    sol = solve_ivp(RHS[dof], (t0, t1), y0, method="DOP853", rtol=RTOL, atol=ATOL,
+                    args=(params, _scalar(road), u_N))
+    if not sol.success:
+        raise RuntimeError(f"scipy integration failed on [{t0}, {t1}] s: {sol.message}")
+    return sol.y[:, -1]
+
+
+def simulate_open_loop(dof: int, params: RigParameters, road, u_applied_N, duration_s: float):
+    """The analytic rig driven by `road` and a force held constant over each control period.
+
+    Args:
+      dof: 3 (eq. 2-4) or 2 (eq. 2, 5).
+      u_applied_N: (n,) force applied on [iΔt, (i+1)Δt), newtons, n = duration / Δt.
+    Returns:
+      t (n+1,) seconds and y (n+1, 2·dof) at the control instants iΔt.
+    """
+    dt = params.control_period_s
+    n = round(duration_s / dt)
+    u = np.broadcast_to(np.asarray(u_applied_N, dtype=float), (n,))
+    y = np.zeros((n + 1, 2 * dof))
+    for i in range(n):
+        y[i + 1] = integrate_interval(dof, y[i], i * dt, (i + 1) * dt, params, road, float(u[i]))
+    return np.arange(n + 1) * dt, y
+
+
+def _scalar(road):
+    return lambda t: float(road(np.float64(t)))

@@ -1,0 +1,136 @@
+"""The `qcsim` command line: `qcsim run`, `qcsim bench`.
+
+Bad input is one line on stderr naming the parameter, its value and what is allowed, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from qcsim.errors import QcsimInputError
+
+# Which road field each generic flag sets, per road kind.
+_AMPLITUDE_FIELD = {"sine": "amplitude_m", "random": "rms_m", "bump": "height_m"}
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="qcsim", description="Quarter-car active-suspension rig simulator "
+                                     "(Yoshimura et al., sliding mode control), MuJoCo engine.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate one run and write metrics.json and trajectory.csv")
+    run.add_argument("--method", help="A sliding mode, B LQ, C passive, D conventional sliding mode (default C)")
+    run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine)")
+    run.add_argument("--amplitude", type=float, metavar="M",
+                     help="sine amplitude, random-road RMS or bump height, metres")
+    run.add_argument("--frequency", type=float, metavar="HZ", help="sine frequency, hertz (default 4)")
+    run.add_argument("--bandwidth", type=float, metavar="HZ", help="random-road bandwidth, hertz (default 5)")
+    run.add_argument("--seed", type=int, metavar="N", help="random or ISO 8608 road seed")
+    run.add_argument("--iso-class", metavar="C", help="ISO 8608 road class A-H")
+    run.add_argument("--speed", type=float, metavar="M_PER_S", help="ISO 8608 driving speed, m/s")
+    run.add_argument("--road-file", metavar="CSV", help="CSV road of t_s, w_m rows")
+    run.add_argument("--duration", type=float, metavar="S", help="simulated time, seconds (default 20)")
+    run.add_argument("--transient", type=float, metavar="S",
+                     help="metrics window starts here, seconds (default 5)")
+    run.add_argument("--plant", help="3dof (MuJoCo rig, default) or 2dof (reduced model, scipy)")
+    run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                     help="rig parameter override, e.g. m1_kg=40 (repeatable; names as in [rig])")
+    run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise])")
+    run.add_argument("--out", default="runs/latest", metavar="DIR", help="output directory (default runs/latest)")
+
+    bench = sub.add_parser("bench", help="throughput of the closed loop against raw MuJoCo rollout and scipy")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds (default 20)")
+    bench.add_argument("--repeats", type=int, default=3, metavar="N", help="timings per contender (default 3)")
+    return parser
+
+
+def _run_overrides(args) -> dict:
+    """Flags → the nested layout of a TOML config."""
+    run = {k: v for k, v in (("method", args.method), ("plant", args.plant), ("duration_s", args.duration),
+                             ("transient_s", args.transient)) if v is not None}
+    road: dict = {}
+    if args.road is not None:
+        road["kind"] = args.road
+    rig = {}
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise QcsimInputError("param", item, "NAME=VALUE, e.g. m1_kg=40")
+        try:
+            rig[name] = None if value.lower() == "none" else float(value)
+        except ValueError:
+            raise QcsimInputError(f"param {name}", value, "a number") from None
+    return {"run": run, "road": road, "rig": rig}
+
+
+def _apply_road_flags(args, road: dict) -> None:
+    kind = road.get("kind", "sine")
+    flags = {"amplitude": (args.amplitude, _AMPLITUDE_FIELD.get(kind)),
+             "frequency": (args.frequency, "frequency_hz" if kind == "sine" else None),
+             "bandwidth": (args.bandwidth, "bandwidth_hz" if kind == "random" else None),
+             "seed": (args.seed, "seed" if kind in ("random", "iso8608") else None),
+             "iso-class": (args.iso_class, "road_class" if kind == "iso8608" else None),
+             "speed": (args.speed, "speed_m_per_s" if kind == "iso8608" else None),
+             "road-file": (args.road_file, "path" if kind == "csv" else None)}
+    for flag, (value, field) in flags.items():
+        if value is None:
+            continue
+        if field is None:
+            raise QcsimInputError(f"--{flag}", value, f"not a setting of the {kind} road")
+        road[field] = value
+    if kind == "csv" and "path" not in road:
+        raise QcsimInputError("--road-file", None, "a CSV file is required for --road csv")
+
+
+def _cmd_run(args) -> int:
+    from qcsim.config import build_config, load_toml
+    from qcsim.experiments import run, write_run
+
+    file_data = load_toml(args.config) if args.config else {}
+    overrides = _run_overrides(args)
+    road = dict(file_data.get("road", {}))
+    road.update(overrides["road"])
+    if "kind" in overrides["road"] and overrides["road"]["kind"] != file_data.get("road", {}).get("kind"):
+        road = {"kind": overrides["road"]["kind"]}  # a different road: the file's settings do not apply
+    _apply_road_flags(args, road)
+    overrides["road"] = road
+    file_data = {k: v for k, v in file_data.items() if k != "road"}
+    config = build_config(file_data, overrides)
+    result = run(config)
+    write_run(result, args.out)
+    m = result.metrics
+    if m["diverged"]:
+        print(f"qcsim: run DIVERGED at t = {m['diverged_at_s']:.3f} s; results in {args.out}", file=sys.stderr)
+        return 1
+    rms = m["rms"]
+    print(f"method {config.method} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
+          f"rms acc_z1 {rms['acc_z1']:.4g} m/s^2, vel_z1 {rms['vel_z1']:.4g} m/s, z1 {rms['z1']:.4g} m, "
+          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}; "
+          f"wrote {args.out}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from qcsim.bench import run_benchmark, format_benchmark
+
+    if not (args.duration > 0 and args.repeats >= 1):
+        raise QcsimInputError("duration/repeats", (args.duration, args.repeats), "duration > 0 and repeats >= 1")
+    result = run_benchmark(duration_s=args.duration, repeats=args.repeats)
+    print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": _cmd_run, "bench": _cmd_bench}[args.command](args)
+    except QcsimInputError as e:
+        print(f"qcsim: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""Metrics of a run, as in the paper's Tables 1-2 and Figures 3/6.
+
+Every RMS and J is taken over the samples t_i in the window [t0, t1] (after the transient):
+  acc_z1 (m/s²), vel_z1 (m/s), z1 (m), susp = z1 − z2 (m), tire = z2 − w (m, eq. 5),
+  u (N, the force applied), and J of eq. 8 from the same samples.
+The PSD of body acceleration is Welch's estimate ((m/s²)²/Hz, one-sided).
+A diverged run has no metrics: they are None (null in JSON), never NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import welch
+
+from qcsim.equations import CostWeights, performance_index
+from qcsim.errors import QcsimInputError
+
+RMS_COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m",
+               "susp": "susp_m", "tire": "tire_m", "u": "u_applied_N"}
+
+
+def rms(x) -> float:
+    """Root mean square of the samples."""
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def window_mask(time_s, window_s):
+    t0, t1 = window_s
+    return (time_s >= t0 - 1e-9) & (time_s <= t1 + 1e-9)
+
+
+def check_window(window_s, duration_s):
+    t0, t1 = window_s
+    if not (0 <= t0 < t1 <= duration_s + 1e-9):
+        raise QcsimInputError("window", [t0, t1], f"0 <= t0 < t1 <= duration ({duration_s} s)")
+
+
+def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights()) -> dict:
+    """RMS rows, J and the diverged flag over `window_s` = (t0, t1) seconds."""
+    result = {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
+              "diverged_at_s": trajectory.diverged_at_s}
+    if trajectory.diverged:
+        result.update(rms={k: None for k in RMS_COLUMNS}, J=None)
+        return result
+    c = trajectory.columns
+    mask = window_mask(trajectory.time_s, window_s)
+    result["rms"] = {key: rms(c[col][mask]) for key, col in RMS_COLUMNS.items()}
+    result["J"] = performance_index(c["vel_z1_m_per_s"][mask], c["susp_m"][mask], c["vel_z2_m_per_s"][mask],
+                                    c["tire_m"][mask], c["u_applied_N"][mask], weights)
+    return result
+
+
+def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
+    """Welch PSD of body acceleration over the window: (frequency Hz, PSD (m/s²)²/Hz)."""
+    t = trajectory.time_s
+    mask = window_mask(t, window_s)
+    x = trajectory.columns["acc_z1_m_per_s2"][mask]
+    fs = 1.0 / (t[1] - t[0])
+    nperseg = min(len(x), int(round(segment_s * fs)))
+    return welch(x, fs=fs, nperseg=nperseg, detrend="constant", scaling="density")

@@ -1,0 +1,140 @@
+"""The MJCF rig: load it, apply parameter overrides through `mujoco.MjSpec`, read parameters back.
+
+The MJCF is the one source of the physical values (as in dm_control's `lqr_solver`): the
+controllers' matrices come from `read_parameters(model)`, never from a second table in Python.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import mujoco
+
+from qcsim.errors import QcsimInputError
+from qcsim.params import RigParameters
+
+MODEL_DIR = pathlib.Path(__file__).resolve().parent.parent / "models"
+RIG_XML = MODEL_DIR / "quarter_car.xml"
+
+# Named elements the rest of qcsim relies on.
+BODIES = ("car_body", "wheel", "vibrator_table")
+JOINTS = ("z1", "z2", "w_prime")
+TENDONS = ("suspension", "bump_springs", "tire", "support_spring")
+ACTUATORS = ("vibrator", "pneumatic")
+SENSORS = ("S1_body_accelerometer", "S2_body_velocity", "S3_wheel_velocity", "S4_body_position",
+           "S5_wheel_position", "S6_table_position", "pneumatic_force", "vibrator_force")
+CONTROL_PERIOD = "control_period_s"
+
+
+def load_spec(xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjSpec:
+    """Parse the rig MJCF into an editable spec."""
+    path = pathlib.Path(xml_path)
+    if not path.is_file():
+        raise QcsimInputError("model", str(path), "an existing MJCF file")
+    return mujoco.MjSpec.from_file(str(path))
+
+
+def spring_preloads_m(params: RigParameters) -> dict[str, float]:
+    """Rest lengths that make qpos = 0 the static equilibrium under gravity.
+
+    Each spring carries the weight above it: k1 holds m1, k2' holds m1 + m2, K holds
+    m1 + m2 + m3, so the springs' rest lengths are weight / stiffness (positive: compressed).
+    """
+    g = params.gravity_m_per_s2
+    return {
+        "suspension": params.m1_kg * g / params.k1_N_per_m,
+        "tire": (params.m1_kg + params.m2_kg) * g / params.k2_tire_N_per_m,
+        "support_spring": (params.m1_kg + params.m2_kg + params.m3_kg) * g / params.K_support_N_per_m,
+    }
+
+
+def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpec:
+    """Write `params` into the spec in place (masses, springs, damping, gap, delay, timestep)."""
+    for body, mass in zip(BODIES, (params.m1_kg, params.m2_kg, params.m3_kg)):
+        _element(spec.body, body).mass = mass
+    preload = spring_preloads_m(params)
+    suspension = _element(spec.tendon, "suspension")
+    suspension.stiffness = [params.k1_N_per_m, 0, 0]
+    suspension.damping = [params.c_Ns_per_m, 0, 0]
+    suspension.springlength = [preload["suspension"]] * 2
+    bump = _element(spec.tendon, "bump_springs")
+    bump.stiffness = [params.k1_bump_N_per_m, 0, 0]
+    bump.springlength = [-params.a_m, params.a_m]
+    tire = _element(spec.tendon, "tire")
+    tire.stiffness = [params.k2_tire_N_per_m, 0, 0]
+    tire.springlength = [preload["tire"]] * 2
+    support = _element(spec.tendon, "support_spring")
+    support.stiffness = [params.K_support_N_per_m, 0, 0]
+    support.springlength = [preload["support_spring"]] * 2
+
+    pneumatic = _element(spec.actuator, "pneumatic")
+    # MuJoCo reads the delayed control from a ring buffer; one sample per physics step
+    # spanning d gives an exact delay of d / timestep steps (zero-order hold).
+    nsample = round(params.delay_s / params.timestep_s)
+    pneumatic.nsample = nsample
+    pneumatic.delay = params.delay_s if nsample > 0 else 0.0
+    if params.force_limit_N is None:
+        pneumatic.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    else:
+        pneumatic.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        pneumatic.forcerange = [-params.force_limit_N, params.force_limit_N]
+
+    spec.option.timestep = params.timestep_s
+    spec.option.gravity = [0.0, 0.0, -params.gravity_m_per_s2]
+    _element(spec.numeric, CONTROL_PERIOD).data = [params.control_period_s]
+    return spec
+
+
+def build_model(params: RigParameters | None = None, *,
+                xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjModel:
+    """Compile the rig with `params` (default: the file's own values, preloads recomputed)."""
+    spec = load_spec(xml_path)
+    if params is None:
+        params = read_parameters(spec.compile())
+    return apply_parameters(spec, params).compile()
+
+
+def read_parameters(model: mujoco.MjModel) -> RigParameters:
+    """Read the rig's parameters back from a compiled model (the MJCF is the one source)."""
+    _check_names(model)
+    bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+    tid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, n)
+    pneumatic = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
+    numeric = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, CONTROL_PERIOD)
+    bump_low, bump_high = model.tendon_lengthspring[tid("bump_springs")]
+    if abs(bump_low + bump_high) > 1e-12:
+        raise QcsimInputError("bump_springs.springlength", (bump_low, bump_high),
+                              "a dead band [-a, a] centred on the equilibrium")
+    limited = bool(model.actuator_forcelimited[pneumatic])
+    return RigParameters(
+        m1_kg=float(model.body_mass[bid("car_body")]),
+        m2_kg=float(model.body_mass[bid("wheel")]),
+        m3_kg=float(model.body_mass[bid("vibrator_table")]),
+        c_Ns_per_m=float(model.tendon_damping[tid("suspension")]),
+        k1_N_per_m=float(model.tendon_stiffness[tid("suspension")]),
+        k1_bump_N_per_m=float(model.tendon_stiffness[tid("bump_springs")]),
+        k2_tire_N_per_m=float(model.tendon_stiffness[tid("tire")]),
+        K_support_N_per_m=float(model.tendon_stiffness[tid("support_spring")]),
+        a_m=float(bump_high),
+        gravity_m_per_s2=float(-model.opt.gravity[2]),
+        timestep_s=float(model.opt.timestep),
+        control_period_s=float(model.numeric_data[model.numeric_adr[numeric]]),
+        delay_s=float(model.actuator_delay[pneumatic]),
+        force_limit_N=float(model.actuator_forcerange[pneumatic][1]) if limited else None,
+    )
+
+
+def _element(finder, name):
+    element = finder(name)
+    if element is None:
+        raise QcsimInputError("model", name, "the rig MJCF must name this element")
+    return element
+
+
+def _check_names(model: mujoco.MjModel):
+    for kind, names in ((mujoco.mjtObj.mjOBJ_BODY, BODIES), (mujoco.mjtObj.mjOBJ_JOINT, JOINTS),
+                        (mujoco.mjtObj.mjOBJ_TENDON, TENDONS), (mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATORS),
+                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD,))):
+        for name in names:
+            if mujoco.mj_name2id(model, kind, name) < 0:
+                raise QcsimInputError("model", name, f"the rig MJCF must name this {kind.name[6:].lower()}")

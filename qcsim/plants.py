@@ -1,0 +1,156 @@
+"""Plants the control loop can drive: the 3-DOF rig in MuJoCo, and the analytic models in scipy.
+
+A plant advances one control period Δt at a time with a commanded force u, applies it after the
+pneumatic delay d (zero-order hold), and reports its signals at the sampling instants.
+Signals (`PLANT_COLUMNS`, SI units in the names):
+  acc_z1 (S1, gravity removed), vel_z1, z1, vel_z2, z2, road w, suspension displacement z1 − z2,
+  tyre deflection z2 − w of eq. 5 (on the 3-DOF rig (k2'/k2)(z2 − w'), section 2),
+  u applied (after the delay), and w' (the vibrator table; NaN-free: on 2-DOF it equals w).
+"""
+
+from __future__ import annotations
+
+import collections
+
+import mujoco
+import numpy as np
+
+from qcsim import analytic
+from qcsim.model import RIG_XML, build_model, read_parameters
+from qcsim.params import RigParameters
+
+PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "road_w_m",
+                 "susp_m", "tire_m", "u_applied_N", "w_prime_m")
+COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
+
+
+class MujocoPlant:
+    """The 3-DOF rig of `models/quarter_car.xml`, stepped by MuJoCo.
+
+    The vibrator force f_e = K·w is set every physics step from the road at the step's midpoint
+    (second-order accurate for a force held over the step). The pneumatic delay is MuJoCo's own
+    actuator delay (`delay`/`nsample`): a command set at t applies from t + d, exactly.
+    """
+
+    dof = 3
+    name = "3dof"
+
+    def __init__(self, params: RigParameters, road, *, xml_path=RIG_XML):
+        self.model = build_model(params, xml_path=xml_path)
+        self.params = read_parameters(self.model)
+        self.road = road
+        self.data = mujoco.MjData(self.model)
+        obj = mujoco.mjtObj
+        self._vib = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "vibrator")
+        self._pneu = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "pneumatic")
+        adr = lambda s: int(self.model.sensor_adr[mujoco.mj_name2id(self.model, obj.mjOBJ_SENSOR, s)])
+        self._acc = adr("S1_body_accelerometer") + 2  # z component
+        self._sensor = [adr(s) for s in ("S2_body_velocity", "S4_body_position", "S3_wheel_velocity",
+                                         "S5_wheel_position", "S6_table_position", "pneumatic_force")]
+        self._forces = np.zeros(0)
+        self._tick = 0
+
+    def reset(self, n_periods: int) -> None:
+        """Back to rest at t = 0; the road for `n_periods` control periods is generated here."""
+        m, p = self.model, self.params
+        mujoco.mj_resetData(m, self.data)
+        h, n = p.timestep_s, n_periods * p.steps_per_control
+        self._forces = p.K_support_N_per_m * self.road((np.arange(n) + 0.5) * h)
+        self._tick = 0
+        mujoco.mj_forward(m, self.data)
+
+    def advance(self, u_command_N: float) -> None:
+        m, d = self.model, self.data
+        d.ctrl[self._pneu] = u_command_N
+        steps = self.params.steps_per_control
+        start = self._tick * steps
+        ctrl, vib, step = d.ctrl, self._vib, mujoco.mj_step
+        for f in self._forces[start:start + steps]:
+            ctrl[vib] = f
+            step(m, d)
+        self._tick += 1
+        mujoco.mj_forward(m, d)  # sensors of the new state (mj_step leaves pre-step values)
+
+    @property
+    def engine_failed(self) -> bool:
+        """True once MuJoCo flagged a bad state (it would reset the state silently)."""
+        w = self.data.warning
+        return any(w[k].number > 0 for k in (mujoco.mjtWarning.mjWARN_BADQACC,
+                                                mujoco.mjtWarning.mjWARN_BADQPOS,
+                                                mujoco.mjtWarning.mjWARN_BADQVEL))
+
+    def sample(self) -> np.ndarray:
+        s = self.data.sensordata
+        v1, z1, v2, z2, wp, u = (s[i] for i in self._sensor)
+        p = self.params
+        w = float(self.road(self._tick * p.control_period_s))
+        return np.array([s[self._acc] - p.gravity_m_per_s2, v1, z1, v2, z2, w, z1 - z2,
+                         p.tire_deflection_ratio * (z2 - wp), u, wp])
+
+
+class ScipyPlant:
+    """The analytic rig (scipy, `qcsim.analytic`): 2-DOF reduced (eq. 2, 5) or 3-DOF (eq. 2-4).
+
+    The pneumatic delay is a delay line of l = d/Δt control periods; the force limit clips.
+    """
+
+    def __init__(self, params: RigParameters, road, *, dof: int = 2):
+        if dof not in (2, 3):
+            raise ValueError(f"dof={dof!r} is invalid: 2 or 3")
+        self.params, self.road, self.dof = params, road, dof
+        self.name = f"{dof}dof-scipy"
+        self._y = np.zeros(2 * dof)
+        self._tick = 0
+        self._line: collections.deque = collections.deque()
+        self._applied = 0.0
+
+    def reset(self, n_periods: int) -> None:
+        self._y = np.zeros(2 * self.dof)
+        self._tick = 0
+        self._line = collections.deque([0.0] * self.params.delay_periods)
+        self._applied = 0.0
+
+    def _clip(self, u):
+        limit = self.params.force_limit_N
+        return u if limit is None else float(np.clip(u, -limit, limit))
+
+    def _upcoming(self) -> float:
+        """Force applied from now on (already decided when l ≥ 1)."""
+        return self._clip(self._line[0]) if self._line else self._applied
+
+    def advance(self, u_command_N: float) -> None:
+        self._line.append(float(u_command_N))
+        self._applied = self._clip(self._line.popleft())
+        dt = self.params.control_period_s
+        t0 = self._tick * dt
+        self._y = analytic.integrate_interval(self.dof, self._y, t0, t0 + dt, self.params, self.road, self._applied)
+        self._tick += 1
+
+    engine_failed = False
+
+    def sample(self) -> np.ndarray:
+        p = self.params
+        t = self._tick * p.control_period_s
+        u = self._upcoming()
+        y = self._y
+        w = float(self.road(t))
+        acc = analytic.RHS[self.dof](t, y, p, lambda _t: w, u)[1]
+        z1, v1, z2, v2 = y[:4]
+        if self.dof == 3:
+            wp = y[4]
+            tire = p.tire_deflection_ratio * (z2 - wp)
+        else:
+            wp, tire = w, z2 - w
+        return np.array([acc, v1, z1, v2, z2, w, z1 - z2, tire, u, wp])
+
+
+def make_plant(kind: str, params: RigParameters, road):
+    """`3dof`: MuJoCo rig; `2dof`: reduced analytic model; `3dof-scipy`: analytic 3-DOF."""
+    if kind == "3dof":
+        return MujocoPlant(params, road)
+    if kind == "2dof":
+        return ScipyPlant(params, road, dof=2)
+    if kind == "3dof-scipy":
+        return ScipyPlant(params, road, dof=3)
+    from qcsim.errors import QcsimInputError
+    raise QcsimInputError("plant", kind, "one of 3dof, 2dof, 3dof-scipy")

@@ -1,0 +1,267 @@
+"""Road profiles w(t) in metres (the excitation of eq. 5; on the rig w = f_e / K, eq. 4).
+
+Every road is a frozen dataclass, callable on a time array in seconds, deterministic for its seed:
+the random draws happen once, in `__post_init__`, so the same road object (or the same
+parameters and seed) always gives the same profile, bit for bit.
+
+Spectra generated:
+  * `RandomRoad`: a random-phase multisine with a flat one-sided PSD S_w(f) = rms²/B for
+    0 < f ≤ B (B the bandwidth) and nothing above; components every Δf = 1/period_s, each of
+    amplitude rms·sqrt(2/N), phases uniform on [0, 2π). Its RMS is exactly `rms_m` over a period.
+  * `Iso8608Road`: ISO 8608 displacement PSD G_d(n) = G_d(n0)·(n/n0)^-2, n0 = 0.1 cycle/m, with the
+    class's geometric-mean G_d(n0) (A: 16e-6 m³, each class ×4 up to H), between n_min and n_max
+    (default 0.011–2.83 cycles/m), driven at speed v: temporal frequency f = v·n.
+Sine, random and ISO roads fade in over `fade_in_s` with a raised cosine, so the rig is not kicked
+by a step at t = 0; the metrics window starts after it.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import pathlib
+
+import numpy as np
+
+from qcsim.errors import QcsimInputError
+
+ISO8608_CLASSES = "ABCDEFGH"
+
+
+def _finite(name, value, allowed, ok):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise QcsimInputError(name, value, allowed) from None
+    if not math.isfinite(number) or not ok(number):
+        raise QcsimInputError(name, value, allowed)
+
+
+def _seed(value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise QcsimInputError("seed", value, "a whole number >= 0")
+
+
+def _fade(t, fade_in_s):
+    if fade_in_s <= 0:
+        return np.ones_like(t)
+    x = np.clip(t / fade_in_s, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * x)
+
+
+class _Multisine:
+    """Σ a_k cos(2π f_k t + φ_k), evaluated in blocks to bound memory."""
+
+    def _multisine(self, t):
+        t = np.asarray(t, dtype=float)
+        flat = t.reshape(-1)
+        out = np.empty_like(flat)
+        block = max(1, 2_000_000 // max(len(self._freqs), 1))
+        for start in range(0, len(flat), block):
+            chunk = flat[start:start + block, None]
+            out[start:start + block] = np.cos(2 * np.pi * self._freqs * chunk + self._phases) @ self._amps
+        return out.reshape(t.shape)
+
+
+@dataclasses.dataclass(frozen=True)
+class SineRoad:
+    """w(t) = amplitude·sin(2π f t), faded in (paper: the 4 Hz sinusoidal road)."""
+
+    amplitude_m: float = 1e-3
+    frequency_hz: float = 4.0
+    fade_in_s: float = 0.5
+    kind = "sine"
+    end_s = math.inf
+
+    def __post_init__(self):
+        _finite("amplitude", self.amplitude_m, "a finite number >= 0 (metres)", lambda v: v >= 0)
+        _finite("frequency", self.frequency_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
+        _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+
+    def __call__(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        return self.amplitude_m * np.sin(2 * np.pi * self.frequency_hz * t) * _fade(t, self.fade_in_s)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "amplitude_m": self.amplitude_m, "frequency_hz": self.frequency_hz,
+                "fade_in_s": self.fade_in_s}
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomRoad(_Multisine):
+    """Band-limited random road: flat PSD up to `bandwidth_hz`, RMS `rms_m` (paper: 5 Hz)."""
+
+    rms_m: float = 1e-3
+    bandwidth_hz: float = 5.0
+    seed: int = 0
+    period_s: float = 200.0
+    fade_in_s: float = 0.5
+    kind = "random"
+    end_s = math.inf
+
+    def __post_init__(self):
+        _finite("amplitude", self.rms_m, "a finite RMS >= 0 (metres)", lambda v: v >= 0)
+        _finite("bandwidth", self.bandwidth_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
+        _finite("period", self.period_s, "a finite number > 0 (seconds)", lambda v: v > 0)
+        _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+        _seed(self.seed)
+        n = max(1, int(math.floor(self.bandwidth_hz * self.period_s)))
+        rng = np.random.default_rng(self.seed)
+        object.__setattr__(self, "_freqs", np.arange(1, n + 1) / self.period_s)
+        object.__setattr__(self, "_phases", rng.uniform(0.0, 2 * np.pi, n))
+        object.__setattr__(self, "_amps", np.full(n, self.rms_m * math.sqrt(2.0 / n)))
+
+    def __call__(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        return self._multisine(t) * _fade(t, self.fade_in_s)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "rms_m": self.rms_m, "bandwidth_hz": self.bandwidth_hz,
+                "seed": self.seed, "period_s": self.period_s, "fade_in_s": self.fade_in_s,
+                "spectrum": "flat one-sided PSD rms^2/bandwidth on (0, bandwidth], random-phase multisine"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Iso8608Road(_Multisine):
+    """ISO 8608 road of class A–H driven at `speed_m_per_s` (see the module docstring)."""
+
+    road_class: str = "A"
+    speed_m_per_s: float = 10.0
+    seed: int = 0
+    n_min_per_m: float = 0.011
+    n_max_per_m: float = 2.83
+    n_components: int = 2000
+    fade_in_s: float = 0.5
+    kind = "iso8608"
+    end_s = math.inf
+
+    def __post_init__(self):
+        if not isinstance(self.road_class, str) or self.road_class.upper() not in ISO8608_CLASSES or len(self.road_class) != 1:
+            raise QcsimInputError("iso_class", self.road_class, "one of A, B, C, D, E, F, G, H")
+        _finite("speed", self.speed_m_per_s, "a finite number > 0 (m/s)", lambda v: v > 0)
+        _finite("n_min", self.n_min_per_m, "a finite number > 0 (cycles/m)", lambda v: v > 0)
+        _finite("n_max", self.n_max_per_m, f"a finite number > n_min={self.n_min_per_m} (cycles/m)",
+                lambda v: v > self.n_min_per_m)
+        _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+        if not isinstance(self.n_components, int) or self.n_components < 1:
+            raise QcsimInputError("n_components", self.n_components, "a whole number >= 1")
+        _seed(self.seed)
+        gd0 = self.gd_n0_m3
+        dn = (self.n_max_per_m - self.n_min_per_m) / self.n_components
+        n = self.n_min_per_m + dn * (np.arange(self.n_components) + 0.5)
+        rng = np.random.default_rng(self.seed)
+        object.__setattr__(self, "_freqs", self.speed_m_per_s * n)
+        object.__setattr__(self, "_phases", rng.uniform(0.0, 2 * np.pi, self.n_components))
+        object.__setattr__(self, "_amps", np.sqrt(2.0 * gd0 * (n / 0.1) ** -2 * dn))
+
+    @property
+    def gd_n0_m3(self) -> float:
+        """Geometric-mean displacement PSD of the class at n0 = 0.1 cycle/m, m³."""
+        return 16e-6 * 4.0 ** ISO8608_CLASSES.index(self.road_class.upper())
+
+    def __call__(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        return self._multisine(t) * _fade(t, self.fade_in_s)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "class": self.road_class.upper(), "speed_m_per_s": self.speed_m_per_s,
+                "seed": self.seed, "n_min_per_m": self.n_min_per_m, "n_max_per_m": self.n_max_per_m,
+                "n_components": self.n_components, "gd_n0_m3": self.gd_n0_m3, "fade_in_s": self.fade_in_s}
+
+
+@dataclasses.dataclass(frozen=True)
+class BumpRoad:
+    """A single raised-cosine bump: w = h/2·(1 − cos(2π(t − t0)/T)) for t0 ≤ t ≤ t0 + T."""
+
+    height_m: float = 5e-3
+    duration_s: float = 0.1
+    start_s: float = 1.0
+    kind = "bump"
+    end_s = math.inf
+
+    def __post_init__(self):
+        _finite("amplitude", self.height_m, "a finite bump height (metres)", lambda v: True)
+        _finite("bump_duration", self.duration_s, "a finite number > 0 (seconds)", lambda v: v > 0)
+        _finite("bump_start", self.start_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+
+    def __call__(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        phase = np.clip((t - self.start_s) / self.duration_s, 0.0, 1.0)
+        return 0.5 * self.height_m * (1.0 - np.cos(2 * np.pi * phase))
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "height_m": self.height_m, "duration_s": self.duration_s,
+                "start_s": self.start_s}
+
+
+@dataclasses.dataclass(frozen=True)
+class CsvRoad:
+    """A measured profile from a CSV file of (t in s, w in m), linearly interpolated.
+
+    An optional header row is skipped; times must be finite and strictly increasing, from 0.
+    """
+
+    path: str
+    kind = "csv"
+
+    def __post_init__(self):
+        t, w = _read_road_csv(pathlib.Path(self.path))
+        object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_w", w)
+
+    @property
+    def end_s(self) -> float:
+        return float(self._t[-1])
+
+    def __call__(self, t_s):
+        return np.interp(np.asarray(t_s, dtype=float), self._t, self._w)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "path": str(self.path), "samples": int(len(self._t)), "end_s": self.end_s}
+
+
+def _read_road_csv(path: pathlib.Path):
+    name = "road_file"
+    if not path.is_file():
+        raise QcsimInputError(name, str(path), "an existing CSV file of t_s,w_m rows")
+    rows = []
+    with path.open(newline="") as f:
+        for lineno, row in enumerate(csv.reader(f), start=1):
+            if not row or all(not cell.strip() for cell in row):
+                continue
+            if len(row) != 2:
+                raise QcsimInputError(name, f"{path}:{lineno}", "two columns per row: t_s, w_m")
+            try:
+                values = [float(cell) for cell in row]
+            except ValueError:
+                if not rows and lineno == 1:
+                    continue  # a header row
+                raise QcsimInputError(name, f"{path}:{lineno}", "numbers in both columns") from None
+            if not all(math.isfinite(v) for v in values):
+                raise QcsimInputError(name, f"{path}:{lineno}", "finite numbers (no NaN or inf)")
+            rows.append(values)
+    if len(rows) < 2:
+        raise QcsimInputError(name, str(path), "at least two rows of t_s, w_m")
+    data = np.array(rows)
+    if np.any(np.diff(data[:, 0]) <= 0):
+        raise QcsimInputError(name, str(path), "strictly increasing times in the first column")
+    if data[0, 0] > 0:
+        raise QcsimInputError(name, str(path), f"times starting at 0 s (first is {data[0, 0]} s)")
+    return data[:, 0].copy(), data[:, 1].copy()
+
+
+ROADS = {"sine": SineRoad, "random": RandomRoad, "iso8608": Iso8608Road, "bump": BumpRoad, "csv": CsvRoad}
+
+
+def make_road(kind: str, **settings):
+    """Build a road by name; settings are the dataclass fields of that road."""
+    if kind not in ROADS:
+        raise QcsimInputError("road", kind, "one of " + ", ".join(ROADS))
+    cls = ROADS[kind]
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(settings) - fields
+    if unknown:
+        raise QcsimInputError(f"road.{sorted(unknown)[0]}", settings[sorted(unknown)[0]],
+                              f"{kind} road settings are " + ", ".join(sorted(fields)))
+    return cls(**settings)
