@@ -12,12 +12,15 @@
 <mujoco model="quarter_car">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- 1 ms RK4: see models/README.md (timestep study). Control period 10 ms = 10 steps. -->
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
+  <!-- RK4 at 0.5 ms: see models/README.md (timestep study). Control period 10 ms = 20 steps. -->
+  <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81"/>
 
   <custom>
     <!-- Sampling and control period Δt (section 6); the control layer reads it from here. -->
     <numeric name="control_period_s" data="0.01"/>
+    <!-- Pneumatic delay d = l·Δt (eq. 23), applied by the control layer's delay line; see
+         models/README.md for why not by the actuator's own delay attribute. -->
+    <numeric name="pneumatic_delay_s" data="0.04"/>
   </custom>
 
   <default>
@@ -83,8 +86,9 @@
   <actuator>
     <!-- Vibrator force f_e on m3 (eq. 4), newtons; the road is w = f_e / K. -->
     <motor name="vibrator" joint="w_prime" gear="1"/>
-    <!-- Pneumatic actuator u (eq. 2-3), newtons: +u on m1, -u on m2; delay d = 0.04 s. -->
-    <motor name="pneumatic" tendon="suspension" gear="1" delay="0.04" nsample="40"/>
+    <!-- Pneumatic actuator u (eq. 2-3), newtons: +u on m1, -u on m2. ctrl is the force applied
+         now, after the delay (pneumatic_delay_s above). -->
+    <motor name="pneumatic" tendon="suspension" gear="1"/>
   </actuator>
 
   <sensor>

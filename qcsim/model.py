@@ -24,6 +24,7 @@ ACTUATORS = ("vibrator", "pneumatic")
 SENSORS = ("S1_body_accelerometer", "S2_body_velocity", "S3_wheel_velocity", "S4_body_position",
            "S5_wheel_position", "S6_table_position", "pneumatic_force", "vibrator_force")
 CONTROL_PERIOD = "control_period_s"
+DELAY = "pneumatic_delay_s"
 
 
 def load_spec(xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjSpec:
@@ -68,11 +69,6 @@ def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpe
     support.springlength = [preload["support_spring"]] * 2
 
     pneumatic = _element(spec.actuator, "pneumatic")
-    # MuJoCo reads the delayed control from a ring buffer; one sample per physics step
-    # spanning d gives an exact delay of d / timestep steps (zero-order hold).
-    nsample = round(params.delay_s / params.timestep_s)
-    pneumatic.nsample = nsample
-    pneumatic.delay = params.delay_s if nsample > 0 else 0.0
     if params.force_limit_N is None:
         pneumatic.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
     else:
@@ -82,6 +78,7 @@ def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpe
     spec.option.timestep = params.timestep_s
     spec.option.gravity = [0.0, 0.0, -params.gravity_m_per_s2]
     _element(spec.numeric, CONTROL_PERIOD).data = [params.control_period_s]
+    _element(spec.numeric, DELAY).data = [params.delay_s]
     return spec
 
 
@@ -100,7 +97,7 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
     bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
     tid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, n)
     pneumatic = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
-    numeric = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, CONTROL_PERIOD)
+    numeric = lambda n: model.numeric_data[model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, n)]]
     bump_low, bump_high = model.tendon_lengthspring[tid("bump_springs")]
     if abs(bump_low + bump_high) > 1e-12:
         raise QcsimInputError("bump_springs.springlength", (bump_low, bump_high),
@@ -118,8 +115,8 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
         a_m=float(bump_high),
         gravity_m_per_s2=float(-model.opt.gravity[2]),
         timestep_s=float(model.opt.timestep),
-        control_period_s=float(model.numeric_data[model.numeric_adr[numeric]]),
-        delay_s=float(model.actuator_delay[pneumatic]),
+        control_period_s=float(numeric(CONTROL_PERIOD)),
+        delay_s=float(numeric(DELAY)),
         force_limit_N=float(model.actuator_forcerange[pneumatic][1]) if limited else None,
     )
 
@@ -134,7 +131,7 @@ def _element(finder, name):
 def _check_names(model: mujoco.MjModel):
     for kind, names in ((mujoco.mjtObj.mjOBJ_BODY, BODIES), (mujoco.mjtObj.mjOBJ_JOINT, JOINTS),
                         (mujoco.mjtObj.mjOBJ_TENDON, TENDONS), (mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATORS),
-                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD,))):
+                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD, DELAY))):
         for name in names:
             if mujoco.mj_name2id(model, kind, name) < 0:
                 raise QcsimInputError("model", name, f"the rig MJCF must name this {kind.name[6:].lower()}")

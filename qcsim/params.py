@@ -44,7 +44,7 @@ class RigParameters:
     K_support_N_per_m: float = 100e3
     a_m: float = 1.4e-3
     gravity_m_per_s2: float = 9.81
-    timestep_s: float = 1e-3
+    timestep_s: float = 5e-4
     control_period_s: float = 0.01
     delay_s: float = 0.04
     force_limit_N: float | None = None

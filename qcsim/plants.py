@@ -1,11 +1,11 @@
 """Plants the control loop can drive: the 3-DOF rig in MuJoCo, and the analytic models in scipy.
 
 A plant advances one control period Δt at a time with a commanded force u, applies it after the
-pneumatic delay d (zero-order hold), and reports its signals at the sampling instants.
-Signals (`PLANT_COLUMNS`, SI units in the names):
+pneumatic delay d = l·Δt through a `DelayLine` (zero-order hold), and reports its signals at the
+sampling instants. Signals (`PLANT_COLUMNS`, SI units in the names):
   acc_z1 (S1, gravity removed), vel_z1, z1, vel_z2, z2, road w, suspension displacement z1 − z2,
   tyre deflection z2 − w of eq. 5 (on the 3-DOF rig (k2'/k2)(z2 − w'), section 2),
-  u applied (after the delay), and w' (the vibrator table; NaN-free: on 2-DOF it equals w).
+  u applied (after the delay, from t_i on), and w' (the vibrator table; on 2-DOF it equals w).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from qcsim import analytic
+from qcsim.errors import QcsimInputError
 from qcsim.model import RIG_XML, build_model, read_parameters
 from qcsim.params import RigParameters
 
@@ -24,12 +25,44 @@ PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", 
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
 
 
+class DelayLine:
+    """The pneumatic delay of eq. 23: the force applied on [t_i, t_i+1) is the command of tick
+    i − l (zero before the first command), clipped to the force limit.
+
+    Why not MuJoCo's actuator `delay`: the engine reads the delayed control at each RK4 stage
+    time, so the last stage of the step just before a switch already sees the new command
+    (measured: a 10 ms pulse moves the wheel 3 % more than the exact answer). Holding the applied
+    force in `ctrl` over whole control periods is exact for any integrator.
+    """
+
+    def __init__(self, periods: int, force_limit_N: float | None):
+        self.periods, self.limit = periods, force_limit_N
+        self.reset()
+
+    def reset(self) -> None:
+        self._queue = collections.deque([0.0] * self.periods)
+        self._applied = 0.0
+
+    def _clip(self, u: float) -> float:
+        return u if self.limit is None else min(max(u, -self.limit), self.limit)
+
+    def push(self, u_command_N: float) -> float:
+        """Enter the command of this tick; return the force applied over this period."""
+        self._queue.append(float(u_command_N))
+        self._applied = self._clip(self._queue.popleft())
+        return self._applied
+
+    def upcoming(self) -> float:
+        """The force applied from now on: already known when l ≥ 1, else the last one applied."""
+        return self._clip(self._queue[0]) if self._queue else self._applied
+
+
 class MujocoPlant:
     """The 3-DOF rig of `models/quarter_car.xml`, stepped by MuJoCo.
 
     The vibrator force f_e = K·w is set every physics step from the road at the step's midpoint
-    (second-order accurate for a force held over the step). The pneumatic delay is MuJoCo's own
-    actuator delay (`delay`/`nsample`): a command set at t applies from t + d, exactly.
+    (second-order accurate for a force held over the step). The pneumatic actuator's ctrl holds
+    the delayed force over each control period.
     """
 
     dof = 3
@@ -40,6 +73,7 @@ class MujocoPlant:
         self.params = read_parameters(self.model)
         self.road = road
         self.data = mujoco.MjData(self.model)
+        self.delay = DelayLine(self.params.delay_periods, self.params.force_limit_N)
         obj = mujoco.mjtObj
         self._vib = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "vibrator")
         self._pneu = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "pneumatic")
@@ -52,16 +86,16 @@ class MujocoPlant:
 
     def reset(self, n_periods: int) -> None:
         """Back to rest at t = 0; the road for `n_periods` control periods is generated here."""
-        m, p = self.model, self.params
-        mujoco.mj_resetData(m, self.data)
+        p = self.params
+        mujoco.mj_resetData(self.model, self.data)
+        self.delay.reset()
         h, n = p.timestep_s, n_periods * p.steps_per_control
         self._forces = p.K_support_N_per_m * self.road((np.arange(n) + 0.5) * h)
         self._tick = 0
-        mujoco.mj_forward(m, self.data)
 
     def advance(self, u_command_N: float) -> None:
         m, d = self.model, self.data
-        d.ctrl[self._pneu] = u_command_N
+        d.ctrl[self._pneu] = self.delay.push(u_command_N)
         steps = self.params.steps_per_control
         start = self._tick * steps
         ctrl, vib, step = d.ctrl, self._vib, mujoco.mj_step
@@ -69,7 +103,6 @@ class MujocoPlant:
             ctrl[vib] = f
             step(m, d)
         self._tick += 1
-        mujoco.mj_forward(m, d)  # sensors of the new state (mj_step leaves pre-step values)
 
     @property
     def engine_failed(self) -> bool:
@@ -80,59 +113,46 @@ class MujocoPlant:
                                                 mujoco.mjtWarning.mjWARN_BADQVEL))
 
     def sample(self) -> np.ndarray:
-        s = self.data.sensordata
+        m, d, p = self.model, self.data, self.params
+        d.ctrl[self._pneu] = self.delay.upcoming()
+        mujoco.mj_forward(m, d)  # the sensors of this state (mj_step leaves pre-step values)
+        s = d.sensordata
         v1, z1, v2, z2, wp, u = (s[i] for i in self._sensor)
-        p = self.params
         w = float(self.road(self._tick * p.control_period_s))
         return np.array([s[self._acc] - p.gravity_m_per_s2, v1, z1, v2, z2, w, z1 - z2,
                          p.tire_deflection_ratio * (z2 - wp), u, wp])
 
 
 class ScipyPlant:
-    """The analytic rig (scipy, `qcsim.analytic`): 2-DOF reduced (eq. 2, 5) or 3-DOF (eq. 2-4).
-
-    The pneumatic delay is a delay line of l = d/Δt control periods; the force limit clips.
-    """
+    """The analytic rig (scipy, `qcsim.analytic`): 2-DOF reduced (eq. 2, 5) or 3-DOF (eq. 2-4)."""
 
     def __init__(self, params: RigParameters, road, *, dof: int = 2):
         if dof not in (2, 3):
-            raise ValueError(f"dof={dof!r} is invalid: 2 or 3")
+            raise QcsimInputError("dof", dof, "2 or 3")
         self.params, self.road, self.dof = params, road, dof
-        self.name = f"{dof}dof-scipy"
+        self.name = f"{dof}dof" if dof == 2 else "3dof-scipy"
+        self.delay = DelayLine(params.delay_periods, params.force_limit_N)
         self._y = np.zeros(2 * dof)
         self._tick = 0
-        self._line: collections.deque = collections.deque()
-        self._applied = 0.0
+
+    engine_failed = False
 
     def reset(self, n_periods: int) -> None:
         self._y = np.zeros(2 * self.dof)
         self._tick = 0
-        self._line = collections.deque([0.0] * self.params.delay_periods)
-        self._applied = 0.0
-
-    def _clip(self, u):
-        limit = self.params.force_limit_N
-        return u if limit is None else float(np.clip(u, -limit, limit))
-
-    def _upcoming(self) -> float:
-        """Force applied from now on (already decided when l ≥ 1)."""
-        return self._clip(self._line[0]) if self._line else self._applied
+        self.delay.reset()
 
     def advance(self, u_command_N: float) -> None:
-        self._line.append(float(u_command_N))
-        self._applied = self._clip(self._line.popleft())
+        applied = self.delay.push(u_command_N)
         dt = self.params.control_period_s
         t0 = self._tick * dt
-        self._y = analytic.integrate_interval(self.dof, self._y, t0, t0 + dt, self.params, self.road, self._applied)
+        self._y = analytic.integrate_interval(self.dof, self._y, t0, t0 + dt, self.params, self.road, applied)
         self._tick += 1
 
-    engine_failed = False
-
     def sample(self) -> np.ndarray:
-        p = self.params
+        p, y = self.params, self._y
         t = self._tick * p.control_period_s
-        u = self._upcoming()
-        y = self._y
+        u = self.delay.upcoming()
         w = float(self.road(t))
         acc = analytic.RHS[self.dof](t, y, p, lambda _t: w, u)[1]
         z1, v1, z2, v2 = y[:4]
@@ -152,5 +172,4 @@ def make_plant(kind: str, params: RigParameters, road):
         return ScipyPlant(params, road, dof=2)
     if kind == "3dof-scipy":
         return ScipyPlant(params, road, dof=3)
-    from qcsim.errors import QcsimInputError
     raise QcsimInputError("plant", kind, "one of 3dof, 2dof, 3dof-scipy")

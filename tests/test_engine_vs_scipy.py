@@ -1,0 +1,124 @@
+"""MuJoCo's 3-DOF rig against the analytic equations (2)-(4) in scipy, and the reduced model (2), (5).
+
+Tolerances: MuJoCo steps RK4 at h = 0.5 ms with the road force held over each step at its
+midpoint, a second-order scheme, so its error scales as (ωh)². The stiffest case is the tyre
+deflection under a force switching every 10 ms, which rings the lightly damped m3 mode (≈ 44 Hz,
+ωh ≈ 0.14): there we measured 7e-5 on the RMS and 4e-4 of the peak on the trajectory (at 1 ms:
+1.5e-3 and 7e-3, which is why the default step is 0.5 ms); on every other signal ≤ 1.1e-5.
+Bounds: 0.1 % on RMS, 0.5 % of the peak on trajectories; scipy's DOP853 at rtol 1e-10 is exact
+by comparison.
+"""
+
+import numpy as np
+import pytest
+
+from conftest import SequenceController
+from controllers import PassiveController
+from qcsim.metrics import compute_metrics
+from qcsim.params import RigParameters
+from qcsim.plants import MujocoPlant, ScipyPlant
+from qcsim.roads import RandomRoad, SineRoad
+from qcsim.simulation import simulate
+
+RMS_REL_TOL = 1e-3
+TRAJ_REL_TOL = 5e-3
+DURATION_S = 8.0
+WINDOW_S = (2.0, DURATION_S)
+
+
+def _force_sequence(seed, n):
+    """A random piecewise-constant actuator command (±60 N), to exercise the actuator and delay."""
+    return 60.0 * np.random.default_rng(seed).uniform(-1, 1, n + 1)
+
+
+CASES = {
+    "sine-passive": (SineRoad(amplitude_m=3e-3, frequency_hz=4.0), None),
+    "random-passive": (RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=3), None),
+    "sine-forced": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 11),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_mujoco_rig_matches_scipy_3dof(case, params):
+    road, force_seed = CASES[case]
+    n = round(DURATION_S / params.control_period_s)
+    make = (lambda: PassiveController()) if force_seed is None else \
+        (lambda: SequenceController(_force_sequence(force_seed, n)))
+    engine = simulate(MujocoPlant(params, road), make(), duration_s=DURATION_S)
+    exact = simulate(ScipyPlant(params, road, dof=3), make(), duration_s=DURATION_S)
+    # The runs must cross the bump-spring gap, or eq. 1's nonlinearity goes untested.
+    assert np.max(np.abs(exact.columns["susp_m"])) > 1.5 * params.a_m
+
+    for name in ("z1_m", "z2_m", "vel_z1_m_per_s", "acc_z1_m_per_s2", "susp_m", "tire_m", "u_applied_N"):
+        ref = exact.columns[name]
+        scale = max(np.max(np.abs(ref)), 1e-12)
+        err = np.max(np.abs(engine.columns[name] - ref)) / scale
+        assert err < TRAJ_REL_TOL, (name, err)
+
+    m_engine = compute_metrics(engine, WINDOW_S)
+    m_exact = compute_metrics(exact, WINDOW_S)
+    for key, value in m_exact["rms"].items():
+        if value == 0:
+            assert m_engine["rms"][key] == 0
+            continue
+        rel = abs(m_engine["rms"][key] / value - 1)
+        print(f"{case} rms {key}: relative difference {rel:.2e}")
+        assert rel < RMS_REL_TOL, (key, rel)
+    assert m_engine["J"] == pytest.approx(m_exact["J"], rel=2 * RMS_REL_TOL)
+
+
+def _linear_3dof_response(params, freq_hz):
+    """Complex amplitudes of z1 and z1 − z2 per unit road amplitude, from eq. 2-4 without k1'."""
+    p = params
+    m = np.diag([p.m1_kg, p.m2_kg, p.m3_kg])
+    c = p.c_Ns_per_m * np.array([[1, -1, 0], [-1, 1, 0], [0, 0, 0]])
+    k = np.array([[p.k1_N_per_m, -p.k1_N_per_m, 0],
+                  [-p.k1_N_per_m, p.k1_N_per_m + p.k2_tire_N_per_m, -p.k2_tire_N_per_m],
+                  [0, -p.k2_tire_N_per_m, p.k2_tire_N_per_m + p.K_support_N_per_m]])
+    force = np.array([0, 0, p.K_support_N_per_m])  # f_e = K·w
+    omega = 2 * np.pi * freq_hz
+    z = np.linalg.solve(-omega ** 2 * m + 1j * omega * c + k, force)
+    return z[0], z[0] - z[1]
+
+
+def _fit_phasor(t, x, freq_hz):
+    """Least-squares a·sin + b·cos fit: the complex amplitude with w = sin(ωt) as reference."""
+    omega = 2 * np.pi * freq_hz
+    basis = np.column_stack([np.sin(omega * t), np.cos(omega * t)])
+    (s, c), *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return s + 1j * c
+
+
+FREQUENCIES_HZ = [0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0]
+
+
+def test_linear_regime_frequency_response_matches_transfer_function(params):
+    # 0.5 % on amplitude, 0.005 rad on phase; the held road costs (ωh)²/24 ≈ 2e-4 at 20 Hz.
+    amplitude = 0.1e-3
+    for f in FREQUENCIES_HZ:
+        plant = MujocoPlant(params, SineRoad(amplitude_m=amplitude, frequency_hz=f, fade_in_s=2.0))
+        tr = simulate(plant, PassiveController(), duration_s=24.0)
+        assert np.max(np.abs(tr.columns["susp_m"])) < params.a_m  # linear regime
+        t = tr.time_s
+        steady = t >= 24.0 - 8.0  # whole periods of every frequency listed
+        for name, expected in zip(("z1_m", "susp_m"), _linear_3dof_response(params, f)):
+            got = _fit_phasor(t[steady], tr.columns[name][steady], f) / amplitude
+            amp_err = abs(abs(got) / abs(expected) - 1)
+            phase_err = abs(np.angle(got / expected))
+            print(f"{f:5.1f} Hz {name}: |H| {abs(expected):.4g}, amplitude error {amp_err:.1e}, phase error {phase_err:.1e} rad")
+            assert amp_err < 5e-3, (f, name, amp_err)
+            assert phase_err < 5e-3, (f, name, phase_err)
+
+
+def test_reduced_2dof_model_against_3dof_rig(params):
+    """m3's effect: the reduced model (eq. 5) neglects m3's inertia (table mode f3 ≈ 44 Hz).
+    Measured: 1.7-2.4 % on every RMS row, on the sine and the random road. Bounded at 5 %;
+    it must not vanish either (that would mean the two plants are secretly the same)."""
+    for road in (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), RandomRoad(rms_m=2e-3, seed=1)):
+        full = compute_metrics(simulate(MujocoPlant(params, road), PassiveController(), duration_s=DURATION_S), WINDOW_S)
+        reduced = compute_metrics(simulate(ScipyPlant(params, road, dof=2), PassiveController(),
+                                           duration_s=DURATION_S), WINDOW_S)
+        for key in ("acc_z1", "vel_z1", "z1", "susp", "tire"):
+            rel = abs(reduced["rms"][key] / full["rms"][key] - 1)
+            print(f"{road.kind} {key}: 2-DOF vs 3-DOF relative difference {rel:.2e}")
+            assert 1e-3 < rel < 5e-2, (road.kind, key, rel)

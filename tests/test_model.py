@@ -1,0 +1,82 @@
+"""The MJCF rig: eq. 1 from the compiled model, rest under gravity, parameters read back."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from qcsim.equations import suspension_force
+from qcsim.model import MODEL_DIR, build_model, read_parameters, spring_preloads_m
+from qcsim.params import RigParameters
+from qcsim.plants import MujocoPlant
+from qcsim.roads import SineRoad
+from qcsim.simulation import simulate
+from controllers import PassiveController
+
+
+def _restoring_force(model, data, deflection_m, params):
+    """f(z1 − z2) as the engine applies it: m1·g minus the passive force on z1 (the preload)."""
+    mujoco.mj_resetData(model, data)
+    data.qpos[0] = deflection_m  # z1; z2 = w' = 0
+    mujoco.mj_forward(model, data)
+    return params.m1_kg * params.gravity_m_per_s2 - data.qfrc_passive[0]
+
+
+@pytest.mark.parametrize("overrides", [{}, {"a_m": 3e-3, "k1_bump_N_per_m": 5e4, "m1_kg": 30.0}])
+def test_bump_spring_law_eq1_in_all_three_regions(overrides):
+    # Tolerance 1e-9 N on forces of ~100 N: only floating-point rounding separates them.
+    params = RigParameters().replace(**overrides)
+    model = build_model(params)
+    data = mujoco.MjData(model)
+    a = params.a_m
+    for delta in [-4 * a, -a - 1e-7, -a, -a + 1e-7, -0.5 * a, 0.0, 0.3 * a, a - 1e-7, a, a + 1e-7, 2 * a, 10 * a]:
+        engine = _restoring_force(model, data, delta, params)
+        if abs(delta) <= a:
+            expected = params.k1_N_per_m * delta
+        else:
+            expected = (params.k1_N_per_m + params.k1_bump_N_per_m) * delta - np.sign(delta) * a * params.k1_bump_N_per_m
+        assert engine == pytest.approx(expected, abs=1e-9), delta
+        assert float(suspension_force(delta, params)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_model_at_rest_stays_at_rest_without_warnings():
+    # Equilibrium is exact up to rounding: after 60 s, displacements stay below 1e-12 m.
+    model = build_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert np.max(np.abs(data.qacc)) < 1e-10
+    for _ in range(60_000):
+        mujoco.mj_step(model, data)
+    assert np.max(np.abs(data.qpos)) < 1e-12
+    assert np.max(np.abs(data.qvel)) < 1e-12
+    assert all(w.number == 0 for w in data.warning)
+
+
+def test_long_run_across_the_gap_raises_no_mujoco_warning():
+    # 60 s of a 4 Hz sine large enough to engage the bump springs on every cycle.
+    plant = MujocoPlant(RigParameters(), SineRoad(amplitude_m=4e-3, frequency_hz=4.0))
+    tr = simulate(plant, PassiveController(), duration_s=60.0)
+    assert not tr.diverged
+    assert np.max(np.abs(tr.columns["susp_m"])) > 2 * plant.params.a_m
+    assert all(w.number == 0 for w in plant.data.warning)
+
+
+def test_parameters_round_trip_through_mjspec():
+    params = RigParameters(m1_kg=40.0, m2_kg=12.0, m3_kg=3.0, c_Ns_per_m=150.0, k1_N_per_m=16e3,
+                           k1_bump_N_per_m=25e3, k2_tire_N_per_m=110e3, K_support_N_per_m=90e3, a_m=2e-3,
+                           timestep_s=5e-4, control_period_s=0.02, delay_s=0.06, force_limit_N=300.0)
+    model = build_model(params)
+    assert read_parameters(model) == params
+    tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "suspension")
+    assert model.tendon_lengthspring[tid][0] == pytest.approx(spring_preloads_m(params)["suspension"], rel=1e-15)
+
+
+def test_default_model_reads_back_the_papers_section_6_values():
+    assert read_parameters(build_model()) == RigParameters()
+    raw = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "quarter_car.xml"))
+    assert read_parameters(raw) == RigParameters()
+
+
+def test_scene_compiles_and_holds_the_rig():
+    scene = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "scene.xml"))
+    assert read_parameters(scene) == RigParameters()
+    assert mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0
