@@ -47,3 +47,22 @@ class SequenceController:
 
     def signals(self):
         return ()
+
+
+class VelocityFeedback:
+    """u = −gain·ż1 as measured (so sensor noise reaches the plant)."""
+
+    signal_names = ("measured_vel_z1_m_per_s",)
+
+    def __init__(self, gain_Ns_per_m: float = 300.0):
+        self.gain, self.last = gain_Ns_per_m, 0.0
+
+    def reset(self):
+        self.last = 0.0
+
+    def __call__(self, measurement):
+        self.last = measurement.vel_z1_m_per_s
+        return -self.gain * self.last
+
+    def signals(self):
+        return (self.last,)

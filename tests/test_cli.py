@@ -1,0 +1,71 @@
+"""`qcsim run` and `qcsim bench` end to end, in a subprocess, reading the files they write."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+
+def _qcsim(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "qcsim.cli", *args], cwd=cwd, capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("plant", ["3dof", "2dof"])
+def test_run_writes_metrics_and_trajectory(tmp_path, plant):
+    out = tmp_path / "run"
+    proc = _qcsim("run", "--method", "C", "--road", "sine", "--amplitude", "0.002", "--frequency", "4",
+                  "--duration", "4", "--transient", "2", "--plant", plant, "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["method"] == "C" and metrics["plant"] == plant and metrics["diverged"] is False
+    assert metrics["road"] == {"kind": "sine", "amplitude_m": 0.002, "frequency_hz": 4.0, "fade_in_s": 0.5}
+    assert metrics["window_s"] == [2.0, 4.0]
+    assert set(metrics["rms"]) == {"acc_z1", "vel_z1", "z1", "susp", "tire", "u"}
+    assert all(math.isfinite(v) and v >= 0 for v in metrics["rms"].values())
+    assert metrics["rms"]["u"] == 0.0 and metrics["rms"]["acc_z1"] > 0.1
+    with (out / "trajectory.csv").open() as f:
+        rows = list(csv.reader(f))
+    header = rows[0]
+    assert header[0] == "time_s" and "acc_z1_m_per_s2" in header and "u_applied_N" in header
+    assert len(rows) == 1 + 401
+    # The RMS in metrics.json is the RMS of the trajectory's own samples over the window.
+    t = [float(r[0]) for r in rows[1:]]
+    acc = [float(r[header.index("acc_z1_m_per_s2")]) for r in rows[1:]]
+    window = [a for ti, a in zip(t, acc) if ti >= 2.0 - 1e-9]
+    assert math.sqrt(sum(a * a for a in window) / len(window)) == pytest.approx(metrics["rms"]["acc_z1"], rel=1e-12)
+    assert (out / "psd.csv").read_text().startswith("frequency_Hz,psd_acc_z1_m2_per_s4_per_Hz")
+
+
+def test_run_from_config_file_with_overrides(tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('[run]\nduration_s = 2.0\ntransient_s = 1.0\n[road]\nkind = "random"\nrms_m = 0.001\n'
+                   'seed = 4\n[rig]\nm1_kg = 40.0\nforce_limit_N = 100.0\n[noise]\npos_m = 1e-5\n')
+    out = tmp_path / "run"
+    proc = _qcsim("run", "--config", str(cfg), "--bandwidth", "3", "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["road"]["kind"] == "random" and metrics["road"]["bandwidth_hz"] == 3.0
+    assert metrics["road"]["seed"] == 4 and metrics["rig"]["m1_kg"] == 40.0
+    assert metrics["rig"]["force_limit_N"] == 100.0
+
+
+def test_rerun_replaces_the_directory_whole(tmp_path):
+    out = tmp_path / "run"
+    for amplitude in ("0.001", "0.002"):
+        proc = _qcsim("run", "--amplitude", amplitude, "--duration", "1", "--transient", "0.5", "--out", str(out),
+                      cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / "metrics.json").read_text())["road"]["amplitude_m"] == 0.002
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_bench_json(tmp_path):
+    proc = _qcsim("bench", "--json", "--duration", "1", "--repeats", "1", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    for key in ("closed_loop_vs_rollout", "closed_loop_vs_scipy", "realtime_factor"):
+        assert result[key] > 0
+    assert result["physics_steps"] == 2000

@@ -1,0 +1,59 @@
+"""The pneumatic delay d = l·Δt (eq. 23): exact, counted in physics steps, zero-order hold."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import StepController
+from qcsim.params import RigParameters
+from qcsim.plants import MujocoPlant, ScipyPlant
+from qcsim.roads import SineRoad
+from qcsim.simulation import simulate
+
+
+@pytest.mark.parametrize("timestep_s, delay_s", [(5e-4, 0.04), (1e-3, 0.04), (5e-4, 0.02), (5e-4, 0.0)])
+def test_commanded_step_reaches_the_actuator_exactly_d_later(monkeypatch, timestep_s, delay_s):
+    """Record the force MuJoCo applies during every physics step; count steps from the command."""
+    params = RigParameters(timestep_s=timestep_s, delay_s=delay_s)
+    plant = MujocoPlant(params, SineRoad(amplitude_m=1e-3))
+    pneumatic = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
+    applied = []
+    real_step = mujoco.mj_step
+
+    def recording_step(m, d):
+        mujoco.mj_forward(m, d)  # pure: computes the actuator force this step will apply
+        applied.append(d.actuator_force[pneumatic])
+        real_step(m, d)
+
+    monkeypatch.setattr(mujoco, "mj_step", recording_step)
+    command_tick = 7
+    simulate(plant, StepController(command_tick, 123.0), duration_s=0.2)
+    applied = np.array(applied)
+    per_period = params.steps_per_control
+    first = int(np.argmax(applied != 0))
+    assert first - command_tick * per_period == round(delay_s / timestep_s)
+    assert np.all(applied[:first] == 0) and np.all(applied[first:] == 123.0)
+    # Zero-order hold: the force changes only at control instants (multiples of Δt).
+    changes = np.flatnonzero(np.diff(applied)) + 1
+    assert np.all(changes % per_period == 0)
+
+
+@pytest.mark.parametrize("make_plant", [lambda p, r: MujocoPlant(p, r), lambda p, r: ScipyPlant(p, r, dof=2)])
+def test_applied_force_is_the_command_l_periods_earlier(make_plant):
+    params = RigParameters(force_limit_N=100.0)
+    rng = np.random.default_rng(5)
+    commands = rng.uniform(-150, 150, 60)
+
+    class Replay:
+        signal_names = ()
+        def reset(self): self.i = 0
+        def __call__(self, m):
+            self.i += 1
+            return float(commands[self.i - 1])
+        def signals(self): return ()
+
+    tr = simulate(make_plant(params, SineRoad(amplitude_m=5e-4)), Replay(), duration_s=0.5)
+    l = params.delay_periods
+    expected = np.clip(np.r_[np.zeros(l), commands[:len(tr.time_s) - l]], -100, 100)
+    np.testing.assert_array_equal(tr.columns["u_applied_N"], expected)
+    np.testing.assert_array_equal(tr.columns["u_command_N"], commands[:len(tr.time_s)])

@@ -1,0 +1,105 @@
+"""Roads (spectra as documented), metrics (closed forms) and the paper's matrices (eq. 1, 6-8)."""
+
+import numpy as np
+import pytest
+from scipy.signal import welch
+
+from qcsim.equations import (CostWeights, linearisation_error, nonlinear_drift, performance_index,
+                             state_matrices, suspension_force)
+from qcsim.metrics import acceleration_psd, compute_metrics, rms
+from qcsim.params import RigParameters
+from qcsim.roads import BumpRoad, CsvRoad, Iso8608Road, RandomRoad, SineRoad
+from qcsim.simulation import Trajectory
+
+
+def test_random_road_rms_and_flat_band_limited_spectrum():
+    road = RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=1, fade_in_s=0.0)
+    fs = 100.0
+    t = np.arange(0, road.period_s, 1 / fs)
+    w = road(t)
+    assert rms(w) == pytest.approx(2e-3, rel=1e-12)  # exact over one period
+    f, p = welch(w, fs=fs, nperseg=2048)
+    in_band = p[(f > 0.5) & (f < 4.5)]
+    expected = 2e-3 ** 2 / 5.0
+    assert np.mean(in_band) == pytest.approx(expected, rel=0.05)   # flat level rms²/B
+    assert np.max(p[f > 6.0]) < 1e-3 * expected                     # nothing above B
+
+
+def test_iso8608_class_slope_and_level():
+    road = Iso8608Road(road_class="C", speed_m_per_s=10.0, seed=2, fade_in_s=0.0, n_components=4000)
+    fs = 200.0
+    t = np.arange(0, 400, 1 / fs)
+    f, p = welch(road(t), fs=fs, nperseg=8192)
+    band = (f > 1.0) & (f < 20.0)
+    slope = np.polyfit(np.log(f[band]), np.log(p[band]), 1)[0]
+    assert slope == pytest.approx(-2.0, abs=0.1)  # G_d ∝ n^-2
+    # Temporal PSD G(f) = G_d(n)/v with n = f/v; class C: G_d(n0) = 256e-6 m³.
+    expected = 256e-6 * ((f[band] / 10.0) / 0.1) ** -2 / 10.0
+    assert np.median(p[band] / expected) == pytest.approx(1.0, rel=0.1)
+
+
+def test_sine_bump_and_csv_roads():
+    t = np.array([0.0, 0.25, 1.0, 1.0625])
+    np.testing.assert_allclose(SineRoad(amplitude_m=1e-3, frequency_hz=1.0, fade_in_s=0)(t),
+                               [0, 1e-3, 0, 1e-3 * np.sin(2 * np.pi * 1.0625)], atol=1e-18)
+    bump = BumpRoad(height_m=4e-3, duration_s=0.2, start_s=1.0)
+    np.testing.assert_allclose(bump(np.array([0.5, 1.1, 1.2, 2.0])), [0, 4e-3, 0, 0], atol=1e-18)
+
+
+def test_csv_road_interpolates(tmp_path):
+    path = tmp_path / "r.csv"
+    path.write_text("t_s,w_m\n0,0\n1,0.002\n2,0\n")
+    road = CsvRoad(str(path))
+    np.testing.assert_allclose(road(np.array([0.5, 1.0, 1.5])), [1e-3, 2e-3, 1e-3])
+    assert road.end_s == 2.0
+
+
+def _trajectory(t, **signals):
+    columns = {"time_s": t}
+    for name in ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "susp_m", "tire_m", "u_applied_N", "vel_z2_m_per_s"):
+        columns[name] = signals.get(name, np.zeros_like(t))
+    return Trajectory(columns, False, None, "test")
+
+
+def test_rms_j_and_psd_closed_forms():
+    t = np.arange(0, 10.0 + 1e-9, 0.01)
+    acc = 3.0 * np.sin(2 * np.pi * 4.0 * t)
+    vel = 0.1 * np.cos(2 * np.pi * 2.0 * t)
+    u = np.full_like(t, 50.0)
+    tr = _trajectory(t, acc_z1_m_per_s2=acc, vel_z1_m_per_s=vel, u_applied_N=u)
+    m = compute_metrics(tr, (0.0, 9.99))
+    assert m["rms"]["acc_z1"] == pytest.approx(3.0 / np.sqrt(2), rel=1e-9)
+    assert m["rms"]["u"] == 50.0
+    w = CostWeights()
+    assert m["J"] == pytest.approx(w.q1 * 0.1 ** 2 / 2 + w.r * 50.0 ** 2, rel=1e-9)
+    f, p = acceleration_psd(tr, (0.0, 10.0))
+    assert f[np.argmax(p)] == pytest.approx(4.0, abs=0.2)
+    # Parseval: the PSD integrates to the mean square.
+    assert np.trapezoid(p, f) == pytest.approx(4.5, rel=0.02)
+
+
+def test_Q_of_eq8_reproduces_the_weighted_sum():
+    w = CostWeights(q1=1.3, q2=0.2, q3=0.05, q4=0.7, r=1e-6)
+    x = np.random.default_rng(0).normal(size=(50, 5))
+    dz1, z1, dz2, z2, road = x.T
+    direct = w.q1 * dz1 ** 2 + w.q2 * (z1 - z2) ** 2 + w.q3 * dz2 ** 2 + w.q4 * (z2 - road) ** 2
+    np.testing.assert_allclose(np.einsum("ni,ij,nj->n", x, w.Q(), x), direct, rtol=1e-12)
+    assert performance_index(dz1, z1 - z2, dz2, z2 - road, np.zeros(50), w) == pytest.approx(direct.mean())
+
+
+def test_A_is_the_jacobian_of_F_inside_the_gap_and_dF_is_the_bump_force():
+    p = RigParameters()
+    A, b, d = state_matrices(p)
+    x0 = np.array([0.01, 2e-4, -0.02, 1e-4, 5e-5])  # |z1 − z2| < a
+    eps = 1e-9
+    jac = np.column_stack([(nonlinear_drift(x0 + eps * e, p) - nonlinear_drift(x0 - eps * e, p)) / (2 * eps)
+                           for e in np.eye(5)])
+    np.testing.assert_allclose(jac, A, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(linearisation_error(x0, p), 0.0, atol=1e-12)
+    x = np.array([0.0, 3e-3, 0.0, 0.0, 0.0])  # beyond the gap: ΔF = k1'(δ − a)·[−1/m1, 0, 1/m2, 0, 0]
+    bump = p.k1_bump_N_per_m * (3e-3 - p.a_m)
+    np.testing.assert_allclose(linearisation_error(x, p), [-bump / p.m1_kg, 0, bump / p.m2_kg, 0, 0], rtol=1e-12)
+    assert float(suspension_force(3e-3, p)) == pytest.approx(p.k1_N_per_m * 3e-3 + bump)
+    np.testing.assert_array_equal(b, [1 / p.m1_kg, 0, -1 / p.m2_kg, 0, 0])
+    np.testing.assert_array_equal(d, [0, 0, 0, 0, 1])
+    assert p.k2_N_per_m == pytest.approx(120e3 * 100e3 / 220e3)
