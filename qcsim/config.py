@@ -23,7 +23,7 @@ import dataclasses
 import pathlib
 import tomllib
 
-from qcsim.errors import QcsimInputError
+from qcsim.errors import QcsimInputError, require_finite
 from qcsim.params import RigParameters
 from qcsim.roads import ROADS, make_road
 from qcsim.simulation import SensorNoise
@@ -49,12 +49,8 @@ class RunConfig:
             raise QcsimInputError("method", self.method, "one of " + ", ".join(METHODS))
         if self.plant not in PLANTS:
             raise QcsimInputError("plant", self.plant, "one of " + ", ".join(PLANTS))
-        for name in ("duration_s", "transient_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v == v or v in (float("inf"),):
-                raise QcsimInputError(name.removesuffix("_s"), v, "a finite number of seconds")
-        if self.duration_s <= 0:
-            raise QcsimInputError("duration", self.duration_s, "a finite number of seconds > 0")
+        require_finite("duration", self.duration_s, "a finite number of seconds > 0", lambda v: v > 0)
+        require_finite("transient", self.transient_s, "a finite number of seconds")
         if not 0 <= self.transient_s < self.duration_s:
             raise QcsimInputError("transient", self.transient_s, f"0 <= transient < duration ({self.duration_s} s)")
 

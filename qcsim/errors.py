@@ -10,3 +10,17 @@ class QcsimInputError(ValueError):
     def __init__(self, name: str, value: object, allowed: str):
         self.name, self.value, self.allowed = name, value, allowed
         super().__init__(f"{name}={value!r} is invalid: {allowed}")
+
+
+def require_finite(name: str, value, allowed: str, ok=lambda v: True) -> None:
+    """Raise QcsimInputError unless `value` is a finite number (not a bool) with ok(value) true."""
+    import math
+
+    if isinstance(value, bool):
+        raise QcsimInputError(name, value, allowed)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise QcsimInputError(name, value, allowed) from None
+    if not math.isfinite(number) or not ok(number):
+        raise QcsimInputError(name, value, allowed)

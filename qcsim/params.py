@@ -8,9 +8,8 @@ through `mujoco.MjSpec` (see `qcsim.model.build_model`).
 from __future__ import annotations
 
 import dataclasses
-import math
 
-from qcsim.errors import QcsimInputError
+from qcsim.errors import QcsimInputError, require_finite
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,11 +51,11 @@ class RigParameters:
     def __post_init__(self):
         for name in ("m1_kg", "m2_kg", "m3_kg", "k1_N_per_m", "k2_tire_N_per_m",
                      "K_support_N_per_m", "timestep_s", "control_period_s"):
-            _require(name, getattr(self, name), "a finite number > 0", lambda v: v > 0)
+            require_finite(name, getattr(self, name), "a finite number > 0", lambda v: v > 0)
         for name in ("c_Ns_per_m", "k1_bump_N_per_m", "a_m", "gravity_m_per_s2", "delay_s"):
-            _require(name, getattr(self, name), "a finite number >= 0", lambda v: v >= 0)
+            require_finite(name, getattr(self, name), "a finite number >= 0", lambda v: v >= 0)
         if self.force_limit_N is not None:
-            _require("force_limit_N", self.force_limit_N, "a finite number > 0, or None",
+            require_finite("force_limit_N", self.force_limit_N, "a finite number > 0, or None",
                      lambda v: v > 0)
         steps = self.control_period_s / self.timestep_s
         if abs(steps - round(steps)) > 1e-9 * steps:
@@ -97,11 +96,3 @@ class RigParameters:
                 raise QcsimInputError("parameter", name, "one of " + ", ".join(sorted(known)))
         return dataclasses.replace(self, **changes)
 
-
-def _require(name, value, allowed, ok):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise QcsimInputError(name, value, allowed) from None
-    if not math.isfinite(number) or not ok(number):
-        raise QcsimInputError(name, value, allowed)

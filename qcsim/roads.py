@@ -24,18 +24,9 @@ import pathlib
 
 import numpy as np
 
-from qcsim.errors import QcsimInputError
+from qcsim.errors import QcsimInputError, require_finite as _finite
 
 ISO8608_CLASSES = "ABCDEFGH"
-
-
-def _finite(name, value, allowed, ok):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise QcsimInputError(name, value, allowed) from None
-    if not math.isfinite(number) or not ok(number):
-        raise QcsimInputError(name, value, allowed)
 
 
 def _seed(value):
@@ -50,7 +41,14 @@ def _fade(t, fade_in_s):
     return 0.5 - 0.5 * np.cos(np.pi * x)
 
 
-class _Multisine:
+class _Road:
+    """`describe()`: the road's kind and settings, for metrics.json."""
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
+
+
+class _Multisine(_Road):
     """Σ a_k cos(2π f_k t + φ_k), evaluated in blocks to bound memory."""
 
     def _multisine(self, t):
@@ -65,7 +63,7 @@ class _Multisine:
 
 
 @dataclasses.dataclass(frozen=True)
-class SineRoad:
+class SineRoad(_Road):
     """w(t) = amplitude·sin(2π f t), faded in (paper: the 4 Hz sinusoidal road)."""
 
     amplitude_m: float = 1e-3
@@ -82,10 +80,6 @@ class SineRoad:
     def __call__(self, t_s):
         t = np.asarray(t_s, dtype=float)
         return self.amplitude_m * np.sin(2 * np.pi * self.frequency_hz * t) * _fade(t, self.fade_in_s)
-
-    def describe(self) -> dict:
-        return {"kind": self.kind, "amplitude_m": self.amplitude_m, "frequency_hz": self.frequency_hz,
-                "fade_in_s": self.fade_in_s}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,8 +111,7 @@ class RandomRoad(_Multisine):
         return self._multisine(t) * _fade(t, self.fade_in_s)
 
     def describe(self) -> dict:
-        return {"kind": self.kind, "rms_m": self.rms_m, "bandwidth_hz": self.bandwidth_hz,
-                "seed": self.seed, "period_s": self.period_s, "fade_in_s": self.fade_in_s,
+        return {**super().describe(),
                 "spectrum": "flat one-sided PSD rms^2/bandwidth on (0, bandwidth], random-phase multisine"}
 
 
@@ -165,13 +158,11 @@ class Iso8608Road(_Multisine):
         return self._multisine(t) * _fade(t, self.fade_in_s)
 
     def describe(self) -> dict:
-        return {"kind": self.kind, "class": self.road_class.upper(), "speed_m_per_s": self.speed_m_per_s,
-                "seed": self.seed, "n_min_per_m": self.n_min_per_m, "n_max_per_m": self.n_max_per_m,
-                "n_components": self.n_components, "gd_n0_m3": self.gd_n0_m3, "fade_in_s": self.fade_in_s}
+        return {**super().describe(), "road_class": self.road_class.upper(), "gd_n0_m3": self.gd_n0_m3}
 
 
 @dataclasses.dataclass(frozen=True)
-class BumpRoad:
+class BumpRoad(_Road):
     """A single raised-cosine bump: w = h/2·(1 − cos(2π(t − t0)/T)) for t0 ≤ t ≤ t0 + T."""
 
     height_m: float = 5e-3
@@ -190,13 +181,9 @@ class BumpRoad:
         phase = np.clip((t - self.start_s) / self.duration_s, 0.0, 1.0)
         return 0.5 * self.height_m * (1.0 - np.cos(2 * np.pi * phase))
 
-    def describe(self) -> dict:
-        return {"kind": self.kind, "height_m": self.height_m, "duration_s": self.duration_s,
-                "start_s": self.start_s}
-
 
 @dataclasses.dataclass(frozen=True)
-class CsvRoad:
+class CsvRoad(_Road):
     """A measured profile from a CSV file of (t in s, w in m), linearly interpolated.
 
     An optional header row is skipped; times must be finite and strictly increasing, from 0.
@@ -218,7 +205,7 @@ class CsvRoad:
         return np.interp(np.asarray(t_s, dtype=float), self._t, self._w)
 
     def describe(self) -> dict:
-        return {"kind": self.kind, "path": str(self.path), "samples": int(len(self._t)), "end_s": self.end_s}
+        return {**super().describe(), "samples": int(len(self._t)), "end_s": self.end_s}
 
 
 def _read_road_csv(path: pathlib.Path):

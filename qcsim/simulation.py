@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from controllers.base import Measurement
-from qcsim.errors import QcsimInputError
+from qcsim.errors import QcsimInputError, require_finite
 from qcsim.plants import COL, PLANT_COLUMNS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
@@ -41,8 +41,8 @@ class SensorNoise:
             if f.name == "seed":
                 if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                     raise QcsimInputError("noise.seed", v, "a whole number >= 0")
-            elif not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise QcsimInputError(f"noise.{f.name}", v, "a finite standard deviation >= 0")
+            else:
+                require_finite(f"noise.{f.name}", v, "a finite standard deviation >= 0", lambda x: x >= 0)
 
     @property
     def active(self) -> bool:
@@ -80,8 +80,7 @@ def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None 
     """
     p = plant.params
     dt = p.control_period_s
-    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
-        raise QcsimInputError("duration", duration_s, "a finite number of seconds > 0")
+    require_finite("duration", duration_s, "a finite number of seconds > 0", lambda v: v > 0)
     n = round(duration_s / dt)
     if n < 1 or abs(n * dt - duration_s) > 1e-9 * duration_s:
         raise QcsimInputError("duration", duration_s, f"a whole multiple > 0 of the control period {dt} s")
