@@ -37,6 +37,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--plant", help="3dof (MuJoCo rig, default) or 2dof (reduced model, scipy)")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="rig parameter override, e.g. m1_kg=40 (repeatable; names as in [rig])")
+    run.add_argument("--control", action="append", default=[], metavar="NAME=VALUE",
+                     help="controller setting, e.g. design=continuous, design_r=1e-8, us_star=1.01, "
+                          "predictor=rectangle, observer=true, T=0,0,0.007,0.012 (repeatable)")
+    run.add_argument("--stability", action="store_true",
+                     help="print the closed-loop stability report of the LQ designs")
     run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise])")
     run.add_argument("--out", default="runs/latest", metavar="DIR", help="output directory (default runs/latest)")
 
@@ -63,7 +68,28 @@ def _run_overrides(args) -> dict:
             rig[name] = None if value.lower() == "none" else float(value)
         except ValueError:
             raise QcsimInputError(f"param {name}", value, "a number") from None
-    return {"run": run, "road": road, "rig": rig}
+    return {"run": run, "road": road, "rig": rig, "controller": _control_overrides(args.control)}
+
+
+_TEXT_SETTINGS = {"design", "observer", "predictor"}
+
+
+def _control_overrides(items) -> dict:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise QcsimInputError("control", item, "NAME=VALUE, e.g. design=continuous")
+        try:
+            if name in _TEXT_SETTINGS:
+                out[name] = value
+            elif name == "T":
+                out[name] = [float(v) for v in value.split(",")]
+            else:
+                out[name] = float(value)
+        except ValueError:
+            raise QcsimInputError(f"control {name}", value, "a number (T: four comma-separated numbers)") from None
+    return out
 
 
 def _apply_road_flags(args, road: dict) -> None:
@@ -101,6 +127,8 @@ def _cmd_run(args) -> int:
     config = build_config(file_data, overrides)
     result = run(config)
     write_run(result, args.out)
+    if result.stability is not None:
+        _print_stability(result.stability, config.control.design, verbose=args.stability)
     m = result.metrics
     if m["diverged"]:
         print(f"qcsim: run DIVERGED at t = {m['diverged_at_s']:.3f} s; results in {args.out}", file=sys.stderr)
@@ -111,6 +139,20 @@ def _cmd_run(args) -> int:
           f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}; "
           f"wrote {args.out}")
     return 0
+
+
+def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
+    for variant in ("continuous", "discrete"):
+        entry = report[variant]
+        line = (f"LQ {variant} design (r = {report['design_r']:g}, predictor {report['predictor']}, observer "
+                f"{report['observer']}): spectral radius reduced {entry['reduced']['spectral_radius']:.4f}, "
+                f"3-DOF {entry['3dof']['spectral_radius']:.4f}")
+        unstable = not (entry["reduced"]["stable"] and entry["3dof"]["stable"])
+        if verbose:
+            print(line + (" UNSTABLE" if unstable else " stable"))
+        if unstable and variant == chosen:
+            print(f"qcsim: warning: the {variant} LQ design is UNSTABLE on the sampled, delayed loop: " + line,
+                  file=sys.stderr)
 
 
 def _cmd_bench(args) -> int:

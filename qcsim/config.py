@@ -15,6 +15,10 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
     m1_kg = 44.3
     [noise]                    # SensorNoise fields (qcsim.simulation)
     pos_m = 1e-5
+    [controller]               # design, q1-q4, r (CostWeights) and ControlSettings fields
+    design = "discrete"        # or "continuous" (eq. 10 as printed)
+    us_star = 1.01
+    T = [0.0, 0.0, 0.007, 0.012]
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ import dataclasses
 import pathlib
 import tomllib
 
+from controllers.laws import ControlSettings
+from controllers.lq import DESIGNS
+from controllers.predictor import PREDICTORS
+from qcsim.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite
 from qcsim.params import RigParameters
 from qcsim.roads import ROADS, make_road
@@ -30,6 +38,64 @@ from qcsim.simulation import SensorNoise
 
 METHODS = ("A", "B", "C", "D")
 PLANTS = ("3dof", "2dof")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    """The controller table: LQ design variant, the weights of eq. 8, and the law's settings.
+
+    `weights` define J (eq. 8) for the metrics, as printed. The LQ design uses the same q1-q4 but
+    `design_r` for r. Assumed default 3e-6: the printed r = 1e-8 makes the sampled, delayed loop
+    unstable on the 3-DOF rig (spectral radius 1.03 for the discrete design, 1.53 for the
+    continuous one); 3e-6 is the smallest r on a ×3 grid from 1e-8 with a stable 3-DOF loop
+    (1e-6: 1.0005, unstable). The printed value is one flag away: design_r = 1e-8.
+    """
+
+    design: str = "discrete"
+    weights: CostWeights = CostWeights()
+    settings: ControlSettings = ControlSettings()
+    design_r: float = 3e-6
+
+    @property
+    def design_weights(self) -> CostWeights:
+        return dataclasses.replace(self.weights, r=self.design_r)
+
+    def __post_init__(self):
+        if self.design not in DESIGNS:
+            raise QcsimInputError("controller.design", self.design, "one of " + ", ".join(DESIGNS))
+        w = self.weights
+        for name in ("q1", "q2", "q3", "q4", "r"):
+            require_finite(f"controller.{name}", getattr(w, name), "a finite number > 0", lambda v: v > 0)
+        require_finite("controller.design_r", self.design_r, "a finite number > 0", lambda v: v > 0)
+        st = self.settings
+        require_finite("controller.us_star", st.us_star, "a finite number > 0 (paper: 1.01)", lambda v: v > 0)
+        for name in ("epsilon_N", "switch_gain_N", "boundary_layer"):
+            require_finite(f"controller.{name}", getattr(st, name), "a finite number >= 0", lambda v: v >= 0)
+        if len(st.T) != 4:
+            raise QcsimInputError("controller.T", list(st.T), "four numbers T1, T2, T3, T4")
+        for i, v in enumerate(st.T):
+            require_finite(f"controller.T{i + 1}", v, "a finite number" + (" > 0" if i == 2 else ""),
+                           (lambda x: x > 0) if i == 2 else (lambda x: True))
+        if st.observer not in ("on", "true"):
+            raise QcsimInputError("controller.observer", st.observer, "on (eq. 21-22) or true (the true road)")
+        if st.predictor not in PREDICTORS:
+            raise QcsimInputError("controller.predictor", st.predictor, "one of " + ", ".join(PREDICTORS))
+
+    @classmethod
+    def from_table(cls, values: dict) -> "ControlConfig":
+        values = dict(values)
+        weight_names = {f.name for f in dataclasses.fields(CostWeights)}
+        setting_names = {f.name for f in dataclasses.fields(ControlSettings)}
+        known = weight_names | setting_names | {"design", "design_r"}
+        for key in values:
+            if key not in known:
+                raise QcsimInputError(f"controller.{key}", values[key], "controller settings are " + ", ".join(sorted(known)))
+        weights = CostWeights(**{k: values[k] for k in weight_names if k in values})
+        settings = {k: values[k] for k in setting_names if k in values}
+        if "T" in settings:
+            settings["T"] = tuple(settings["T"])
+        top = {k: values[k] for k in ("design", "design_r") if k in values}
+        return cls(weights=weights, settings=ControlSettings(**settings), **top)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +109,7 @@ class RunConfig:
     road: dict = dataclasses.field(default_factory=lambda: {"kind": "sine"})
     rig: RigParameters = RigParameters()
     noise: SensorNoise = SensorNoise()
+    control: ControlConfig = ControlConfig()
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -73,16 +140,16 @@ def load_toml(path: str | pathlib.Path) -> dict:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise QcsimInputError("config", str(path), f"valid TOML ({e})") from None
-    allowed = {"run", "road", "rig", "noise"}
+    allowed = {"run", "road", "rig", "noise", "controller"}
     for key in data:
         if key not in allowed or not isinstance(data[key], dict):
-            raise QcsimInputError(f"config.{key}", data[key], "tables [run], [road], [rig], [noise]")
+            raise QcsimInputError(f"config.{key}", data[key], "tables [run], [road], [rig], [noise], [controller]")
     return data
 
 
 def build_config(file_data: dict | None = None, overrides: dict | None = None) -> RunConfig:
     """Merge TOML data and flag overrides (same nested layout) into a validated RunConfig."""
-    merged: dict = {"run": {}, "road": {}, "rig": {}, "noise": {}}
+    merged: dict = {"run": {}, "road": {}, "rig": {}, "noise": {}, "controller": {}}
     for source in (file_data or {}, overrides or {}):
         for table, values in source.items():
             merged.setdefault(table, {}).update(values)
@@ -97,7 +164,8 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
         raise QcsimInputError("road", road["kind"], "one of " + ", ".join(ROADS))
     rig = _dataclass_from("rig", RigParameters, merged["rig"])
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
-    config = RunConfig(road=road, rig=rig, noise=noise, **run)
+    control = ControlConfig.from_table(merged["controller"])
+    config = RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
     config.make_road()  # validate the road settings now, before any run starts
     return config
 

@@ -43,6 +43,25 @@ def state_matrices(params: RigParameters):
     return A, b, d
 
 
+def linear_3dof_matrices(params: RigParameters):
+    """The 3-DOF rig (eq. 2-4) without the bump springs, road at zero: ẋ = A x + b u with
+    x = [ż1, z1, ż2, z2, ẇ', w']; also C with x1 = [ż1, z1, ż2, z2] = C x."""
+    p = params
+    m1, m2, m3, c, k1 = p.m1_kg, p.m2_kg, p.m3_kg, p.c_Ns_per_m, p.k1_N_per_m
+    kt, K = p.k2_tire_N_per_m, p.K_support_N_per_m
+    A = np.array([
+        [-c / m1, -k1 / m1, c / m1, k1 / m1, 0, 0],
+        [1, 0, 0, 0, 0, 0],
+        [c / m2, k1 / m2, -c / m2, -(k1 + kt) / m2, 0, kt / m2],
+        [0, 0, 1, 0, 0, 0],
+        [0, 0, 0, kt / m3, 0, -(kt + K) / m3],
+        [0, 0, 0, 0, 1, 0],
+    ], dtype=float)
+    b = np.array([1 / m1, 0, -1 / m2, 0, 0, 0])
+    C = np.eye(4, 6)
+    return A, b, C
+
+
 def nonlinear_drift(x, params: RigParameters):
     """F(x) of eq. 6, the drift of the exact nonlinear reduced model (bump springs included).
 

@@ -8,19 +8,54 @@ from __future__ import annotations
 import dataclasses
 
 from controllers import PassiveController
+from controllers.laws import ConventionalSlidingModeController, LQController, SlidingModeController
+from controllers.lq import DESIGNS, design_lq
+from controllers.stability import loop_stability, reduced_plant
+from controllers.plant import PlantDescription
+from qcsim.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
 from qcsim import metrics as metrics_mod
-from qcsim.config import RunConfig
-from qcsim.errors import QcsimInputError
+from qcsim.config import ControlConfig, RunConfig
 from qcsim.output import atomic_directory, write_columns_csv, write_json
 from qcsim.plants import make_plant
 from qcsim.simulation import simulate
 
 
-def make_controller(method: str, plant):
-    """The controller of a paper method: C passive (A, B, D: see the controllers issue)."""
+LAWS = {"A": SlidingModeController, "B": LQController, "D": ConventionalSlidingModeController}
+
+
+def plant_description(params, weights: CostWeights) -> PlantDescription:
+    """What the controllers are designed on: eq. 6-8 from the rig's parameters."""
+    A, b, d = state_matrices(params)
+    return PlantDescription(A=A, b=b, d=d, F=lambda x: nonlinear_drift(x, params), Q=weights.Q(), r=weights.r,
+                            dt_s=params.control_period_s, delay_periods=params.delay_periods,
+                            force_limit_N=params.force_limit_N)
+
+
+def make_controller(method: str, params, control: ControlConfig):
+    """The controller of a paper method (A, B, C, D) with its LQ design."""
     if method == "C":
         return PassiveController()
-    raise QcsimInputError("method", method, "C (methods A, B and D are not implemented yet)")
+    description = plant_description(params, control.design_weights)
+    design = design_lq(description, control.design)
+    return LAWS[method](description, design, control.settings)
+
+
+def stability_report(params, control: ControlConfig) -> dict:
+    """Closed-loop spectral radius of the sampled, delayed LQ loop (with the configured observer
+    and predictor) on the reduced model and on the 3-DOF linearisation, for both designs."""
+    description = plant_description(params, control.design_weights)
+    st = control.settings
+    report = {"design_r": control.design_r, "observer": st.observer, "predictor": st.predictor}
+    for variant in DESIGNS:
+        design = design_lq(description, variant)
+        entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),
+                 "riccati_residual": design.residual}
+        for name, (A_p, b_p, C) in (("reduced", reduced_plant(description)), ("3dof", linear_3dof_matrices(params))):
+            loop = loop_stability(name, A_p, b_p, C, description, design.g, T=st.T, predictor=st.predictor,
+                                  observer=st.observer)
+            entry[name] = {"spectral_radius": loop.spectral_radius, "stable": loop.stable}
+        report[variant] = entry
+    return report
 
 
 @dataclasses.dataclass
@@ -32,6 +67,7 @@ class RunResult:
     trajectory: object
     metrics: dict
     psd: tuple
+    stability: dict | None = None
 
     def metrics_document(self) -> dict:
         """The `metrics.json` document (schema in design.md), SI units."""
@@ -40,6 +76,8 @@ class RunResult:
         doc.update(self.metrics)
         doc["duration_s"] = self.config.duration_s
         doc["rig"] = dataclasses.asdict(self.params)
+        if self.stability is not None:
+            doc["stability"] = self.stability
         return doc
 
 
@@ -47,11 +85,12 @@ def run(config: RunConfig) -> RunResult:
     """Simulate one configured run and compute its metrics (nothing written)."""
     road = config.make_road()
     plant = make_plant(config.plant, config.rig, road)
-    controller = make_controller(config.method, plant)
+    controller = make_controller(config.method, plant.params, config.control)
     trajectory = simulate(plant, controller, duration_s=config.duration_s, noise=config.noise)
-    result_metrics = metrics_mod.compute_metrics(trajectory, config.window_s)
+    result_metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
     psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
-    return RunResult(config, plant.params, trajectory, result_metrics, psd)
+    stability = None if config.method == "C" else stability_report(plant.params, config.control)
+    return RunResult(config, plant.params, trajectory, result_metrics, psd, stability)
 
 
 def write_run(result: RunResult, out_dir) -> None:

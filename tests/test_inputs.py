@@ -55,7 +55,7 @@ def _qcsim(*args, cwd):
 
 @pytest.mark.parametrize("args, named", [
     (["--method", "Z"], "method"),
-    (["--method", "A"], "method"),
+    (["--method", "A", "--control", "design=exact"], "controller.design"),
     (["--road", "gravel"], "road"),
     (["--duration", "0"], "duration"),
     (["--duration", "-3"], "duration"),

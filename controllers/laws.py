@@ -1,0 +1,101 @@
+"""Methods B (LQ, eq. 9), A (the paper's sliding mode, eq. 11-14, 24) and D (conventional sliding
+mode, ref. [8]), each on the predicted state x̂ = [ż1, z1, ż2, z2, ŵ] (eq. 24-27).
+
+One pipeline per tick: measure x1 → road estimate ŵ (eq. 22, or the true road) → predict x̂ d
+ahead (eq. 26/27) → control law → command, remembered for the predictor; then the observer
+advances with the force actually applied.
+
+Method D, the law chosen for "the equivalent control adds to the non-linear switching control":
+  u_D = u_E − k_sw · s / (|s| + δ)     (δ = 0: the pure switching term −k_sw·sign(s)).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+
+import numpy as np
+
+from controllers.base import Measurement
+from controllers.lq import LQDesign
+from controllers.observer import PAPER_T, RoadObserver
+from controllers.plant import PlantDescription
+from controllers.predictor import Predictor
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlSettings:
+    """Paper's section 6 values as defaults. observer: "on" (eq. 21-22) or "true" (the true road)."""
+
+    us_star: float = 1.01
+    epsilon_N: float = 0.01
+    T: tuple = PAPER_T
+    switch_gain_N: float = 20.0
+    boundary_layer: float = 0.0
+    observer: str = "on"
+    predictor: str = "exact"
+
+
+class _StatePipeline:
+    signal_names = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s",
+                    "xhat_z2_m", "xhat_w_m")
+
+    def __init__(self, plant: PlantDescription, design: LQDesign, settings: ControlSettings = ControlSettings()):
+        if settings.observer not in ("on", "true"):
+            raise ValueError(f"observer={settings.observer!r} is invalid: on or true")
+        self.plant, self.design, self.settings = plant, design, settings
+        self.g = design.g
+        self.gb = float(design.g @ plant.b)
+        self.observer = RoadObserver(plant.A, plant.b, plant.dt_s, settings.T)
+        self.predictor = Predictor(plant.A, plant.b, plant.dt_s, plant.delay_periods, settings.predictor)
+        self.reset()
+
+    def reset(self) -> None:
+        self.observer.reset()
+        self.pending = collections.deque([0.0] * self.plant.delay_periods)
+        self._signals = (0.0,) * len(self.signal_names)
+
+    def _clip(self, u):
+        lim = self.plant.force_limit_N
+        return u if lim is None else min(max(u, -lim), lim)
+
+    def __call__(self, m: Measurement) -> float:
+        x1 = np.array([m.vel_z1_m_per_s, m.z1_m, m.vel_z2_m_per_s, m.z2_m])
+        w_hat = self.observer.estimate(x1) if self.settings.observer == "on" else m.w_true_m
+        x_hat = self.predictor.predict(np.append(x1, w_hat), list(self.pending))
+        s = float(self.g @ x_hat)
+        u_E = -float(self.g @ self.plant.F(x_hat)) / self.gb  # eq. 12
+        u = float(self.law(x_hat, s, u_E))
+        if self.pending:
+            self.pending.popleft()
+            self.pending.append(self._clip(u))
+        self.observer.update(x1, m.u_applied_N)
+        self._signals = (w_hat, s, u_E, *x_hat)
+        return u
+
+    def signals(self) -> tuple:
+        return self._signals
+
+
+class LQController(_StatePipeline):
+    """Method B: u = −gᵀx̂ (eq. 9)."""
+
+    def law(self, x_hat, s, u_E):
+        return -s
+
+
+class SlidingModeController(_StatePipeline):
+    """Method A: u_s = −u_s*(|u_E| + ε)·sign(s) (eq. 14 on x̂, eq. 24), s = gᵀx̂ (eq. 11)."""
+
+    def law(self, x_hat, s, u_E):
+        st = self.settings
+        return -st.us_star * (abs(u_E) + st.epsilon_N) * np.sign(s)
+
+
+class ConventionalSlidingModeController(_StatePipeline):
+    """Method D: u = u_E − k_sw·s/(|s| + δ) (see the module docstring)."""
+
+    def law(self, x_hat, s, u_E):
+        st = self.settings
+        switch = np.sign(s) if st.boundary_layer == 0 else s / (abs(s) + st.boundary_layer)
+        return u_E - st.switch_gain_N * switch

@@ -1,0 +1,186 @@
+"""Controllers: LQ designs (eq. 8-10) against python-control, observer (eq. 21-22), predictor
+(eq. 26-27), the sliding condition (eq. 17-18), Method A's bound, and the stability report."""
+
+import control
+import numpy as np
+import pytest
+
+from controllers.base import Measurement
+from controllers.laws import ControlSettings, LQController, SlidingModeController
+from controllers.lq import design_lq, sampled_cost, zoh
+from controllers.observer import PAPER_T, RoadObserver
+from controllers.plant import RELATIVE, relative_model
+from controllers.predictor import Predictor
+from controllers.stability import loop_stability, reduced_plant
+from qcsim.equations import CostWeights, linear_3dof_matrices
+from qcsim.experiments import plant_description
+from qcsim.params import RigParameters
+
+PARAMS = RigParameters()
+
+
+@pytest.fixture
+def paper_plant():
+    return plant_description(PARAMS, CostWeights())
+
+
+@pytest.mark.parametrize("variant", ["continuous", "discrete"])
+def test_riccati_residual_and_python_control(paper_plant, variant):
+    design = design_lq(paper_plant, variant)
+    assert design.residual < 1e-9
+    A_r, b_r, Q_r = relative_model(paper_plant)
+    B = b_r[:, None]
+    if variant == "continuous":
+        K, _, _ = control.lqr(A_r, B, Q_r, np.array([[paper_plant.r]]))
+    else:
+        Phi, Gam = zoh(A_r, B, paper_plant.dt_s)
+        Qd, Rd, Nd = sampled_cost(A_r, B, Q_r, paper_plant.r, paper_plant.dt_s)
+        K, _, _ = control.dlqr(Phi, Gam, Qd, Rd, Nd)
+    np.testing.assert_allclose(design.g_r, np.ravel(K), rtol=1e-6)
+    # The 5-state gain reproduces the 4-state one under x_r = M x, and P = Mᵀ P_r M.
+    x = np.random.default_rng(1).normal(size=5)
+    assert design.g @ x == pytest.approx(design.g_r @ (RELATIVE @ x), rel=1e-12)
+    assert x @ design.P @ x == pytest.approx((RELATIVE @ x) @ design.P_r @ (RELATIVE @ x), rel=1e-12)
+
+
+def test_continuous_gain_matches_design_fact_1(paper_plant):
+    g = design_lq(paper_plant, "continuous").g
+    np.testing.assert_allclose(g, [9965, 329.7, -277.7, -51267, 50938], rtol=2e-4)
+    assert g @ paper_plant.b == pytest.approx(249.3, rel=1e-3)
+
+
+def _measure(t, x1, u=0.0, w=0.0):
+    return Measurement(t, 0.0, x1[0], x1[1], x1[2], x1[3], u, w)
+
+
+def test_observer_error_decays_as_exp_minus_T3_A35_t(paper_plant):
+    obs = RoadObserver(paper_plant.A, paper_plant.b, paper_plant.dt_s, PAPER_T)
+    assert obs.alpha == pytest.approx(0.007 * PARAMS.k2_N_per_m / PARAMS.m2_kg, rel=1e-12)
+    # Rig at rest on a road held at w = 2 mm: x1 is the static solution z1 = z2 = w.
+    w = 2e-3
+    x1 = np.array([0.0, w, 0.0, w])
+    obs.reset(0.0, x1)
+    errors = []
+    for _ in range(20):
+        errors.append(w - obs.estimate(x1))
+        obs.update(x1, 0.0)
+    expected = w * np.exp(-obs.alpha * paper_plant.dt_s * np.arange(20))
+    np.testing.assert_allclose(errors, expected, rtol=1e-9)
+
+
+def test_observer_on_a_sine_road_is_the_first_order_filter(paper_plant):
+    """ŵ = α/(s + α) w for a road the model explains exactly, its inputs held over Δt (a half-period
+    lag e^{−jωΔt/2}, 31 mrad at 1 Hz): amplitude within 1 %, phase within 10 mrad."""
+    from qcsim.analytic import simulate_open_loop
+    from qcsim.roads import SineRoad
+
+    f = 1.0
+    road = SineRoad(amplitude_m=1e-3, frequency_hz=f, fade_in_s=0.0)
+    t, y = simulate_open_loop(2, PARAMS, road, 0.0, 12.0)   # the reduced model the observer assumes
+    x1 = np.column_stack([y[:, 1], y[:, 0], y[:, 3], y[:, 2]])
+    obs = RoadObserver(paper_plant.A, paper_plant.b, paper_plant.dt_s, PAPER_T)
+    est = []
+    for row in x1:
+        est.append(obs.estimate(row))
+        obs.update(row, 0.0)
+    est = np.array(est)
+    steady = t >= 6.0
+    basis = np.column_stack([np.sin(2 * np.pi * f * t[steady]), np.cos(2 * np.pi * f * t[steady])])
+    (s, c), *_ = np.linalg.lstsq(basis, est[steady], rcond=None)
+    got = (s + 1j * c) / 1e-3
+    omega = 2 * np.pi * f
+    expected = obs.alpha / (1j * omega + obs.alpha) * np.exp(-0.5j * omega * paper_plant.dt_s)
+    assert abs(got) / abs(expected) == pytest.approx(1.0, abs=0.01)
+    assert np.angle(got / expected) == pytest.approx(0.0, abs=0.01)
+
+
+def test_exact_predictor_is_the_state_l_steps_ahead(paper_plant):
+    A, b, dt, l = paper_plant.A, paper_plant.b, paper_plant.dt_s, paper_plant.delay_periods
+    Phi, Gam = zoh(A, b[:, None], dt)
+    rng = np.random.default_rng(2)
+    x0, pending = rng.normal(size=5) * 1e-3, rng.normal(size=l) * 50
+    x = x0.copy()
+    for u in pending:
+        x = Phi @ x + Gam[:, 0] * u
+    exact = Predictor(A, b, dt, l, "exact").predict(x0, pending)
+    assert np.max(np.abs(exact - x)) < 1e-9 * max(1.0, np.max(np.abs(x)))
+    rect = Predictor(A, b, dt, l, "rectangle").predict(x0, pending)
+    print(f"eq. 27 (rectangle) vs exact: relative error {np.linalg.norm(rect - x) / np.linalg.norm(x):.2e}")
+    assert not np.allclose(rect, x)
+
+
+def test_sliding_condition_on_the_nominal_linear_plant(paper_plant):
+    """With |u_E| large, s·ṡ < 0 under Method A's law (eq. 17-18, ζ = 0, no delay)."""
+    g = design_lq(paper_plant, "continuous").g
+    gb = g @ paper_plant.b
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(500):
+        x = rng.normal(size=5) * np.array([0.05, 1e-3, 0.2, 1e-3, 1e-3])
+        s = g @ x
+        u_E = -(g @ paper_plant.F(x)) / gb
+        if abs(u_E) < 10.0:
+            continue
+        u = -1.01 * (abs(u_E) + 0.01) * np.sign(s)
+        s_dot = g @ (paper_plant.F(x) + paper_plant.b * u)
+        assert s * s_dot < 0
+        checked += 1
+    assert checked > 100
+
+
+def test_method_A_bound_and_delay():
+    """|u| ≤ u_s*(|u_E| + ε) every tick, and u is applied exactly d after it is computed."""
+    from qcsim.config import ControlConfig
+    from qcsim.experiments import make_controller
+    from qcsim.plants import MujocoPlant
+    from qcsim.roads import SineRoad
+    from qcsim.simulation import simulate
+
+    control_config = ControlConfig.from_table({"r": 3e-6})
+    controller = make_controller("A", PARAMS, control_config)
+    tr = simulate(MujocoPlant(PARAMS, SineRoad(amplitude_m=2e-3)), controller, duration_s=5.0)
+    assert not tr.diverged
+    u, u_E = tr.columns["u_command_N"], tr.columns["u_E_N"]
+    assert np.all(np.abs(u) <= 1.01 * (np.abs(u_E) + 0.01) * (1 + 1e-12))
+    l = PARAMS.delay_periods
+    np.testing.assert_array_equal(tr.columns["u_applied_N"][l:], u[:-l])
+
+
+def test_stability_report_flags_the_printed_continuous_design(paper_plant):
+    g = design_lq(paper_plant, "continuous").g  # r = 1e-8 as printed
+    report = loop_stability("reduced", *reduced_plant(paper_plant), paper_plant, g, T=PAPER_T, predictor="exact")
+    assert not report.stable and report.spectral_radius > 1.4
+    stable_plant = plant_description(PARAMS, CostWeights(r=3e-6))
+    g = design_lq(stable_plant, "discrete").g
+    for name, (A_p, b_p, C) in (("reduced", reduced_plant(stable_plant)), ("3dof", linear_3dof_matrices(PARAMS))):
+        assert loop_stability(name, A_p, b_p, C, stable_plant, g, T=PAPER_T, predictor="exact").stable
+
+
+def test_lq_controller_is_minus_g_x_hat(paper_plant):
+    design = design_lq(paper_plant, "discrete")
+    ctl = LQController(paper_plant, design, ControlSettings(observer="true", predictor="off"))
+    ctl.reset()
+    x1 = np.array([0.01, 1e-3, -0.02, 5e-4])
+    u = ctl(_measure(0.0, x1, w=2e-4))
+    assert u == pytest.approx(-design.g @ np.append(x1, 2e-4), rel=1e-12)
+    sm = SlidingModeController(paper_plant, design, ControlSettings(observer="true", predictor="off"))
+    sm.reset()
+    u = sm(_measure(0.0, x1, w=2e-4))
+    w_hat, s, u_E = sm.signals()[:3]
+    assert u == pytest.approx(-1.01 * (abs(u_E) + 0.01) * np.sign(s), rel=1e-12)
+
+
+def test_assumed_design_r_is_the_nearest_stable_on_the_3dof_loop():
+    """The Assumed default design_r: stable on the 3-DOF linearisation; one ×3 step lower is not,
+    and neither is the printed r = 1e-8 (both designs)."""
+    from qcsim.config import ControlConfig
+    from qcsim.experiments import stability_report
+
+    default = ControlConfig()
+    report = stability_report(PARAMS, default)
+    assert report["discrete"]["3dof"]["stable"] and report["discrete"]["reduced"]["stable"]
+    lower = stability_report(PARAMS, ControlConfig(design_r=default.design_r / 3))
+    assert not lower["discrete"]["3dof"]["stable"]
+    printed = stability_report(PARAMS, ControlConfig(design_r=1e-8))
+    assert not printed["discrete"]["3dof"]["stable"] and not printed["continuous"]["reduced"]["stable"]
+    assert printed["continuous"]["reduced"]["spectral_radius"] > 1.5
