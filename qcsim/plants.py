@@ -82,6 +82,7 @@ class MujocoPlant:
         self._sensor = [adr(s) for s in ("S2_body_velocity", "S4_body_position", "S3_wheel_velocity",
                                          "S5_wheel_position", "S6_table_position", "pneumatic_force")]
         self._forces = np.zeros(0)
+        self._road_at_ticks = np.zeros(1)
         self._tick = 0
 
     def reset(self, n_periods: int) -> None:
@@ -91,6 +92,7 @@ class MujocoPlant:
         self.delay.reset()
         h, n = p.timestep_s, n_periods * p.steps_per_control
         self._forces = p.K_support_N_per_m * self.road((np.arange(n) + 0.5) * h)
+        self._road_at_ticks = self.road(np.arange(n_periods + 1) * p.control_period_s)
         self._tick = 0
 
     def advance(self, u_command_N: float) -> None:
@@ -118,7 +120,7 @@ class MujocoPlant:
         mujoco.mj_forward(m, d)  # the sensors of this state (mj_step leaves pre-step values)
         s = d.sensordata
         v1, z1, v2, z2, wp, u = (s[i] for i in self._sensor)
-        w = float(self.road(self._tick * p.control_period_s))
+        w = float(self._road_at_ticks[self._tick])
         return np.array([s[self._acc] - p.gravity_m_per_s2, v1, z1, v2, z2, w, z1 - z2,
                          p.tire_deflection_ratio * (z2 - wp), u, wp])
 
