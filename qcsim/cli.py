@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
                           "predictor=rectangle, observer=true, T=0,0,0.007,0.012 (repeatable)")
     run.add_argument("--stability", action="store_true",
                      help="print the closed-loop stability report of the LQ designs")
-    run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise])")
+    run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise], [controller])")
     run.add_argument("--out", default="runs/latest", metavar="DIR", help="output directory (default runs/latest)")
 
     bench = sub.add_parser("bench", help="throughput of the closed loop against raw MuJoCo rollout and scipy")
@@ -56,9 +56,6 @@ def _run_overrides(args) -> dict:
     """Flags → the nested layout of a TOML config."""
     run = {k: v for k, v in (("method", args.method), ("plant", args.plant), ("duration_s", args.duration),
                              ("transient_s", args.transient)) if v is not None}
-    road: dict = {}
-    if args.road is not None:
-        road["kind"] = args.road
     rig = {}
     for item in args.param:
         name, sep, value = item.partition("=")
@@ -68,7 +65,7 @@ def _run_overrides(args) -> dict:
             rig[name] = None if value.lower() == "none" else float(value)
         except ValueError:
             raise QcsimInputError(f"param {name}", value, "a number") from None
-    return {"run": run, "road": road, "rig": rig, "controller": _control_overrides(args.control)}
+    return {"run": run, "rig": rig, "controller": _control_overrides(args.control)}
 
 
 _TEXT_SETTINGS = {"design", "observer", "predictor"}
@@ -116,14 +113,13 @@ def _cmd_run(args) -> int:
     from qcsim.experiments import run, write_run
 
     file_data = load_toml(args.config) if args.config else {}
-    overrides = _run_overrides(args)
-    road = dict(file_data.get("road", {}))
-    road.update(overrides["road"])
-    if "kind" in overrides["road"] and overrides["road"]["kind"] != file_data.get("road", {}).get("kind"):
-        road = {"kind": overrides["road"]["kind"]}  # a different road: the file's settings do not apply
+    file_road = file_data.pop("road", {})
+    kind = args.road or file_road.get("kind", "sine")
+    # The file's road settings apply only to the file's road kind.
+    road = {**file_road, "kind": kind} if file_road.get("kind", "sine") == kind else {"kind": kind}
     _apply_road_flags(args, road)
+    overrides = _run_overrides(args)
     overrides["road"] = road
-    file_data = {k: v for k, v in file_data.items() if k != "road"}
     config = build_config(file_data, overrides)
     result = run(config)
     write_run(result, args.out)

@@ -74,8 +74,8 @@ class ControlConfig:
         if len(st.T) != 4:
             raise QcsimInputError("controller.T", list(st.T), "four numbers T1, T2, T3, T4")
         for i, v in enumerate(st.T):
-            require_finite(f"controller.T{i + 1}", v, "a finite number" + (" > 0" if i == 2 else ""),
-                           (lambda x: x > 0) if i == 2 else (lambda x: True))
+            require_finite(f"controller.T{i + 1}", v, "a finite number")
+        require_finite("controller.T3", st.T[2], "a finite number > 0 (observer stability, section 4)", lambda v: v > 0)
         if st.observer not in ("on", "true"):
             raise QcsimInputError("controller.observer", st.observer, "on (eq. 21-22) or true (the true road)")
         if st.predictor not in PREDICTORS:

@@ -1,5 +1,8 @@
 """One exception type for every bad input, so the command line can turn it into one line and exit 2."""
 
+import math
+import numbers
+
 
 class QcsimInputError(ValueError):
     """A parameter, file or option has a value qcsim cannot use.
@@ -14,8 +17,6 @@ class QcsimInputError(ValueError):
 
 def require_finite(name: str, value, allowed: str, ok=lambda v: True) -> None:
     """Raise QcsimInputError unless `value` is a finite number (not a bool) with ok(value) true."""
-    import math
-
     if isinstance(value, bool):
         raise QcsimInputError(name, value, allowed)
     try:
@@ -24,3 +25,9 @@ def require_finite(name: str, value, allowed: str, ok=lambda v: True) -> None:
         raise QcsimInputError(name, value, allowed) from None
     if not math.isfinite(number) or not ok(number):
         raise QcsimInputError(name, value, allowed)
+
+
+def require_seed(name: str, value) -> None:
+    """Raise QcsimInputError unless `value` is a whole number >= 0 (a seed for default_rng)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+        raise QcsimInputError(name, value, "a whole number >= 0")

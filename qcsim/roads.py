@@ -24,14 +24,9 @@ import pathlib
 
 import numpy as np
 
-from qcsim.errors import QcsimInputError, require_finite as _finite
+from qcsim.errors import QcsimInputError, require_finite as _finite, require_seed
 
 ISO8608_CLASSES = "ABCDEFGH"
-
-
-def _seed(value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise QcsimInputError("seed", value, "a whole number >= 0")
 
 
 def _fade(t, fade_in_s):
@@ -99,7 +94,7 @@ class RandomRoad(_Multisine):
         _finite("bandwidth", self.bandwidth_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
         _finite("period", self.period_s, "a finite number > 0 (seconds)", lambda v: v > 0)
         _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
-        _seed(self.seed)
+        require_seed("seed", self.seed)
         n = max(1, int(math.floor(self.bandwidth_hz * self.period_s)))
         rng = np.random.default_rng(self.seed)
         object.__setattr__(self, "_freqs", np.arange(1, n + 1) / self.period_s)
@@ -139,7 +134,7 @@ class Iso8608Road(_Multisine):
         _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
         if not isinstance(self.n_components, int) or self.n_components < 1:
             raise QcsimInputError("n_components", self.n_components, "a whole number >= 1")
-        _seed(self.seed)
+        require_seed("seed", self.seed)
         gd0 = self.gd_n0_m3
         dn = (self.n_max_per_m - self.n_min_per_m) / self.n_components
         n = self.n_min_per_m + dn * (np.arange(self.n_components) + 0.5)

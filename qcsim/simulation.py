@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from controllers.base import Measurement
-from qcsim.errors import QcsimInputError, require_finite
+from qcsim.errors import QcsimInputError, require_finite, require_seed
 from qcsim.plants import COL, PLANT_COLUMNS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
@@ -39,8 +39,7 @@ class SensorNoise:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.name == "seed":
-                if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                    raise QcsimInputError("noise.seed", v, "a whole number >= 0")
+                require_seed("noise.seed", v)
             else:
                 require_finite(f"noise.{f.name}", v, "a finite standard deviation >= 0", lambda x: x >= 0)
 
