@@ -6,7 +6,14 @@ ahead (eq. 26/27) → control law → command, remembered for the predictor; the
 advances with the force actually applied.
 
 Method D, the law chosen for "the equivalent control adds to the non-linear switching control":
-  u_D = u_E − k_sw · s / (|s| + δ)     (δ = 0: the pure switching term −k_sw·sign(s)).
+  u_D = u_E,lin − k_sw · s / (|s| + δ)     (δ = 0: the pure switching term −k_sw·sign(s)),
+  u_E,lin = −(gᵀb)⁻¹ gᵀA x̂, the equivalent control (eq. 12) of the linear design model.
+Why the linear model for D: with F(x̂) of eq. 6, u_E cancels the bump springs k1' through a state
+predicted 40 ms ahead by the linear model; added to the force directly, that delayed negative
+stiffness diverged on the 3-DOF rig within 1-2 s on both roads for every k_sw and δ tried.
+Method A only takes the magnitude |u_E| (sign from s), and keeps eq. 12 with F as printed.
+The surface must be minimum-phase for D: the continuous design's is (slowest zero −0.03 rad/s);
+the sampled-data design's has a zero at +1.56 rad/s (r = 3e-6), so D on it is unstable.
 """
 
 from __future__ import annotations
@@ -93,9 +100,10 @@ class SlidingModeController(_StatePipeline):
 
 
 class ConventionalSlidingModeController(_StatePipeline):
-    """Method D: u = u_E − k_sw·s/(|s| + δ) (see the module docstring)."""
+    """Method D: u = u_E,lin − k_sw·s/(|s| + δ) (see the module docstring)."""
 
     def law(self, x_hat, s, u_E):
         st = self.settings
+        u_E_linear = -float(self.g @ (self.plant.A @ x_hat)) / self.gb
         switch = np.sign(s) if st.boundary_layer == 0 else s / (abs(s) + st.boundary_layer)
-        return u_E - st.switch_gain_N * switch
+        return u_E_linear - st.switch_gain_N * switch

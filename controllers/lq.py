@@ -56,7 +56,7 @@ def sampled_cost(A, B, Q, r, dt):
     return W[:n, :n], W[n:, n:], W[:n, n:]
 
 
-def design_lq(plant: PlantDescription, variant: str = "discrete") -> LQDesign:
+def design_lq(plant: PlantDescription, variant: str) -> LQDesign:
     """Solve eq. 10 (continuous) or its sampled-data counterpart at Δt (discrete) with eq. 8's weights."""
     A_r, b_r, Q_r = relative_model(plant)
     B = b_r[:, None]

@@ -55,7 +55,8 @@
     </body>
 
     <body name="vibrator_table" pos="0 0 0.15">
-      <joint name="w_prime" class="rig_mass"/>
+      <!-- damping: c3, the table's damping to ground; 0 as in eq. 4 (see models/README.md). -->
+      <joint name="w_prime" class="rig_mass" damping="0"/>
       <inertial pos="0 0 0" mass="2.88" diaginertia="0.01 0.01 0.01"/>
       <geom name="vibrator_table" class="rig_mass" size="0.12 0.08 0.02" rgba="0.5 0.3 0.2 1"/>
     </body>

@@ -23,7 +23,7 @@ RTOL, ATOL = 1e-10, 1e-13
 
 def rhs_3dof(t, y, params: RigParameters, road, u_N: float):
     """dy/dt of eq. 2-4: m1z̈1 = −c(ż1−ż2) − f + u; m2z̈2 = c(ż1−ż2) + f − k2'(z2−w') − u;
-    m3ẅ' = −k2'(w'−z2) − Kw' + f_e with f_e = K·w(t)."""
+    m3ẅ' = −k2'(w'−z2) − Kw' − c3ẇ' + f_e with f_e = K·w(t) (c3 = 0 in eq. 4, the default)."""
     z1, v1, z2, v2, wp, vp = y
     p = params
     f = suspension_force(z1 - z2, p)
@@ -33,7 +33,7 @@ def rhs_3dof(t, y, params: RigParameters, road, u_N: float):
     return np.array([
         v1, (-damp - f + u_N) / p.m1_kg,
         v2, (damp + f - tire - u_N) / p.m2_kg,
-        vp, (tire - p.K_support_N_per_m * wp + f_e) / p.m3_kg,
+        vp, (tire - p.K_support_N_per_m * wp - p.c3_table_Ns_per_m * vp + f_e) / p.m3_kg,
     ])
 
 

@@ -44,7 +44,7 @@ def state_matrices(params: RigParameters):
 
 
 def linear_3dof_matrices(params: RigParameters):
-    """The 3-DOF rig (eq. 2-4) without the bump springs, road at zero: ẋ = A x + b u with
+    """The 3-DOF rig (eq. 2-4, with the table damping c3) without the bump springs, road at zero: ẋ = A x + b u with
     x = [ż1, z1, ż2, z2, ẇ', w']; also C with x1 = [ż1, z1, ż2, z2] = C x."""
     p = params
     m1, m2, m3, c, k1 = p.m1_kg, p.m2_kg, p.m3_kg, p.c_Ns_per_m, p.k1_N_per_m
@@ -54,7 +54,7 @@ def linear_3dof_matrices(params: RigParameters):
         [1, 0, 0, 0, 0, 0],
         [c / m2, k1 / m2, -c / m2, -(k1 + kt) / m2, 0, kt / m2],
         [0, 0, 1, 0, 0, 0],
-        [0, 0, 0, kt / m3, 0, -(kt + K) / m3],
+        [0, 0, 0, kt / m3, -p.c3_table_Ns_per_m / m3, -(kt + K) / m3],
         [0, 0, 0, 0, 1, 0],
     ], dtype=float)
     b = np.array([1 / m1, 0, -1 / m2, 0, 0, 0])

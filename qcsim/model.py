@@ -68,6 +68,8 @@ def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpe
     support.stiffness = [params.K_support_N_per_m, 0, 0]
     support.springlength = [preload["support_spring"]] * 2
 
+    _element(spec.joint, "w_prime").damping = [params.c3_table_Ns_per_m, 0, 0]
+
     pneumatic = _element(spec.actuator, "pneumatic")
     if params.force_limit_N is None:
         pneumatic.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
@@ -113,6 +115,8 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
         k2_tire_N_per_m=float(model.tendon_stiffness[tid("tire")]),
         K_support_N_per_m=float(model.tendon_stiffness[tid("support_spring")]),
         a_m=float(bump_high),
+        c3_table_Ns_per_m=float(model.dof_damping[model.jnt_dofadr[
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "w_prime")]]),
         gravity_m_per_s2=float(-model.opt.gravity[2]),
         timestep_s=float(model.opt.timestep),
         control_period_s=float(numeric(CONTROL_PERIOD)),

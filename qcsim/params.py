@@ -26,6 +26,9 @@ class RigParameters:
       k2_tire_N_per_m: tyre spring k2' (eq. 3-4).
       K_support_N_per_m: support spring K under m3 (eq. 4).
       a_m: bump-spring gap a (eq. 1).
+      c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none (0, the
+        default); the rig's real vibrator surely has some, and its 45.7 Hz table mode, with a
+        damping ratio of 0.0012 without it, limits the feedback gain (models/README.md).
       gravity_m_per_s2: gravitational acceleration (carried by the spring preloads).
       timestep_s: physics timestep of the engine.
       control_period_s: sampling and control period Δt (section 5).
@@ -42,6 +45,7 @@ class RigParameters:
     k2_tire_N_per_m: float = 120e3
     K_support_N_per_m: float = 100e3
     a_m: float = 1.4e-3
+    c3_table_Ns_per_m: float = 0.0
     gravity_m_per_s2: float = 9.81
     timestep_s: float = 5e-4
     control_period_s: float = 0.01
@@ -52,7 +56,7 @@ class RigParameters:
         for name in ("m1_kg", "m2_kg", "m3_kg", "k1_N_per_m", "k2_tire_N_per_m",
                      "K_support_N_per_m", "timestep_s", "control_period_s"):
             require_finite(name, getattr(self, name), "a finite number > 0", lambda v: v > 0)
-        for name in ("c_Ns_per_m", "k1_bump_N_per_m", "a_m", "gravity_m_per_s2", "delay_s"):
+        for name in ("c_Ns_per_m", "k1_bump_N_per_m", "a_m", "c3_table_Ns_per_m", "gravity_m_per_s2", "delay_s"):
             require_finite(name, getattr(self, name), "a finite number >= 0", lambda v: v >= 0)
         if self.force_limit_N is not None:
             require_finite("force_limit_N", self.force_limit_N, "a finite number > 0, or None",

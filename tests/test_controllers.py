@@ -156,6 +156,31 @@ def test_stability_report_flags_the_printed_continuous_design(paper_plant):
         assert loop_stability(name, A_p, b_p, C, stable_plant, g, T=PAPER_T, predictor="exact").stable
 
 
+def test_table_damping_makes_the_printed_sampled_design_stable():
+    """m3's 45.7 Hz mode (damping ratio 0.0012) is what the printed r = 1e-8 destabilises: with a
+    2 % damping ratio on it (c3 = 31.8 N s/m) the sampled-data design is stable on the 3-DOF loop."""
+    from qcsim.config import ControlConfig
+    from qcsim.experiments import stability_report
+
+    printed = ControlConfig(design_r=1e-8)
+    assert not stability_report(PARAMS, printed)["discrete"]["3dof"]["stable"]
+    damped = stability_report(PARAMS.replace(c3_table_Ns_per_m=31.8), printed)["discrete"]["3dof"]
+    assert damped["stable"] and damped["spectral_radius"] < 0.99
+
+
+def test_sliding_surface_zeros():
+    """D needs a minimum-phase surface: the continuous design's sliding dynamics (eigenvalues of
+    A_r − b_r k_E, k_E the equivalent-control gain) are stable, the sampled-data design's are not."""
+    plant = plant_description(PARAMS, CostWeights(r=3e-6))
+    A_r, b_r, _ = relative_model(plant)
+    for variant, stable in (("continuous", True), ("discrete", False)):
+        g = design_lq(plant, variant).g_r
+        k_E = (g @ A_r) / (g @ b_r)
+        ev = np.linalg.eigvals(A_r - np.outer(b_r, k_E))
+        ev = ev[np.abs(ev) > 1e-6]  # drop the s-direction's zero eigenvalue
+        assert (np.max(ev.real) < 0) == stable, (variant, ev)
+
+
 def test_lq_controller_is_minus_g_x_hat(paper_plant):
     design = design_lq(paper_plant, "discrete")
     ctl = LQController(paper_plant, design, ControlSettings(observer="true", predictor="off"))
@@ -178,9 +203,10 @@ def test_assumed_design_r_is_the_nearest_stable_on_the_3dof_loop():
 
     default = ControlConfig()
     report = stability_report(PARAMS, default)
-    assert report["discrete"]["3dof"]["stable"] and report["discrete"]["reduced"]["stable"]
-    lower = stability_report(PARAMS, ControlConfig(design_r=default.design_r / 3))
-    assert not lower["discrete"]["3dof"]["stable"]
+    for variant in ("continuous", "discrete"):
+        assert report[variant]["3dof"]["stable"] and report[variant]["reduced"]["stable"], variant
+        lower = stability_report(PARAMS, ControlConfig(design_r=default.design_r / 3))
+        assert not lower[variant]["3dof"]["stable"], variant
     printed = stability_report(PARAMS, ControlConfig(design_r=1e-8))
     assert not printed["discrete"]["3dof"]["stable"] and not printed["continuous"]["reduced"]["stable"]
     assert printed["continuous"]["reduced"]["spectral_radius"] > 1.5

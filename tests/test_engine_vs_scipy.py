@@ -35,12 +35,15 @@ CASES = {
     "sine-passive": (SineRoad(amplitude_m=3e-3, frequency_hz=4.0), None),
     "random-passive": (RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=3), None),
     "sine-forced": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 11),
+    "sine-forced-table-damping": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 12),
 }
+DAMPED_TABLE = {"sine-forced-table-damping": 31.8}  # c3 for a 2 % damping ratio of the table mode
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_mujoco_rig_matches_scipy_3dof(case, params):
     road, force_seed = CASES[case]
+    params = params.replace(c3_table_Ns_per_m=DAMPED_TABLE.get(case, 0.0))
     n = round(DURATION_S / params.control_period_s)
     make = (lambda: PassiveController()) if force_seed is None else \
         (lambda: SequenceController(_force_sequence(force_seed, n)))

@@ -67,6 +67,14 @@ def _qcsim(*args, cwd):
     (["--road", "csv", "--road-file", "missing.csv"], "road_file"),
     (["--road", "random", "--frequency", "3"], "--frequency"),
     (["--plant", "4dof"], "plant"),
+    (["--method", "B", "--control", "gain=3"], "controller.gain"),
+    (["--method", "A", "--control", "T=0,0,-0.007,0.012"], "controller.T3"),
+    (["--method", "A", "--control", "T=0,0,0.007"], "controller.T"),
+    (["--method", "B", "--control", "predictor=psychic"], "controller.predictor"),
+    (["--method", "B", "--control", "observer=maybe"], "controller.observer"),
+    (["--method", "B", "--control", "design_r=0"], "controller.design_r"),
+    (["--method", "A", "--control", "us_star=nan"], "controller.us_star"),
+    (["--param", "c3_table_Ns_per_m=-1"], "c3_table_Ns_per_m"),
     (["--transient", "30"], "transient"),
 ])
 def test_cli_rejects_bad_input_in_one_line(tmp_path, args, named):

@@ -63,6 +63,7 @@ def test_long_run_across_the_gap_raises_no_mujoco_warning():
 def test_parameters_round_trip_through_mjspec():
     params = RigParameters(m1_kg=40.0, m2_kg=12.0, m3_kg=3.0, c_Ns_per_m=150.0, k1_N_per_m=16e3,
                            k1_bump_N_per_m=25e3, k2_tire_N_per_m=110e3, K_support_N_per_m=90e3, a_m=2e-3,
+                           c3_table_Ns_per_m=30.0,
                            timestep_s=5e-4, control_period_s=0.02, delay_s=0.06, force_limit_N=300.0)
     model = build_model(params)
     assert read_parameters(model) == params
