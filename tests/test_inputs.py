@@ -87,21 +87,17 @@ def test_cli_rejects_bad_input_in_one_line(tmp_path, args, named):
     assert not any(tmp_path.iterdir())  # neither the output nor a temporary folder
 
 
-def test_cli_rejects_nan_csv_road(tmp_path):
+@pytest.mark.parametrize("text, duration, expected", [
+    ("t_s,w_m\n0,0\n0.5,nan\n1.0,0\n", "1", ("road_file", "finite")),   # NaN in the file
+    ("0,0\n2.0,0.001\n", "3", ("duration", "2.0 s")),                      # shorter than the run
+])
+def test_cli_rejects_unusable_csv_road(tmp_path, text, duration, expected):
     road = tmp_path / "road.csv"
-    road.write_text("t_s,w_m\n0,0\n0.5,nan\n1.0,0\n")
-    proc = _qcsim("run", "--road", "csv", "--road-file", str(road), "--duration", "1", "--transient", "0.5",
+    road.write_text(text)
+    proc = _qcsim("run", "--road", "csv", "--road-file", str(road), "--duration", duration, "--transient", "0.5",
                   "--out", str(tmp_path / "out"), cwd=tmp_path)
-    assert proc.returncode == 2 and "road_file" in proc.stderr and "finite" in proc.stderr
+    assert proc.returncode == 2 and all(word in proc.stderr for word in expected), proc.stderr
     assert not (tmp_path / "out").exists()
-
-
-def test_csv_road_shorter_than_the_run(tmp_path):
-    road = tmp_path / "road.csv"
-    road.write_text("0,0\n2.0,0.001\n")
-    proc = _qcsim("run", "--road", "csv", "--road-file", str(road), "--duration", "3", "--transient", "1",
-                  "--out", str(tmp_path / "out"), cwd=tmp_path)
-    assert proc.returncode == 2 and "duration" in proc.stderr and "2.0 s" in proc.stderr
 
 
 def test_bad_config_file(tmp_path):
