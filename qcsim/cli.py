@@ -21,7 +21,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate one run and write metrics.json and trajectory.csv")
-    run.add_argument("--method", help="A sliding mode, B LQ, C passive, D conventional sliding mode (default C)")
+    run.add_argument("--method", help="A sliding mode, B LQ, C passive, D conventional sliding mode (default C); "
+                                      "several, comma-separated (A,B,C), run side by side into DIR/<method>/")
     run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine)")
     run.add_argument("--amplitude", type=float, metavar="M",
                      help="sine amplitude, random-road RMS or bump height, metres")
@@ -44,6 +45,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="print the closed-loop stability report of the LQ designs")
     run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise], [controller])")
     run.add_argument("--out", default="runs/latest", metavar="DIR", help="output directory (default runs/latest)")
+    _add_viewer_flags(run)
+
+    view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
+    view.add_argument("file", metavar="FILE", help="a recording written with --rrd")
 
     bench = sub.add_parser("bench", help="throughput of the closed loop against raw MuJoCo rollout and scipy")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
@@ -52,9 +57,32 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_viewer_flags(parser) -> None:
+    parser.add_argument("--rrd", metavar="FILE", help="save a Rerun recording (headless)")
+    parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer and stream to it")
+    parser.add_argument("--connect", metavar="URL", help="stream to a running Rerun viewer, "
+                        "e.g. rerun+http://127.0.0.1:9876/proxy")
+
+
+def _open_recording(args):
+    """A Recording when --rrd, --spawn or --connect asks for one, else None."""
+    if not (args.rrd or args.spawn or args.connect):
+        return None
+    from qcsim.recording import Recording
+
+    return Recording(rrd_path=args.rrd, spawn=args.spawn, connect_url=args.connect)
+
+
+def _methods(text) -> list[str]:
+    methods = [m.strip() for m in (text or "C").split(",")]
+    if len(set(methods)) != len(methods):
+        raise QcsimInputError("method", text, "each method at most once")
+    return methods
+
+
 def _run_overrides(args) -> dict:
     """Flags → the nested layout of a TOML config."""
-    run = {k: v for k, v in (("method", args.method), ("plant", args.plant), ("duration_s", args.duration),
+    run = {k: v for k, v in (("plant", args.plant), ("duration_s", args.duration),
                              ("transient_s", args.transient)) if v is not None}
     rig = {}
     for item in args.param:
@@ -110,7 +138,7 @@ def _apply_road_flags(args, road: dict) -> None:
 
 def _cmd_run(args) -> int:
     from qcsim.config import build_config, load_toml
-    from qcsim.experiments import run, write_run
+    from qcsim.experiments import record, run, write_run, write_runs
 
     file_data = load_toml(args.config) if args.config else {}
     file_road = file_data.pop("road", {})
@@ -120,20 +148,46 @@ def _cmd_run(args) -> int:
     _apply_road_flags(args, road)
     overrides = _run_overrides(args)
     overrides["road"] = road
-    config = build_config(file_data, overrides)
-    result = run(config)
-    write_run(result, args.out)
-    if result.stability is not None:
-        _print_stability(result.stability, config.control.design, verbose=args.stability)
-    m = result.metrics
+    methods = _methods(args.method or file_data.get("run", {}).get("method"))
+    configs = []
+    for method in methods:
+        overrides["run"]["method"] = method
+        configs.append(build_config(file_data, overrides))  # every setting checked before any run
+    recording = _open_recording(args)
+    results = []
+    try:
+        for config in configs:
+            results.append(run(config))
+        (write_run(results[0], args.out) if len(results) == 1 else write_runs(results, args.out))
+        if recording is not None:
+            record(results, recording)
+    finally:
+        if recording is not None:
+            recording.close(ok=len(results) == len(configs))
+    code = 0
+    for config, result in zip(configs, results):
+        if result.stability is not None:
+            _print_stability(result.stability, config.control.design, verbose=args.stability)
+        code = max(code, _report(config, result.metrics))
+    print(f"wrote {args.out}" + (f" and {args.rrd}" if args.rrd else ""))
+    return code
+
+
+def _report(config, m) -> int:
     if m["diverged"]:
-        print(f"qcsim: run DIVERGED at t = {m['diverged_at_s']:.3f} s; results in {args.out}", file=sys.stderr)
+        print(f"qcsim: method {config.method} DIVERGED at t = {m['diverged_at_s']:.3f} s", file=sys.stderr)
         return 1
     rms = m["rms"]
     print(f"method {config.method} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
           f"rms acc_z1 {rms['acc_z1']:.4g} m/s^2, vel_z1 {rms['vel_z1']:.4g} m/s, z1 {rms['z1']:.4g} m, "
-          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}; "
-          f"wrote {args.out}")
+          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}")
+    return 0
+
+
+def _cmd_view(args) -> int:
+    from qcsim.recording import view
+
+    view(args.file)
     return 0
 
 
@@ -164,8 +218,15 @@ def _cmd_bench(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": _cmd_run, "bench": _cmd_bench}[args.command](args)
+        return {"run": _cmd_run, "bench": _cmd_bench, "view": _cmd_view}[args.command](args)
     except QcsimInputError as e:
+        print(f"qcsim: error: {e}", file=sys.stderr)
+        return 2
+    except RuntimeError as e:
+        from qcsim.recording import MissingViewer
+
+        if not isinstance(e, MissingViewer):
+            raise
         print(f"qcsim: error: {e}", file=sys.stderr)
         return 2
 

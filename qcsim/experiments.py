@@ -93,11 +93,33 @@ def run(config: RunConfig) -> RunResult:
     return RunResult(config, plant.params, trajectory, result_metrics, psd, stability)
 
 
+def _write_files(result: RunResult, folder) -> None:
+    folder.mkdir(exist_ok=True)
+    write_json(folder / "metrics.json", result.metrics_document())
+    write_columns_csv(folder / "trajectory.csv", result.trajectory.columns)
+    if len(result.psd):
+        freq, psd = result.psd
+        write_columns_csv(folder / "psd.csv", {"frequency_Hz": freq, "psd_acc_z1_m2_per_s4_per_Hz": psd})
+
+
 def write_run(result: RunResult, out_dir) -> None:
     """Write metrics.json, trajectory.csv and psd.csv into `out_dir`, atomically."""
     with atomic_directory(out_dir) as tmp:
-        write_json(tmp / "metrics.json", result.metrics_document())
-        write_columns_csv(tmp / "trajectory.csv", result.trajectory.columns)
-        if len(result.psd):
-            freq, psd = result.psd
-            write_columns_csv(tmp / "psd.csv", {"frequency_Hz": freq, "psd_acc_z1_m2_per_s4_per_Hz": psd})
+        _write_files(result, tmp)
+
+
+def write_runs(results: list[RunResult], out_dir) -> None:
+    """Several methods: out_dir/<method>/ for each, written atomically as one directory."""
+    with atomic_directory(out_dir) as tmp:
+        for result in results:
+            _write_files(result, tmp / result.config.method)
+
+
+def record(results: list[RunResult], recording) -> None:
+    """Log the runs side by side into an open `qcsim.recording.Recording`."""
+    from qcsim import recording as rec_mod
+    from qcsim.model import build_model, rig_geometry
+
+    geometry = rig_geometry(build_model(results[0].params))
+    runs = [(r.config.method, r.trajectory, r.metrics, r.psd) for r in results]
+    rec_mod.record_runs(recording.stream, runs, geometry)

@@ -6,6 +6,7 @@ controllers' matrices come from `read_parameters(model)`, never from a second ta
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 
 import mujoco
@@ -139,3 +140,32 @@ def _check_names(model: mujoco.MjModel):
         for name in names:
             if mujoco.mj_name2id(model, kind, name) < 0:
                 raise QcsimInputError("model", name, f"the rig MJCF must name this {kind.name[6:].lower()}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RigGeometry:
+    """Where the rig's parts sit at rest, metres, for drawing it.
+
+    heights_m: rest heights of the car body, wheel and table centres; half_sizes_m: their box
+    half sizes; pole_x_m: x of the two guide poles; pole_height_m; gap_m: the bump-spring gap a.
+    """
+
+    heights_m: tuple
+    half_sizes_m: tuple
+    pole_x_m: tuple
+    pole_height_m: float
+    gap_m: float
+
+
+def rig_geometry(model: mujoco.MjModel) -> RigGeometry:
+    """Read the drawing geometry from the compiled rig."""
+    body = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+    geom = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
+    poles = [geom("guide_pole_left"), geom("guide_pole_right")]
+    return RigGeometry(
+        heights_m=tuple(float(model.body_pos[body(b)][2]) for b in BODIES),
+        half_sizes_m=tuple(tuple(float(v) for v in model.geom_size[geom(b)]) for b in BODIES),
+        pole_x_m=tuple(float(model.geom_pos[g][0]) for g in poles),
+        pole_height_m=float(model.geom_pos[poles[0]][2] + model.geom_size[poles[0]][1]),
+        gap_m=read_parameters(model).a_m,
+    )

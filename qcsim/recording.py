@@ -1,0 +1,245 @@
+"""Rerun recordings of qcsim runs. This is the only module of qcsim that imports `rerun`.
+
+Entity paths (M is the method, A, B, C or D; several methods share one recording):
+
+    rig/guide_poles                       the two guide poles (static line strips)
+    M/rig/car_body, M/rig/wheel, M/rig/vibrator_table
+                                          Boxes3D whose centres follow z1, z2, w'
+    M/rig/suspension_spring, M/rig/tire_spring, M/rig/support_spring
+                                          LineStrips3D (zig-zags) whose ends follow the masses
+    M/rig/bump_springs                    LineStrips3D, grey while idle, red while engaged (|z1 − z2| > a)
+    M/rig/pneumatic_force                 Arrows3D on the car body, length u·ARROW_M_PER_N, up for +u
+    M/rig/road                            Boxes3D, the road level w under the table
+    M/series/<signal>                     Scalars on the timeline "time" (seconds): acc_z1, vel_z1, z1,
+                                          susp, tire, u_command, u_applied, road_w, and with a
+                                          controller w_hat, s, u_E (units in each series name)
+    M/psd/log10_acc_z1                    log10 of the Welch PSD of body acceleration, ((m/s²)²/Hz), on
+                                          the timeline "frequency_mHz" (the bin frequency, millihertz)
+    M/metrics                             TextDocument: the run's metrics table (as in metrics.json)
+
+Each method's rig stands METHOD_SPACING_M further along x, so the rigs stand side by side in the 3D
+view. Displacements are drawn DISPLACEMENT_SCALE times larger than life (millimetres on a
+one-metre rig would not be seen); the series hold the true values.
+The geometry comes from the MJCF (`qcsim.model.rig_geometry`). The blueprint (`blueprint()`) lays the views out like the paper's figures: body acceleration
+(Fig. 2/5), its spectral density (Fig. 3/6), road against estimate (Fig. 4/7), and the 3D rig.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import tempfile
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+DISPLACEMENT_SCALE = 20.0
+ARROW_M_PER_N = 2e-3
+METHOD_SPACING_M = 0.8
+METHOD_COLORS = {"A": (220, 50, 50), "B": (50, 110, 220), "C": (90, 90, 90), "D": (40, 160, 70)}
+SERIES = {  # trajectory column -> (series entity, name with unit)
+    "acc_z1_m_per_s2": ("acc_z1", "body acceleration z̈1 [m/s²]"),
+    "vel_z1_m_per_s": ("vel_z1", "body velocity ż1 [m/s]"),
+    "z1_m": ("z1", "body displacement z1 [m]"),
+    "susp_m": ("susp", "suspension z1 − z2 [m]"),
+    "tire_m": ("tire", "tyre deflection z2 − w [m]"),
+    "u_command_N": ("u_command", "u commanded [N]"),
+    "u_applied_N": ("u_applied", "u applied [N]"),
+    "road_w_m": ("road_w", "road w [m]"),
+    "w_hat_m": ("w_hat", "road estimate ŵ [m]"),
+    "s": ("s", "sliding variable s [N]"),
+    "u_E_N": ("u_E", "equivalent control u_E [N]"),
+}
+
+
+class MissingViewer(RuntimeError):
+    """The Rerun viewer cannot be started here (no display, or no viewer)."""
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class Recording:
+    """A RecordingStream to a file, a spawned viewer and/or a running viewer's URL.
+
+    A file is written to a temporary path beside it and moved into place by `close(ok=True)`;
+    `close(ok=False)` removes it, so no half-written recording is ever left.
+    """
+
+    def __init__(self, *, rrd_path=None, spawn=False, connect_url=None, application_id="qcsim"):
+        if spawn and not has_display():
+            raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
+                                "save with --rrd FILE and open it with `qcsim view FILE` where there is one")
+        self.stream = rr.RecordingStream(application_id)
+        self._tmp = self._target = None
+        if rrd_path is not None:
+            self._target = pathlib.Path(rrd_path).resolve()
+            self._target.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{self._target.name}.tmp-", suffix=".rrd", dir=self._target.parent)
+            os.close(fd)
+            self._tmp = pathlib.Path(tmp)
+            self.stream.save(str(self._tmp))
+        if spawn:
+            self.stream.spawn()
+        if connect_url:
+            self.stream.connect_grpc(connect_url)
+
+    def close(self, *, ok: bool = True) -> None:
+        self.stream.flush()
+        self.stream.disconnect()
+        if self._tmp is not None:
+            if ok:
+                os.chmod(self._tmp, 0o644)  # mkstemp makes it private
+                os.replace(self._tmp, self._target)
+            else:
+                self._tmp.unlink(missing_ok=True)
+
+
+def _zigzag(bottom, top, *, coils=6, width=0.04):
+    """(n, 2·coils + 2, 3) zig-zag points from bottom (n, 3) to top (n, 3) along z."""
+    n = bottom.shape[0]
+    k = 2 * coils + 2
+    frac = np.linspace(0.0, 1.0, k)
+    pts = bottom[:, None, :] + (top - bottom)[:, None, :] * frac[None, :, None]
+    offset = np.zeros(k)
+    offset[1:-1] = np.where(np.arange(k - 2) % 2 == 0, width, -width)
+    pts[:, :, 0] += offset[None, :]
+    return pts.reshape(n, k, 3)
+
+
+def log_static_rig(rec, geometry, n_methods: int) -> None:
+    """The guide poles of every rig (static)."""
+    strips = []
+    for i in range(n_methods):
+        x0 = i * METHOD_SPACING_M
+        strips += [[[x0 + x, 0.0, 0.0], [x0 + x, 0.0, geometry.pole_height_m]] for x in geometry.pole_x_m]
+    rec.log("rig/guide_poles", rr.LineStrips3D(strips, colors=[(160, 160, 170)], radii=0.01), static=True)
+
+
+def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, psd) -> None:
+    """Send one run's whole trajectory as columns, then its PSD and metrics table."""
+    c = trajectory.columns
+    # Whole nanoseconds: Rerun truncates float seconds (2.11 s would become 2.109999999 s).
+    time = [rr.TimeColumn("time", duration=np.round(c["time_s"] * 1e9).astype("timedelta64[ns]"))]
+    n = len(c["time_s"])
+    color = METHOD_COLORS.get(method, (120, 120, 120))
+    base = f"{method}/rig"
+    x0 = index * METHOD_SPACING_M
+    scale = DISPLACEMENT_SCALE
+    wp = c["w_prime_m"]
+    z = {"car_body": geometry.heights_m[0] + scale * c["z1_m"],
+         "wheel": geometry.heights_m[1] + scale * c["z2_m"],
+         "vibrator_table": geometry.heights_m[2] + scale * wp}
+    half = dict(zip(("car_body", "wheel", "vibrator_table"), geometry.half_sizes_m))
+    centers = {}
+    for name, height in z.items():
+        centers[name] = np.column_stack([np.full(n, x0), np.zeros(n), height])
+        rec.log(f"{base}/{name}", rr.Boxes3D(half_sizes=[half[name]], colors=[color]), static=True)
+        rec.send_columns(f"{base}/{name}", indexes=time, columns=rr.Boxes3D.columns(centers=centers[name]))
+
+    ground = np.column_stack([np.full(n, x0), np.zeros(n), np.zeros(n)])
+    top = lambda part: centers[part] + [0, 0, half[part][2]]
+    bottom = lambda part: centers[part] - [0, 0, half[part][2]]
+    engaged = np.abs(c["susp_m"]) > geometry.gap_m
+    bump_colors = np.where(engaged[:, None], np.array([230, 30, 30]), np.array([150, 150, 150])).astype(np.uint8)
+    springs = {  # entity: (lower end, upper end, zig-zag settings, per-time colours)
+        "suspension_spring": (top("wheel"), bottom("car_body"), {}, np.tile([230, 150, 40], (n, 1)).astype(np.uint8)),
+        "tire_spring": (top("vibrator_table"), bottom("wheel"), {}, np.tile([230, 150, 40], (n, 1)).astype(np.uint8)),
+        "support_spring": (ground, bottom("vibrator_table"), {}, np.tile([230, 150, 40], (n, 1)).astype(np.uint8)),
+        "bump_springs": (top("wheel") + [0.12, 0, 0], bottom("car_body") + [0.12, 0, 0],
+                         {"coils": 3, "width": 0.02}, bump_colors),
+    }
+    for name, (lower, upper, shape, colors) in springs.items():
+        rec.log(f"{base}/{name}", rr.LineStrips3D([], radii=0.006), static=True)
+        columns = rr.LineStrips3D.columns(strips=_zigzag(lower, upper, **shape), colors=colors)
+        rec.send_columns(f"{base}/{name}", indexes=time, columns=columns.partition(np.ones(n, dtype=int)))
+    vectors = np.column_stack([np.zeros(n), np.zeros(n), ARROW_M_PER_N * c["u_applied_N"]])
+    rec.log(f"{base}/pneumatic_force", rr.Arrows3D(vectors=[[0, 0, 0]], colors=[(250, 200, 0)]), static=True)
+    rec.send_columns(f"{base}/pneumatic_force", indexes=time,
+                     columns=rr.Arrows3D.columns(origins=centers["car_body"] + [0.25, 0, 0], vectors=vectors))
+    road = np.column_stack([np.full(n, x0), np.zeros(n), 0.02 + scale * c["road_w_m"]])
+    rec.log(f"{base}/road", rr.Boxes3D(half_sizes=[[0.25, 0.2, 0.005]], colors=[(60, 60, 60)]), static=True)
+    rec.send_columns(f"{base}/road", indexes=time, columns=rr.Boxes3D.columns(centers=road))
+
+    for column, (entity, label) in SERIES.items():
+        if column in c:
+            path = f"{method}/series/{entity}"
+            rec.log(path, rr.SeriesLines(names=f"{method}: {label}", colors=[color]), static=True)
+            rec.send_columns(path, indexes=time, columns=rr.Scalars.columns(scalars=c[column]))
+    if len(psd):
+        freq, density = psd
+        keep = density > 0
+        path = f"{method}/psd/log10_acc_z1"
+        rec.log(path, rr.SeriesLines(names=f"{method}: log10 PSD of z̈1 [(m/s²)²/Hz]", colors=[color]), static=True)
+        rec.send_columns(path, indexes=[rr.TimeColumn("frequency_mHz", sequence=np.round(freq[keep] * 1e3).astype(np.int64))],
+                         columns=rr.Scalars.columns(scalars=np.log10(density[keep])))
+    rec.log(f"{method}/metrics", rr.TextDocument(metrics_markdown(method, metrics), media_type="text/markdown"),
+            static=True)
+
+
+def metrics_markdown(method: str, metrics: dict) -> str:
+    """The metrics of one run as a Markdown table (SI units)."""
+    units = {"acc_z1": "m/s²", "vel_z1": "m/s", "z1": "m", "susp": "m", "tire": "m", "u": "N"}
+    lines = [f"### Method {method}", "", "| RMS | value | unit |", "|---|---|---|"]
+    for key, value in metrics["rms"].items():
+        lines.append(f"| {key} | {'diverged' if value is None else f'{value:.4g}'} | {units[key]} |")
+    lines.append(f"| J (eq. 8) | {'diverged' if metrics['J'] is None else format(metrics['J'], '.4g')} | — |")
+    lines.append(f"\nwindow {metrics['window_s'][0]}–{metrics['window_s'][1]} s; diverged: {metrics['diverged']}")
+    return "\n".join(lines)
+
+
+def blueprint(methods) -> rrb.Blueprint:
+    """The paper's figure panels beside the 3D rig."""
+    methods = list(methods)
+    series = lambda entity: [f"+ /{m}/series/{entity}" for m in methods]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="Rig (displacements ×20)", origin="/",
+                              contents=["+ /rig/**"] + [f"+ /{m}/rig/**" for m in methods]),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="Fig. 2/5: body acceleration z̈1 [m/s²]", contents=series("acc_z1")),
+                rrb.TimeSeriesView(name="Fig. 3/6: log10 PSD of z̈1 [(m/s²)²/Hz] against frequency [mHz]",
+                                   contents=[f"+ /{m}/psd/**" for m in methods]),
+                rrb.TimeSeriesView(name="Fig. 4/7: road w and estimate ŵ [m]",
+                                   contents=series("road_w") + series("w_hat")),
+                rrb.Tabs(*[rrb.TextDocumentView(name=f"metrics {m}", origin=f"/{m}/metrics") for m in methods]),
+            ),
+            column_shares=[2, 3],
+        ),
+        collapse_panels=True,
+    )
+
+
+def record_runs(rec, runs, geometry) -> None:
+    """Log several (method, trajectory, metrics, psd) runs side by side, with the blueprint."""
+    methods = [r[0] for r in runs]
+    log_static_rig(rec, geometry, len(runs))
+    for index, (method, trajectory, metrics, psd) in enumerate(runs):
+        log_run(rec, method, index, trajectory, geometry, metrics, psd)
+    rec.send_blueprint(blueprint(methods))
+
+
+def view(path) -> None:
+    """Open a saved recording in the native viewer (needs a display)."""
+    import subprocess
+    import sys
+
+    path = pathlib.Path(path)
+    if not path.is_file():
+        from qcsim.errors import QcsimInputError
+        raise QcsimInputError("FILE", str(path), "an existing .rrd recording")
+    if not has_display():
+        raise MissingViewer("no display (DISPLAY or WAYLAND_DISPLAY is not set): open the file on a machine with "
+                            f"one (`rerun {path}`), or serve it to a browser with `rerun --web-viewer {path}`")
+    if shutil.which("rerun") is None and not _module_available("rerun_cli"):
+        raise MissingViewer("the Rerun viewer is not installed (pip install rerun-sdk)")
+    subprocess.run([sys.executable, "-m", "rerun", str(path)], check=False)
+
+
+def _module_available(name: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(name) is not None
