@@ -13,8 +13,8 @@ Entity paths (M is the method, A, B, C or D; several methods share one recording
     M/series/<signal>                     Scalars on the timeline "time" (seconds): acc_z1, vel_z1, z1,
                                           susp, tire, u_command, u_applied, road_w, and with a
                                           controller w_hat, s, u_E (units in each series name)
-    M/psd/log10_acc_z1                    log10 of the Welch PSD of body acceleration, ((m/s²)²/Hz), on
-                                          the timeline "frequency_mHz" (the bin frequency, millihertz)
+    M/psd/acc_z1                          BarChart (static): the Welch PSD of body acceleration,
+                                          (m/s²)²/Hz, against frequency in Hz (the abscissa)
     M/metrics                             TextDocument: the run's metrics table (as in metrics.json)
 
 Each method's rig stands METHOD_SPACING_M further along x, so the rigs stand side by side in the 3D
@@ -153,11 +153,12 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
                          {"coils": 3, "width": 0.02}, bump_colors),
     }
     for name, (lower, upper, shape, colors) in springs.items():
-        rec.log(f"{base}/{name}", rr.LineStrips3D([], radii=0.006), static=True)
+        # Static styling only: a static component would shadow the moving one of the same name.
+        rec.log(f"{base}/{name}", rr.LineStrips3D.from_fields(radii=0.006), static=True)
         columns = rr.LineStrips3D.columns(strips=_zigzag(lower, upper, **shape), colors=colors)
         rec.send_columns(f"{base}/{name}", indexes=time, columns=columns.partition(np.ones(n, dtype=int)))
     vectors = np.column_stack([np.zeros(n), np.zeros(n), ARROW_M_PER_N * c["u_applied_N"]])
-    rec.log(f"{base}/pneumatic_force", rr.Arrows3D(vectors=[[0, 0, 0]], colors=[(250, 200, 0)]), static=True)
+    rec.log(f"{base}/pneumatic_force", rr.Arrows3D.from_fields(colors=[(250, 200, 0)], radii=0.012), static=True)
     rec.send_columns(f"{base}/pneumatic_force", indexes=time,
                      columns=rr.Arrows3D.columns(origins=centers["car_body"] + [0.25, 0, 0], vectors=vectors))
     road = np.column_stack([np.full(n, x0), np.zeros(n), 0.02 + scale * c["road_w_m"]])
@@ -171,11 +172,9 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
             rec.send_columns(path, indexes=time, columns=rr.Scalars.columns(scalars=c[column]))
     if len(psd):
         freq, density = psd
-        keep = density > 0
-        path = f"{method}/psd/log10_acc_z1"
-        rec.log(path, rr.SeriesLines(names=f"{method}: log10 PSD of z̈1 [(m/s²)²/Hz]", colors=[color]), static=True)
-        rec.send_columns(path, indexes=[rr.TimeColumn("frequency_mHz", sequence=np.round(freq[keep] * 1e3).astype(np.int64))],
-                         columns=rr.Scalars.columns(scalars=np.log10(density[keep])))
+        rec.log(f"{method}/psd/acc_z1", rr.BarChart(density, abscissa=freq, color=color,
+                                                    widths=np.full(len(freq), 0.8 * (freq[1] - freq[0]))),
+                static=True)
     rec.log(f"{method}/metrics", rr.TextDocument(metrics_markdown(method, metrics), media_type="text/markdown"),
             static=True)
 
@@ -194,15 +193,19 @@ def metrics_markdown(method: str, metrics: dict) -> str:
 def blueprint(methods) -> rrb.Blueprint:
     """The paper's figure panels beside the 3D rig."""
     methods = list(methods)
+    middle = 0.5 * (len(methods) - 1) * METHOD_SPACING_M
     series = lambda entity: [f"+ /{m}/series/{entity}" for m in methods]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(name="Rig (displacements ×20)", origin="/",
-                              contents=["+ /rig/**"] + [f"+ /{m}/rig/**" for m in methods]),
+                              contents=["+ /rig/**"] + [f"+ /{m}/rig/**" for m in methods],
+                              eye_controls=rrb.EyeControls3D(
+                                  position=[middle, -0.7 - 0.75 * len(methods), 0.95],
+                                  look_target=[middle, 0.0, 0.45], eye_up=[0, 0, 1])),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="Fig. 2/5: body acceleration z̈1 [m/s²]", contents=series("acc_z1")),
-                rrb.TimeSeriesView(name="Fig. 3/6: log10 PSD of z̈1 [(m/s²)²/Hz] against frequency [mHz]",
-                                   contents=[f"+ /{m}/psd/**" for m in methods]),
+                rrb.BarChartView(name="Fig. 3/6: PSD of z̈1 [(m/s²)²/Hz] against frequency [Hz]",
+                                 contents=[f"+ /{m}/psd/**" for m in methods]),
                 rrb.TimeSeriesView(name="Fig. 4/7: road w and estimate ŵ [m]",
                                    contents=series("road_w") + series("w_hat")),
                 rrb.Tabs(*[rrb.TextDocumentView(name=f"metrics {m}", origin=f"/{m}/metrics") for m in methods]),

@@ -47,7 +47,7 @@ def test_documented_entity_paths(recorded):
         expected |= {f"/{method}/rig/{part}" for part in RIG_PARTS}
         expected |= {f"/{method}/series/{entity}" for column, (entity, _) in SERIES.items()
                      if column in result.trajectory.columns}
-        expected |= {f"/{method}/psd/log10_acc_z1", f"/{method}/metrics"}
+        expected |= {f"/{method}/psd/acc_z1", f"/{method}/metrics"}
     assert expected <= set(chunks)
     assert "/A/series/w_hat" in chunks and "/C/series/w_hat" not in chunks  # the passive run has no observer
 
@@ -66,6 +66,15 @@ def test_logged_values_equal_the_simulation(recorded, method, index):
     expected = np.column_stack([np.full(len(times), index * METHOD_SPACING_M), np.zeros(len(times)),
                                 0.75 + DISPLACEMENT_SCALE * columns["z1_m"]])
     np.testing.assert_allclose(centers, expected.astype(np.float32), rtol=0, atol=1e-7)  # float32 storage
+
+
+def test_psd_bars_are_the_welch_estimate(recorded):
+    _, results, _, chunks = recorded
+    freq, density = results[0].psd
+    batch = chunks["/A/psd/acc_z1"][0]
+    values = np.array(batch.column("BarChart:values").to_pylist()[0][0]["buffer"])  # row 0, tensor 0
+    assert values.shape == density.shape
+    np.testing.assert_array_equal(values, density)
 
 
 def test_bump_springs_change_colour_while_engaged(recorded):
