@@ -115,3 +115,39 @@ def test_spawn_and_view_without_a_display_are_clear_errors(tmp_path):
     assert not any(tmp_path.iterdir())
     proc = _qcsim("view", str(tmp_path / "missing.rrd"), cwd=tmp_path, env=env)
     assert proc.returncode == 2 and "FILE" in proc.stderr
+
+
+def test_connect_streams_to_a_running_viewer_server(tmp_path):
+    """A headless Rerun server on loopback (`rerun --save`) receives what --connect streams."""
+    import socket
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    saved = tmp_path / "received.rrd"
+    server = subprocess.Popen([sys.executable, "-m", "rerun", "--bind", "127.0.0.1", "--port", str(port),
+                               "--save", str(saved)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while True:  # wait until the server listens
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        proc = _qcsim("run", "--method", "C", "--duration", "1", "--transient", "0.5", "--out", str(tmp_path / "out"),
+                      "--connect", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        time.sleep(1.0)
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    import warnings
+
+    with warnings.catch_warnings():  # a streamed file has no footer; the reader says so, then scans it
+        warnings.simplefilter("ignore")
+        paths = {chunk.entity_path for chunk in RrdReader(saved).stream()}
+    assert {"/C/series/acc_z1", "/C/rig/car_body", "/rig/guide_poles"} <= paths
