@@ -103,7 +103,31 @@ class RandomRoad(_Multisine):
 
     def __call__(self, t_s):
         t = np.asarray(t_s, dtype=float)
-        return self._multisine(t) * _fade(t, self.fade_in_s)
+        fast = self._on_fft_grid(t)
+        return (fast if fast is not None else self._multisine(t)) * _fade(t, self.fade_in_s)
+
+    def _on_fft_grid(self, t):
+        """The same sum by one inverse FFT when t is a uniform grid whose step divides the period.
+
+        The components are the harmonics k/P of the period P, so on t_j = t0 + jΔt with P = MΔt
+        w_j = Re Σ_k c_k e^{2πi kj/M}, c_k = a_k e^{i(2π k t0/P + φ_k)}: exact to rounding
+        (~1e-16 relative), and O(M log M) instead of O(n·N).
+        """
+        if t.ndim != 1 or len(t) < 64:
+            return None
+        step = (t[-1] - t[0]) / (len(t) - 1)
+        m = self.period_s / step if step > 0 else 0.0
+        if step <= 0 or abs(m - round(m)) > 1e-6 or not np.allclose(np.diff(t), step, rtol=1e-9, atol=1e-12):
+            return None
+        m = int(round(m))
+        n_comp = len(self._freqs)
+        if n_comp >= m // 2:
+            return None
+        spectrum = np.zeros(m // 2 + 1, dtype=complex)
+        k = np.arange(1, n_comp + 1)
+        spectrum[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
+        period = np.fft.irfft(spectrum, n=m) * (m / 2)  # irfft divides by m; a cosine of amplitude a is a/2 per side
+        return np.resize(period, len(t))
 
     def describe(self) -> dict:
         return {**super().describe(),

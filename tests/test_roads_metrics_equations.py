@@ -103,3 +103,16 @@ def test_A_is_the_jacobian_of_F_inside_the_gap_and_dF_is_the_bump_force():
     np.testing.assert_array_equal(b, [1 / p.m1_kg, 0, -1 / p.m2_kg, 0, 0])
     np.testing.assert_array_equal(d, [0, 0, 0, 0, 1])
     assert p.k2_N_per_m == pytest.approx(120e3 * 100e3 / 220e3)
+
+
+def test_random_road_fft_path_equals_the_direct_sum():
+    """On a uniform grid the random road is one inverse FFT; it must equal Σ a_k cos(...) to rounding."""
+    from qcsim.roads import _fade
+
+    road = RandomRoad(rms_m=1e-3, seed=5)
+    for t in ((np.arange(40000) + 0.5) * 5e-4, np.arange(0.0, 450.0, 0.01)):  # midpoints; past two periods
+        direct = road._multisine(t) * _fade(t, road.fade_in_s)
+        assert road._on_fft_grid(t) is not None
+        np.testing.assert_allclose(road(t), direct, rtol=0, atol=1e-12 * np.max(np.abs(direct)))
+    irregular = np.sort(np.random.default_rng(0).uniform(0, 10, 500))
+    assert road._on_fft_grid(irregular) is None
