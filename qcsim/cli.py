@@ -1,4 +1,4 @@
-"""The `qcsim` command line: `qcsim run`, `qcsim bench`.
+"""The `qcsim` command line: `qcsim run`, `reproduce`, `tune`, `view`, `bench`.
 
 Bad input is one line on stderr naming the parameter, its value and what is allowed, exit 2.
 """
@@ -46,6 +46,23 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise], [controller])")
     run.add_argument("--out", default="runs/latest", metavar="DIR", help="output directory (default runs/latest)")
     _add_viewer_flags(run)
+
+    rep = sub.add_parser("reproduce", help="the paper's Tables 1-2 and Figures 2-7, a report, recordings")
+    rep.add_argument("--out", default="runs/reproduce", metavar="DIR", help="output directory (default runs/reproduce)")
+    rep.add_argument("--duration", type=float, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
+    rep.add_argument("--transient", type=float, default=5.0, metavar="S", help="metrics window start (default 5)")
+    rep.add_argument("--tune-evals", type=int, default=15, metavar="N",
+                     help="evaluations for each of the two tunings (default 15)")
+
+    tune = sub.add_parser("tune", help="tune u_s*, ε (min J) and the observer T (min RMS of w − ŵ) in simulation")
+    tune.add_argument("--what", choices=("sliding", "observer", "both"), default="both")
+    tune.add_argument("--road", default="sine", choices=("sine", "random"), help="road (default sine)")
+    tune.add_argument("--amplitude", type=float, metavar="M",
+                      help="road amplitude (sine) or RMS (random), m (default: calibrated as in reproduce)")
+    tune.add_argument("--duration", type=float, default=12.0, metavar="S", help="seconds per evaluation (default 12)")
+    tune.add_argument("--transient", type=float, default=4.0, metavar="S", help="window start (default 4)")
+    tune.add_argument("--max-evals", type=int, default=20, metavar="N", help="evaluations per tuning (default 20)")
+    tune.add_argument("--json", action="store_true", help="print one JSON object")
 
     view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
     view.add_argument("file", metavar="FILE", help="a recording written with --rrd")
@@ -184,6 +201,53 @@ def _report(config, m) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from qcsim.reproduce import reproduce
+
+    if args.tune_evals < 1:
+        raise QcsimInputError("--tune-evals", args.tune_evals, "a whole number >= 1")
+    from qcsim.config import RunConfig
+    RunConfig(duration_s=args.duration, transient_s=args.transient)  # validates both, before any run
+    summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals)
+    done = sum(v["reproduced"] for v in summary["verdicts"])
+    print(f"reproduced {done} of {len(summary['verdicts'])} claims; wrote {args.out} "
+          f"(report.md, tables, figures, recordings) in {summary['seconds']:.1f} s")
+    return 0
+
+
+def _cmd_tune(args) -> int:
+    from qcsim import paper
+    from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
+    from qcsim.config import build_config
+    from qcsim.reproduce import ROADS
+    from qcsim.tune import tune_observer, tune_sliding
+
+    if args.max_evals < 1:
+        raise QcsimInputError("--max-evals", args.max_evals, "a whole number >= 1")
+    road = dict(ROADS[args.road]["road"])
+    run_table = {"method": "A", "duration_s": args.duration, "transient_s": args.transient}
+    if args.amplitude is None:
+        target = (paper.TABLE_1_SINE if args.road == "sine" else paper.TABLE_2_RANDOM)["C"]["acc_z1"]
+        road[AMPLITUDE_FIELD[road["kind"]]] = calibrate_amplitude(build_config({"run": run_table, "road": road}),
+                                                                  target).amplitude_m
+    else:
+        road[AMPLITUDE_FIELD[road["kind"]]] = args.amplitude
+    config = build_config({"run": run_table, "road": road})
+    results = {}
+    if args.what in ("sliding", "both"):
+        results["sliding"] = tune_sliding(config, max_evals=args.max_evals)
+    if args.what in ("observer", "both"):
+        results["observer"] = tune_observer(config, max_evals=args.max_evals)
+    if args.json:
+        print(json.dumps({k: v.as_dict() for k, v in results.items()}, indent=2))
+        return 0
+    for r in results.values():
+        print(f"{r.target}: {', '.join(r.names)}: paper {tuple(round(v, 5) for v in r.start)} -> tuned "
+              f"{tuple(round(v, 5) for v in r.best)}; {r.objective} {r.start_score:.5g} -> {r.best_score:.5g} "
+              f"({r.evaluations} evaluations, {r.seconds:.1f} s)")
+    return 0
+
+
 def _cmd_view(args) -> int:
     from qcsim.recording import view
 
@@ -218,7 +282,9 @@ def _cmd_bench(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": _cmd_run, "bench": _cmd_bench, "view": _cmd_view}[args.command](args)
+        commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "bench": _cmd_bench,
+                    "view": _cmd_view}
+        return commands[args.command](args)
     except QcsimInputError as e:
         print(f"qcsim: error: {e}", file=sys.stderr)
         return 2

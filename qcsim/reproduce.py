@@ -1,0 +1,253 @@
+"""`qcsim reproduce`: the paper's Tables 1-2 and Figures 2-7 beside the paper's own, and a report.
+
+What it runs, on the 3-DOF MuJoCo rig with the default settings (README, "Controllers"):
+  1. Calibrates each road's amplitude (qcsim.calibrate: passive acc RMS = the paper's, Assumed).
+  2. Methods A, B, C, D on the 4 Hz sine and on the 5 Hz random road (seed 0).
+  3. The printed LQ setting (r = 1e-8, both designs) for A and B: stable or diverged, and when.
+  4. `qcsim tune` on the sine road: u_s*, ε and T beside the paper's.
+Writes into DIR (atomically): table1_sine.{md,csv,json}, table2_random.{md,csv,json},
+fig2-fig7 PNGs, reproduce_sine.rrd and reproduce_random.rrd (all methods side by side), report.md.
+Every number is labelled Paper, Sim or Assumed.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from qcsim import figures, paper
+from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
+from qcsim.config import build_config
+from qcsim.experiments import record, run
+from qcsim.metrics import window_mask
+from qcsim.output import atomic_directory, write_json
+from qcsim.recording import Recording
+from qcsim.tune import tune_observer, tune_sliding
+
+METHODS = ("A", "B", "C", "D")
+ROADS = {
+    "sine": {"table": "Table 1", "file": "table1_sine", "paper": paper.TABLE_1_SINE,
+             "road": {"kind": "sine", "frequency_hz": 4.0}, "figs": ("Fig. 2", "Fig. 3", "Fig. 4"),
+             "fig_files": ("fig2_sine_acceleration.png", "fig3_sine_spectral_density.png", "fig4_sine_road_estimate.png")},
+    "random": {"table": "Table 2", "file": "table2_random", "paper": paper.TABLE_2_RANDOM,
+               "road": {"kind": "random", "bandwidth_hz": 5.0, "seed": 0}, "figs": ("Fig. 5", "Fig. 6", "Fig. 7"),
+               "fig_files": ("fig5_random_acceleration.png", "fig6_random_spectral_density.png",
+                             "fig7_random_road_estimate.png")},
+}
+
+
+def _progress(total, desc):
+    return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
+
+
+def _sim_value(result, row):
+    return result.metrics["J"] if row == "J" else result.metrics["rms"][row]
+
+
+def table_rows(road_name: str, results: dict) -> list[dict]:
+    """One dict per (row, method): Paper, Sim, ratio Sim/Paper, with labels."""
+    published = ROADS[road_name]["paper"]
+    rows = []
+    for row in paper.ROWS:
+        for method in METHODS:
+            p = published.get(method, {}).get(row)
+            sim = None if results[method].metrics["diverged"] else _sim_value(results[method], row)
+            entry = {"row": row, "method": method, "paper": p, "sim": sim,
+                     "ratio": (sim / p) if (p not in (None, 0) and sim is not None) else None,
+                     "paper_label": "Paper" if p is not None else "—", "sim_label": "Sim", "note": ""}
+            if road_name == "sine" and method == "C" and row == "susp":
+                assumed = paper.TABLE_1_C_SUSP_ASSUMED
+                entry.update(assumed=assumed, ratio_assumed=sim / assumed if sim is not None else None,
+                             note="Paper prints 1.89e-2, inconsistent with its J; Assumed 1.89e-3")
+            rows.append(entry)
+    return rows
+
+
+def _fmt(v):
+    return "—" if v is None else f"{v:.3g}"
+
+
+def write_tables(folder, road_name, rows, road_settings):
+    spec = ROADS[road_name]
+    base = folder / spec["file"]
+    write_json(base.with_suffix(".json"), {"table": spec["table"], "road": road_settings, "rows": rows})
+    fields = ["row", "method", "paper", "sim", "ratio", "paper_label", "sim_label", "assumed", "ratio_assumed", "note"]
+    with open(base.with_suffix(".csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for entry in rows:
+            writer.writerow({k: ("" if entry.get(k) is None else entry.get(k, "")) for k in fields})
+    base.with_suffix(".md").write_text(tables_markdown(road_name, rows) + "\n")
+
+
+def tables_markdown(road_name, rows) -> str:
+    spec = ROADS[road_name]
+    by = {(e["row"], e["method"]): e for e in rows}
+    head = "| row | " + " | ".join(f"{m} Paper | {m} Sim | {m} ratio" for m in METHODS) + " |"
+    lines = [f"**{spec['table']}** ({road_name} road): RMS over the window, SI units. "
+             "Paper = the paper's Table; Sim = this simulation; ratio = Sim/Paper.", "", head,
+             "|" + "---|" * (1 + 3 * len(METHODS))]
+    for row in paper.ROWS:
+        cells = []
+        for m in METHODS:
+            e = by[row, m]
+            paper_cell = _fmt(e["paper"])
+            ratio_cell = _fmt(e["ratio"])
+            if "assumed" in e:
+                paper_cell += f" (Assumed {e['assumed']:.3g})"
+                ratio_cell += f" ({_fmt(e['ratio_assumed'])})"
+            cells += [paper_cell, _fmt(e["sim"]), ratio_cell]
+        lines.append(f"| {paper.ROW_LABELS[row]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def observer_phase(result, frequency_hz: float, window_s) -> dict:
+    """Amplitude ratio and phase lag of ŵ against w at the road frequency (least-squares phasors)."""
+    c = result.trajectory.columns
+    mask = window_mask(c["time_s"], window_s)
+    t = c["time_s"][mask]
+    basis = np.column_stack([np.sin(2 * np.pi * frequency_hz * t), np.cos(2 * np.pi * frequency_hz * t)])
+    phasor = lambda x: complex(np.linalg.lstsq(basis, x, rcond=None)[0] @ np.array([1, 1j]))  # sin + j·cos
+    ratio = phasor(c["w_hat_m"][mask]) / phasor(c["road_w_m"][mask])
+    return {"amplitude_ratio": abs(ratio), "phase_lag_deg": float(-np.degrees(np.angle(ratio)))}
+
+
+def verdicts(results: dict, phase: dict) -> list[dict]:
+    out = []
+    for road_name, runs in results.items():
+        for row in ("acc_z1", "vel_z1", "z1", "susp", "tire", "J"):
+            a, b, c = (_sim_value(runs[m], row) for m in "ABC")
+            ok = a < b < c
+            out.append({"claim": f"A < B < C for {row} on the {road_name} road", "reproduced": ok,
+                        "numbers": f"A {a:.3g}, B {b:.3g}, C {c:.3g}"})
+    ua, ub = (results["random"][m].metrics["rms"]["u"] for m in "AB")
+    out.append({"claim": "A's u below B's on the random road", "reproduced": ua < ub,
+                "numbers": f"u A {ua:.3g} N, B {ub:.3g} N (Paper 42.7 N, 43.2 N)"})
+    out.append({"claim": "on the sine road ŵ has w's amplitude, with a slight phase shift (Fig. 4)",
+                "reproduced": abs(phase["amplitude_ratio"] - 1) < 0.1 and 0 < phase["phase_lag_deg"] < 20,
+                "numbers": f"amplitude ratio {phase['amplitude_ratio']:.3f}, lag {phase['phase_lag_deg']:.1f}° "
+                           "(rule: ratio within 10 %, lag between 0 and 20°)"})
+    for road_name, runs in results.items():
+        a, d = (_sim_value(runs[m], "acc_z1") for m in "AD")
+        out.append({"claim": f"A much better than the conventional sliding mode D ({road_name} road, z̈1)",
+                    "reproduced": a < d, "numbers": f"A {a:.3g}, D {d:.3g} m/s²"})
+    return out
+
+
+def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 15) -> dict:
+    """Run everything and write DIR; returns the summary written to summary.json."""
+    t_start = time.perf_counter()
+    calibrations, results, printed, road_settings = {}, {}, {}, {}
+    run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
+    with _progress(2 * (1 + len(METHODS) + 4) + 2 * tune_evals, "reproduce") as bar:
+        for road_name, spec in ROADS.items():
+            base = build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])})
+            cal = calibrate_amplitude(base, paper.TABLE_1_SINE["C"]["acc_z1"] if road_name == "sine"
+                                      else paper.TABLE_2_RANDOM["C"]["acc_z1"])
+            bar.update(1)
+            calibrations[road_name] = cal
+            road = {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: cal.amplitude_m}
+            road_settings[road_name] = road
+            results[road_name] = {}
+            for method in METHODS:
+                results[road_name][method] = run(build_config({"run": {**run_cfg, "method": method}, "road": road}))
+                bar.update(1)
+            for method in "AB":
+                for design in ("continuous", "discrete"):
+                    r = run(build_config({"run": {**run_cfg, "method": method}, "road": road,
+                                          "controller": {"design": design, "design_r": 1e-8}}))
+                    printed[road_name, method, design] = r.metrics
+                    bar.update(1)
+        tune_base = build_config({"run": {**run_cfg, "method": "A"}, "road": road_settings["sine"]})
+        tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar),
+                 "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar)}
+
+    window = (transient_s, duration_s)
+    phase = observer_phase(results["sine"]["A"], 4.0, window)
+    claims = verdicts(results, phase)
+    with atomic_directory(out_dir) as tmp:
+        tables = {}
+        for road_name, spec in ROADS.items():
+            rows = table_rows(road_name, results[road_name])
+            tables[road_name] = rows
+            write_tables(tmp, road_name, rows, road_settings[road_name])
+            runs = {m: results[road_name][m] for m in "ABC"}
+            f_time, f_psd, f_road = spec["fig_files"]
+            span = (duration_s - 2.0, duration_s) if road_name == "sine" else (duration_s - 5.0, duration_s)
+            figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span)
+            figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
+            figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
+                                  span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
+            recording = Recording(rrd_path=tmp / f"reproduce_{road_name}.rrd", application_id=f"qcsim-reproduce-{road_name}")
+            try:
+                record([results[road_name][m] for m in METHODS], recording)
+            finally:
+                recording.close()
+        seconds = time.perf_counter() - t_start
+        summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
+                   "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
+                   "printed_settings": {f"{road}/{method}/{design}": {"diverged": m["diverged"],
+                                                                     "diverged_at_s": m["diverged_at_s"]}
+                                        for (road, method, design), m in printed.items()},
+                   "observer_phase_sine": phase, "verdicts": claims,
+                   "tuned": {k: v.as_dict() for k, v in tuned.items()}}
+        write_json(tmp / "summary.json", summary)
+        (tmp / "report.md").write_text(report_markdown(summary, tables, results))
+    return summary
+
+
+def report_markdown(summary, tables, results) -> str:
+    from qcsim.config import ControlConfig
+
+    control = ControlConfig()
+    cal = summary["calibration"]
+    lines = ["# Reproduction of Yoshimura, Kume, Kurimoto and Hino (2001), Tables 1-2 and Figures 2-7", "",
+             f"Simulated: the 3-DOF MuJoCo rig (eq. 2-4, RK4 at 0.5 ms), {summary['duration_s']:g} s per run, "
+             f"metrics over {summary['window_s'][0]:g}-{summary['window_s'][1]:g} s; methods A (sliding mode, "
+             "proposed), B (LQ), C (passive), D (conventional sliding mode); Δt = 0.01 s, d = 0.04 s. "
+             f"Wall time: {summary['seconds']:.1f} s.", "",
+             "## Assumptions (every one labelled Assumed)", "",
+             f"- **Road amplitudes** (not printed): the amplitude at which the passive rig has the paper's passive "
+             f"body-acceleration RMS, found by Brent's method. Sine 4 Hz: {1e3 * cal['sine']['amplitude_m']:.4g} mm "
+             f"(acc RMS {cal['sine']['achieved_acc_rms']:.5g} against 1.74 m/s²). Random (flat PSD to 5 Hz, seed 0): "
+             f"RMS {1e3 * cal['random']['amplitude_m']:.4g} mm (acc RMS {cal['random']['achieved_acc_rms']:.5g} "
+             "against 1.32 m/s²).",
+             f"- **LQ weight r for the design: {control.design_r:g}**, not the printed 1e-8. With 1e-8 the "
+             "sampled, delayed loop is unstable on the 3-DOF rig. The unstable mode is m3's 45.7 Hz table mode, "
+             "which eq. 4 leaves undamped (damping ratio 0.0012). J below uses the printed weights.",
+             f"- **LQ design variant: {control.design}** (eq. 10 as printed), in relative coordinates.",
+             "- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = 20 N. u_E,lin is the equivalent "
+             "control of the linear design model; with eq. 12's F, D diverges.",
+             "- **Table 1's passive suspension entry:** the paper prints 1.89×10⁻² m, but q1·ż1² alone already "
+             "makes its J. The ratio is given against both, and 1.89×10⁻³ is Assumed.",
+             "- **Observer T, u_s*, ε:** the paper's values (0, 0, 0.007, 0.012), 1.01, 0.01. Their tuned "
+             "counterparts are below.", "",
+             "## The printed setting (r = 1e-8) run as printed", ""]
+    for key, value in summary["printed_settings"].items():
+        state = f"diverged at {value['diverged_at_s']:.2f} s" if value["diverged"] else "ran without diverging"
+        lines.append(f"- {key}: {state}")
+    for road_name in ROADS:
+        spec = ROADS[road_name]
+        lines += ["", f"## {spec['table']}: {road_name} road", "", tables_markdown(road_name, tables[road_name]), ""]
+        for fig, name in zip(spec["figs"], spec["fig_files"]):
+            lines.append(f"![{fig}]({name})")
+        lines.append("")
+        lines.append(f"Rerun recording of all methods: `reproduce_{road_name}.rrd` (`qcsim view` it).")
+    lines += ["", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
+    for v in summary["verdicts"]:
+        lines.append(f"| {v['claim']} | {'reproduced' if v['reproduced'] else '**not reproduced**'} | {v['numbers']} |")
+    lines += ["", "## Tuned in simulation (`qcsim tune`, sine road, Method A)", "",
+              "| setting | Paper | tuned (Sim) | objective: start → best | evaluations | time |", "|---|---|---|---|---|---|"]
+    for tuned in summary["tuned"].values():
+        names = ", ".join(tuned["names"])
+        lines.append(f"| {names} | {', '.join(f'{v:.4g}' for v in tuned['start'])} | "
+                     f"{', '.join(f'{v:.4g}' for v in tuned['best'])} | {tuned['objective']}: "
+                     f"{tuned['start_score']:.4g} → {tuned['best_score']:.4g} | {tuned['evaluations']} | "
+                     f"{tuned['seconds']:.1f} s |")
+    return "\n".join(lines) + "\n"

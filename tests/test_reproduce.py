@@ -1,0 +1,92 @@
+"""`qcsim reproduce` shortened (a few seconds of simulated time) end to end, the calibration rule,
+and `qcsim tune` on a tiny budget."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from qcsim import paper
+from qcsim.calibrate import calibrate_amplitude
+from qcsim.config import build_config
+from qcsim.experiments import run
+from qcsim.tune import tune_sliding
+
+EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "table2_random.md", "table2_random.csv",
+                  "table2_random.json", "fig2_sine_acceleration.png", "fig3_sine_spectral_density.png",
+                  "fig4_sine_road_estimate.png", "fig5_random_acceleration.png", "fig6_random_spectral_density.png",
+                  "fig7_random_road_estimate.png", "reproduce_sine.rrd", "reproduce_random.rrd", "report.md",
+                  "summary.json"}
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "reproduce"
+    proc = subprocess.run([sys.executable, "-m", "qcsim.cli", "reproduce", "--out", str(out), "--duration", "6",
+                           "--transient", "2", "--tune-evals", "3"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_every_file_is_written(reproduction):
+    assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES
+    for name in EXPECTED_FILES:
+        if name.endswith(".png"):
+            data = (reproduction / name).read_bytes()
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+
+
+@pytest.mark.parametrize("stem", ["table1_sine", "table2_random"])
+def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
+    doc = json.loads((reproduction / f"{stem}.json").read_text())
+    rows = {(r["row"], r["method"]): r for r in doc["rows"]}
+    assert len(rows) == len(paper.ROWS) * 4
+    with (reproduction / f"{stem}.csv").open() as f:
+        for line in csv.DictReader(f):
+            entry = rows[line["row"], line["method"]]
+            for key in ("paper", "sim", "ratio"):
+                assert (line[key] == "" and entry[key] is None) or float(line[key]) == entry[key]
+    markdown = (reproduction / f"{stem}.md").read_text()
+    for (row, method), entry in rows.items():
+        if entry["sim"] is not None:
+            assert f"{entry['sim']:.3g}" in markdown
+        if entry["paper"] is not None:
+            assert f"{entry['paper']:.3g}" in markdown
+    for method, values in (paper.TABLE_1_SINE if stem == "table1_sine" else paper.TABLE_2_RANDOM).items():
+        for row, value in values.items():
+            assert rows[row, method]["paper"] == value and rows[row, method]["paper_label"] in ("Paper", "—")
+
+
+def test_report_names_every_assumption_and_verdict(reproduction):
+    report = (reproduction / "report.md").read_text()
+    for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Method D's law",
+                   "Table 1's passive suspension entry", "Observer T", "run as printed", "Verdicts",
+                   "A's u below B's on the random road", "phase shift", "Tuned in simulation"):
+        assert phrase in report, phrase
+    for figure in EXPECTED_FILES:
+        if figure.endswith(".png"):
+            assert f"]({figure})" in report
+    summary = json.loads((reproduction / "summary.json").read_text())
+    assert set(summary["printed_settings"]) == {f"{r}/{m}/{d}" for r in ("sine", "random") for m in "AB"
+                                                for d in ("continuous", "discrete")}
+
+
+@pytest.mark.parametrize("kind, target", [("sine", 1.74), ("random", 1.32)])
+def test_calibrated_passive_run_hits_its_target(kind, target):
+    config = build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0}, "road": {"kind": kind}})
+    cal = calibrate_amplitude(config, target)
+    field = "amplitude_m" if kind == "sine" else "rms_m"
+    check = run(build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0},
+                              "road": {"kind": kind, field: cal.amplitude_m}}))  # an independent run
+    assert check.metrics["rms"]["acc_z1"] == pytest.approx(target, rel=5e-3)
+
+
+def test_tune_on_a_tiny_budget_improves_J():
+    config = build_config({"run": {"method": "A", "duration_s": 6.0, "transient_s": 2.0},
+                           "road": {"kind": "sine", "amplitude_m": 2.16e-3}})
+    result = tune_sliding(config, max_evals=6)
+    assert result.evaluations <= 6
+    assert result.best_score < result.start_score
+    assert result.start == (1.01, 0.01)
