@@ -177,7 +177,7 @@ def _cmd_run(args) -> int:
             results.append(run(config))
         (write_run(results[0], args.out) if len(results) == 1 else write_runs(results, args.out))
         if recording is not None:
-            record(results, recording)
+            record({"": results}, recording)
     finally:
         if recording is not None:
             recording.close(ok=len(results) == len(configs))

@@ -115,11 +115,15 @@ def write_runs(results: list[RunResult], out_dir) -> None:
             _write_files(result, tmp / result.config.method)
 
 
-def record(results: list[RunResult], recording) -> None:
-    """Log the runs side by side into an open `qcsim.recording.Recording`."""
+def record(groups: dict[str, list[RunResult]], recording) -> None:
+    """Log runs side by side into an open `qcsim.recording.Recording`: {prefix: [results]}, one
+    blueprint tab per prefix ("" for a single group)."""
     from qcsim import recording as rec_mod
     from qcsim.model import build_model, rig_geometry
 
-    geometry = rig_geometry(build_model(results[0].params))
-    runs = [(r.config.method, r.trajectory, r.metrics, r.psd) for r in results]
-    rec_mod.record_runs(recording.stream, runs, geometry)
+    first = next(iter(groups.values()))[0]
+    geometry = rig_geometry(build_model(first.params))
+    for prefix, results in groups.items():
+        runs = [(r.config.method, r.trajectory, r.metrics, r.psd) for r in results]
+        rec_mod.record_runs(recording.stream, runs, geometry, prefix=prefix, send_blueprint=False)
+    recording.stream.send_blueprint(rec_mod.blueprint([(p, [r.config.method for r in rs]) for p, rs in groups.items()]))

@@ -17,6 +17,8 @@ Entity paths (M is the method, A, B, C or D; several methods share one recording
                                           (m/s²)²/Hz, against frequency in Hz (the abscissa)
     M/metrics                             TextDocument: the run's metrics table (as in metrics.json)
 
+`qcsim reproduce` puts both roads in one recording, each under its own prefix (`sine/A/...`,
+`random/A/...`, `sine/rig/guide_poles`), with one blueprint tab per road.
 Each method's rig stands METHOD_SPACING_M further along x, so the rigs stand side by side in the 3D
 view. Displacements are drawn DISPLACEMENT_SCALE times larger than life (millimetres on a
 one-metre rig would not be seen); the series hold the true values.
@@ -110,23 +112,24 @@ def _zigzag(bottom, top, *, coils=6, width=0.04):
     return pts.reshape(n, k, 3)
 
 
-def log_static_rig(rec, geometry, n_methods: int) -> None:
+def log_static_rig(rec, geometry, n_methods: int, prefix: str = "") -> None:
     """The guide poles of every rig (static)."""
     strips = []
     for i in range(n_methods):
         x0 = i * METHOD_SPACING_M
         strips += [[[x0 + x, 0.0, 0.0], [x0 + x, 0.0, geometry.pole_height_m]] for x in geometry.pole_x_m]
-    rec.log("rig/guide_poles", rr.LineStrips3D(strips, colors=[(160, 160, 170)], radii=0.01), static=True)
+    rec.log(f"{prefix}rig/guide_poles", rr.LineStrips3D(strips, colors=[(160, 160, 170)], radii=0.01), static=True)
 
 
-def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, psd) -> None:
-    """Send one run's whole trajectory as columns, then its PSD and metrics table."""
+def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, psd, prefix: str = "") -> None:
+    """Send one run's whole trajectory as columns, then its PSD and metrics table, under prefix + method."""
     c = trajectory.columns
     # Whole nanoseconds: Rerun truncates float seconds (2.11 s would become 2.109999999 s).
     time = [rr.TimeColumn("time", duration=np.round(c["time_s"] * 1e9).astype("timedelta64[ns]"))]
     n = len(c["time_s"])
     color = METHOD_COLORS.get(method, (120, 120, 120))
-    base = f"{method}/rig"
+    root = f"{prefix}{method}"
+    base = f"{root}/rig"
     x0 = index * METHOD_SPACING_M
     scale = DISPLACEMENT_SCALE
     wp = c["w_prime_m"]
@@ -167,15 +170,15 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
 
     for column, (entity, label) in SERIES.items():
         if column in c:
-            path = f"{method}/series/{entity}"
+            path = f"{root}/series/{entity}"
             rec.log(path, rr.SeriesLines(names=f"{method}: {label}", colors=[color]), static=True)
             rec.send_columns(path, indexes=time, columns=rr.Scalars.columns(scalars=c[column]))
     if len(psd):
         freq, density = psd
-        rec.log(f"{method}/psd/acc_z1", rr.BarChart(density, abscissa=freq, color=color,
+        rec.log(f"{root}/psd/acc_z1", rr.BarChart(density, abscissa=freq, color=color,
                                                     widths=np.full(len(freq), 0.8 * (freq[1] - freq[0]))),
                 static=True)
-    rec.log(f"{method}/metrics", rr.TextDocument(metrics_markdown(method, metrics), media_type="text/markdown"),
+    rec.log(f"{root}/metrics", rr.TextDocument(metrics_markdown(method, metrics), media_type="text/markdown"),
             static=True)
 
 
@@ -190,39 +193,45 @@ def metrics_markdown(method: str, metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def blueprint(methods) -> rrb.Blueprint:
-    """The paper's figure panels beside the 3D rig."""
+def _layout(methods, prefix="", name=None):
+    """The paper's figure panels beside the 3D rig, for the runs under `prefix`."""
     methods = list(methods)
     middle = 0.5 * (len(methods) - 1) * METHOD_SPACING_M
-    series = lambda entity: [f"+ /{m}/series/{entity}" for m in methods]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(name="Rig (displacements ×20)", origin="/",
-                              contents=["+ /rig/**"] + [f"+ /{m}/rig/**" for m in methods],
-                              eye_controls=rrb.EyeControls3D(
-                                  position=[middle, -0.7 - 0.75 * len(methods), 0.95],
-                                  look_target=[middle, 0.0, 0.45], eye_up=[0, 0, 1])),
-            rrb.Vertical(
-                rrb.TimeSeriesView(name="Fig. 2/5: body acceleration z̈1 [m/s²]", contents=series("acc_z1")),
-                rrb.BarChartView(name="Fig. 3/6: PSD of z̈1 [(m/s²)²/Hz] against frequency [Hz]",
-                                 contents=[f"+ /{m}/psd/**" for m in methods]),
-                rrb.TimeSeriesView(name="Fig. 4/7: road w and estimate ŵ [m]",
-                                   contents=series("road_w") + series("w_hat")),
-                rrb.Tabs(*[rrb.TextDocumentView(name=f"metrics {m}", origin=f"/{m}/metrics") for m in methods]),
-            ),
-            column_shares=[2, 3],
+    roots = [f"/{prefix}{m}" for m in methods]
+    series = lambda entity: [f"+ {r}/series/{entity}" for r in roots]
+    return rrb.Horizontal(
+        rrb.Spatial3DView(name="Rig (displacements ×20)", origin="/",
+                          contents=[f"+ /{prefix}rig/**"] + [f"+ {r}/rig/**" for r in roots],
+                          eye_controls=rrb.EyeControls3D(
+                              position=[middle, -0.7 - 0.75 * len(methods), 0.95],
+                              look_target=[middle, 0.0, 0.45], eye_up=[0, 0, 1])),
+        rrb.Vertical(
+            rrb.TimeSeriesView(name="Fig. 2/5: body acceleration z̈1 [m/s²]", contents=series("acc_z1")),
+            rrb.BarChartView(name="Fig. 3/6: PSD of z̈1 [(m/s²)²/Hz] against frequency [Hz]",
+                             contents=[f"+ {r}/psd/**" for r in roots]),
+            rrb.TimeSeriesView(name="Fig. 4/7: road w and estimate ŵ [m]",
+                               contents=series("road_w") + series("w_hat")),
+            rrb.Tabs(*[rrb.TextDocumentView(name=f"metrics {m}", origin=f"{r}/metrics")
+                       for m, r in zip(methods, roots)]),
         ),
-        collapse_panels=True,
+        column_shares=[2, 3],
+        name=name,
     )
 
 
-def record_runs(rec, runs, geometry) -> None:
-    """Log several (method, trajectory, metrics, psd) runs side by side, with the blueprint."""
-    methods = [r[0] for r in runs]
-    log_static_rig(rec, geometry, len(runs))
+def blueprint(groups) -> rrb.Blueprint:
+    """groups: [(prefix, methods), ...]; one group is the layout itself, several are tabs."""
+    layouts = [_layout(methods, prefix, name=prefix.rstrip("/") or None) for prefix, methods in groups]
+    return rrb.Blueprint(layouts[0] if len(layouts) == 1 else rrb.Tabs(*layouts), collapse_panels=True)
+
+
+def record_runs(rec, runs, geometry, *, prefix: str = "", send_blueprint: bool = True) -> None:
+    """Log several (method, trajectory, metrics, psd) runs side by side under `prefix`."""
+    log_static_rig(rec, geometry, len(runs), prefix)
     for index, (method, trajectory, metrics, psd) in enumerate(runs):
-        log_run(rec, method, index, trajectory, geometry, metrics, psd)
-    rec.send_blueprint(blueprint(methods))
+        log_run(rec, method, index, trajectory, geometry, metrics, psd, prefix)
+    if send_blueprint:
+        rec.send_blueprint(blueprint([(prefix, [r[0] for r in runs])]))
 
 
 def view(path) -> None:

@@ -6,7 +6,7 @@ What it runs, on the 3-DOF MuJoCo rig with the default settings (README, "Contro
   3. The printed LQ setting (r = 1e-8, both designs) for A and B: stable or diverged, and when.
   4. `qcsim tune` on the sine road: u_s*, ε and T beside the paper's.
 Writes into DIR (atomically): table1_sine.{md,csv,json}, table2_random.{md,csv,json},
-fig2-fig7 PNGs, reproduce_sine.rrd and reproduce_random.rrd (all methods side by side), report.md.
+fig2-fig7 PNGs, reproduce.rrd (every run, a blueprint tab per road), summary.json, report.md.
 Every number is labelled Paper, Sim or Assumed.
 """
 
@@ -184,11 +184,12 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
             figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
                                   span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
-            recording = Recording(rrd_path=tmp / f"reproduce_{road_name}.rrd", application_id=f"qcsim-reproduce-{road_name}")
-            try:
-                record([results[road_name][m] for m in METHODS], recording)
-            finally:
-                recording.close()
+
+        recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
+        try:
+            record({f"{road}/": [results[road][m] for m in METHODS] for road in ROADS}, recording)
+        finally:
+            recording.close()
         seconds = time.perf_counter() - t_start
         summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
                    "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
@@ -238,8 +239,9 @@ def report_markdown(summary, tables, results) -> str:
         for fig, name in zip(spec["figs"], spec["fig_files"]):
             lines.append(f"![{fig}]({name})")
         lines.append("")
-        lines.append(f"Rerun recording of all methods: `reproduce_{road_name}.rrd` (`qcsim view` it).")
-    lines += ["", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
+
+    lines += ["", "All runs of both roads are in the Rerun recording `reproduce.rrd` (`qcsim view reproduce.rrd`; "
+              "a tab per road, entity paths `sine/A/...`, `random/A/...`).", "", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
     for v in summary["verdicts"]:
         lines.append(f"| {v['claim']} | {'reproduced' if v['reproduced'] else '**not reproduced**'} | {v['numbers']} |")
     lines += ["", "## Tuned in simulation (`qcsim tune`, sine road, Method A)", "",

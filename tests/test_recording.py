@@ -24,7 +24,7 @@ def recorded(tmp_path_factory):
     results = [run(build_config({"run": {"method": m, "duration_s": 3.0, "transient_s": 1.0},
                                  "road": {"kind": "sine", "amplitude_m": 3e-3}})) for m in ("A", "C")]
     rec = Recording(rrd_path=path)
-    record(results, rec)
+    record({"": results}, rec)
     rec.close()
     reader = RrdReader(path)
     chunks = {}

@@ -17,7 +17,7 @@ from qcsim.tune import tune_sliding
 EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "table2_random.md", "table2_random.csv",
                   "table2_random.json", "fig2_sine_acceleration.png", "fig3_sine_spectral_density.png",
                   "fig4_sine_road_estimate.png", "fig5_random_acceleration.png", "fig6_random_spectral_density.png",
-                  "fig7_random_road_estimate.png", "reproduce_sine.rrd", "reproduce_random.rrd", "report.md",
+                  "fig7_random_road_estimate.png", "reproduce.rrd", "report.md",
                   "summary.json"}
 
 
@@ -57,6 +57,18 @@ def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
     for method, values in (paper.TABLE_1_SINE if stem == "table1_sine" else paper.TABLE_2_RANDOM).items():
         for row, value in values.items():
             assert rows[row, method]["paper"] == value and rows[row, method]["paper_label"] in ("Paper", "—")
+
+
+def test_one_recording_holds_every_run(reproduction):
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(reproduction / "reproduce.rrd")
+    paths = {chunk.entity_path for chunk in reader.stream()}
+    for road in ("sine", "random"):
+        assert f"/{road}/rig/guide_poles" in paths
+        for method in "ABCD":
+            assert {f"/{road}/{method}/series/acc_z1", f"/{road}/{method}/rig/car_body"} <= paths
+    assert len(reader.blueprints()) == 1
 
 
 def test_report_names_every_assumption_and_verdict(reproduction):
