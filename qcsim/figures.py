@@ -42,6 +42,8 @@ def time_response(results: dict, path, *, figure: str, road: str, span_s: tuple[
 def spectral_density(results: dict, path, *, figure: str, road: str, max_hz: float = 20.0):
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for method, result in results.items():
+        if not len(result.psd):  # diverged: no spectrum
+            continue
         freq, psd = result.psd
         keep = (freq > 0) & (freq <= max_hz)
         ax.semilogy(freq[keep], psd[keep], color=COLORS[method], lw=1.2, label=NAMES[method])

@@ -118,25 +118,36 @@ def observer_phase(result, frequency_hz: float, window_s) -> dict:
     return {"amplitude_ratio": abs(ratio), "phase_lag_deg": float(-np.degrees(np.angle(ratio)))}
 
 
-def verdicts(results: dict, phase: dict) -> list[dict]:
+def _ordered(values: dict) -> tuple[bool, str]:
+    """Whether the values are strictly increasing in the given order; a diverged run breaks any claim."""
+    text = ", ".join(f"{k} {'diverged' if v is None else format(v, '.3g')}" for k, v in values.items())
+    numbers = list(values.values())
+    ok = None not in numbers and all(x < y for x, y in zip(numbers, numbers[1:]))
+    return ok, text
+
+
+def verdicts(results: dict, phase: dict | None) -> list[dict]:
+    value = lambda road, m, row: None if results[road][m].metrics["diverged"] else _sim_value(results[road][m], row)
     out = []
-    for road_name, runs in results.items():
+    for road_name in results:
         for row in ("acc_z1", "vel_z1", "z1", "susp", "tire", "J"):
-            a, b, c = (_sim_value(runs[m], row) for m in "ABC")
-            ok = a < b < c
-            out.append({"claim": f"A < B < C for {row} on the {road_name} road", "reproduced": ok,
-                        "numbers": f"A {a:.3g}, B {b:.3g}, C {c:.3g}"})
-    ua, ub = (results["random"][m].metrics["rms"]["u"] for m in "AB")
-    out.append({"claim": "A's u below B's on the random road", "reproduced": ua < ub,
-                "numbers": f"u A {ua:.3g} N, B {ub:.3g} N (Paper 42.7 N, 43.2 N)"})
-    out.append({"claim": "on the sine road ŵ has w's amplitude, with a slight phase shift (Fig. 4)",
-                "reproduced": abs(phase["amplitude_ratio"] - 1) < 0.1 and 0 < phase["phase_lag_deg"] < 20,
-                "numbers": f"amplitude ratio {phase['amplitude_ratio']:.3f}, lag {phase['phase_lag_deg']:.1f}° "
-                           "(rule: ratio within 10 %, lag between 0 and 20°)"})
-    for road_name, runs in results.items():
-        a, d = (_sim_value(runs[m], "acc_z1") for m in "AD")
+            ok, text = _ordered({m: value(road_name, m, row) for m in "ABC"})
+            out.append({"claim": f"A < B < C for {row} on the {road_name} road", "reproduced": ok, "numbers": text})
+    ok, text = _ordered({m: value("random", m, "u") for m in "AB"})
+    out.append({"claim": "A's u below B's on the random road", "reproduced": ok,
+                "numbers": f"u [N]: {text} (Paper 42.7 N, 43.2 N)"})
+    if phase is None:
+        out.append({"claim": "on the sine road ŵ has w's amplitude, with a slight phase shift (Fig. 4)",
+                    "reproduced": False, "numbers": "Method A diverged on the sine road"})
+    else:
+        out.append({"claim": "on the sine road ŵ has w's amplitude, with a slight phase shift (Fig. 4)",
+                    "reproduced": abs(phase["amplitude_ratio"] - 1) < 0.1 and 0 < phase["phase_lag_deg"] < 20,
+                    "numbers": f"amplitude ratio {phase['amplitude_ratio']:.3f}, lag {phase['phase_lag_deg']:.1f}° "
+                               "(rule: ratio within 10 %, lag between 0 and 20°)"})
+    for road_name in results:
+        ok, text = _ordered({m: value(road_name, m, "acc_z1") for m in "AD"})
         out.append({"claim": f"A much better than the conventional sliding mode D ({road_name} road, z̈1)",
-                    "reproduced": a < d, "numbers": f"A {a:.3g}, D {d:.3g} m/s²"})
+                    "reproduced": ok, "numbers": text + " m/s²"})
     return out
 
 
@@ -169,7 +180,8 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                  "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar)}
 
     window = (transient_s, duration_s)
-    phase = observer_phase(results["sine"]["A"], 4.0, window)
+    sine_a = results["sine"]["A"]
+    phase = None if sine_a.metrics["diverged"] else observer_phase(sine_a, 4.0, window)
     claims = verdicts(results, phase)
     with atomic_directory(out_dir) as tmp:
         tables = {}

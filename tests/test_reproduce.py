@@ -102,3 +102,18 @@ def test_tune_on_a_tiny_budget_improves_J():
     assert result.evaluations <= 6
     assert result.best_score < result.start_score
     assert result.start == (1.01, 0.01)
+
+
+def test_verdicts_survive_a_diverged_run():
+    """A diverged run makes every claim it takes part in 'not reproduced', and nothing crashes."""
+    import dataclasses
+
+    from qcsim.reproduce import verdicts
+
+    base = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}}))
+    diverged = dataclasses.replace(base, metrics={**base.metrics, "diverged": True, "J": None,
+                                                  "rms": {k: None for k in base.metrics["rms"]}})
+    results = {road: {"A": diverged, "B": base, "C": base, "D": base} for road in ("sine", "random")}
+    claims = verdicts(results, None)
+    assert claims and not any(c["reproduced"] for c in claims)
+    assert all("diverged" in c["numbers"] for c in claims)
