@@ -11,7 +11,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 COLORS = {"A": "#d62728", "B": "#1f77b4", "C": "#7f7f7f", "D": "#2ca02c"}
 NAMES = {"A": "A: sliding mode (proposed)", "B": "B: LQ", "C": "C: passive", "D": "D: conventional sliding mode"}

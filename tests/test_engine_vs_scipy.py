@@ -15,7 +15,6 @@ import pytest
 from conftest import SequenceController
 from controllers import PassiveController
 from qcsim.metrics import compute_metrics
-from qcsim.params import RigParameters
 from qcsim.plants import MujocoPlant, ScipyPlant
 from qcsim.roads import RandomRoad, SineRoad
 from qcsim.simulation import simulate
