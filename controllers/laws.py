@@ -18,12 +18,12 @@ the sampled-data design's has a zero at +1.56 rad/s (r = 3e-6), so D on it is un
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 
 import numpy as np
 
 from controllers.base import Measurement
+from controllers.delay import DelayLine
 from controllers.lq import LQDesign
 from controllers.observer import PAPER_T, RoadObserver
 from controllers.plant import PlantDescription
@@ -59,23 +59,17 @@ class _StatePipeline:
 
     def reset(self) -> None:
         self.observer.reset()
-        self.pending = collections.deque([0.0] * self.plant.delay_periods)
+        self.delay = DelayLine(self.plant.delay_periods, self.plant.force_limit_N)  # the plant's, mirrored
         self._signals = (0.0,) * len(self.signal_names)
-
-    def _clip(self, u):
-        lim = self.plant.force_limit_N
-        return u if lim is None else min(max(u, -lim), lim)
 
     def __call__(self, m: Measurement) -> float:
         x1 = np.array([m.vel_z1_m_per_s, m.z1_m, m.vel_z2_m_per_s, m.z2_m])
         w_hat = self.observer.estimate(x1) if self.settings.observer == "on" else m.w_true_m
-        x_hat = self.predictor.predict(np.append(x1, w_hat), list(self.pending))
+        x_hat = self.predictor.predict(np.append(x1, w_hat), self.delay.pending())
         s = float(self.g @ x_hat)
         u_E = -float(self.g @ self.plant.F(x_hat)) / self.gb  # eq. 12
         u = float(self.law(x_hat, s, u_E))
-        if self.pending:
-            self.pending.popleft()
-            self.pending.append(self._clip(u))
+        self.delay.push(u)
         self.observer.update(x1, m.u_applied_N)
         self._signals = (w_hat, s, u_E, *x_hat)
         return u

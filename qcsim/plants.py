@@ -10,11 +10,10 @@ sampling instants. Signals (`PLANT_COLUMNS`, SI units in the names):
 
 from __future__ import annotations
 
-import collections
-
 import mujoco
 import numpy as np
 
+from controllers.delay import DelayLine
 from qcsim import analytic
 from qcsim.errors import QcsimInputError
 from qcsim.model import RIG_XML, build_model, read_parameters
@@ -23,38 +22,6 @@ from qcsim.params import RigParameters
 PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "road_w_m",
                  "susp_m", "tire_m", "u_applied_N", "w_prime_m")
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
-
-
-class DelayLine:
-    """The pneumatic delay of eq. 23: the force applied on [t_i, t_i+1) is the command of tick
-    i − l (zero before the first command), clipped to the force limit.
-
-    Why not MuJoCo's actuator `delay`: the engine reads the delayed control at each RK4 stage
-    time, so the last stage of the step just before a switch already sees the new command
-    (measured: a 10 ms pulse moves the wheel 3 % more than the exact answer). Holding the applied
-    force in `ctrl` over whole control periods is exact for any integrator.
-    """
-
-    def __init__(self, periods: int, force_limit_N: float | None):
-        self.periods, self.limit = periods, force_limit_N
-        self.reset()
-
-    def reset(self) -> None:
-        self._queue = collections.deque([0.0] * self.periods)
-        self._applied = 0.0
-
-    def _clip(self, u: float) -> float:
-        return u if self.limit is None else min(max(u, -self.limit), self.limit)
-
-    def push(self, u_command_N: float) -> float:
-        """Enter the command of this tick; return the force applied over this period."""
-        self._queue.append(float(u_command_N))
-        self._applied = self._clip(self._queue.popleft())
-        return self._applied
-
-    def upcoming(self) -> float:
-        """The force applied from now on: already known when l ≥ 1, else the last one applied."""
-        return self._clip(self._queue[0]) if self._queue else self._applied
 
 
 class MujocoPlant:
