@@ -23,7 +23,7 @@ import dataclasses
 import numpy as np
 
 from controllers.base import Measurement
-from controllers.delay import DelayLine
+from controllers.batch import METHOD_CODES, BatchPipeline, PipelineArrays
 from controllers.lq import LQDesign
 from controllers.observer import PAPER_T, RoadObserver
 from controllers.plant import PlantDescription
@@ -43,61 +43,64 @@ class ControlSettings:
     predictor: str = "exact"
 
 
+def pipeline_arrays(plant: PlantDescription, design: LQDesign, settings: ControlSettings, method: str) -> PipelineArrays:
+    """The per-rig constants of one pipeline (N = 1) for `controllers.batch`."""
+    observer = RoadObserver(plant.A, plant.b, plant.dt_s, settings.T)
+    predictor = Predictor(plant.A, plant.b, plant.dt_s, plant.delay_periods, settings.predictor)
+    g = np.asarray(design.g, dtype=float)
+    one = lambda v: np.array([v], dtype=float)
+    return PipelineArrays(
+        g=g[None], h=(plant.A.T @ g)[None], gb=one(g @ plant.b),
+        q_bump=one(-g[0] / plant.m1_kg + g[2] / plant.m2_kg), k_bump=one(plant.k_bump_N_per_m), gap=one(plant.gap_m),
+        T=observer.T[None].astype(float), decay=one(observer.decay), gain=one(observer.gain),
+        beta=np.asarray(observer.beta, dtype=float)[None], gamma=one(observer.gamma),
+        S=predictor.state_map[None], P=predictor.input_map[None],
+        limit=one(np.inf if plant.force_limit_N is None else plant.force_limit_N),
+        method=np.array([METHOD_CODES[method]]), us_star=one(settings.us_star), epsilon=one(settings.epsilon_N),
+        switch_gain=one(settings.switch_gain_N), boundary=one(settings.boundary_layer),
+        observer_on=np.array([settings.observer == "on"]))
+
+
 class _StatePipeline:
+    """One rig's pipeline: `controllers.batch.BatchPipeline` with N = 1 (the same arithmetic)."""
+
     signal_names = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s",
                     "xhat_z2_m", "xhat_w_m")
+    method = ""
 
     def __init__(self, plant: PlantDescription, design: LQDesign, settings: ControlSettings = ControlSettings()):
         if settings.observer not in ("on", "true"):
             raise ValueError(f"observer={settings.observer!r} is invalid: on or true")
         self.plant, self.design, self.settings = plant, design, settings
         self.g = design.g
-        self.gb = float(design.g @ plant.b)
-        self.observer = RoadObserver(plant.A, plant.b, plant.dt_s, settings.T)
-        self.predictor = Predictor(plant.A, plant.b, plant.dt_s, plant.delay_periods, settings.predictor)
-        self.reset()
+        self.arrays = pipeline_arrays(plant, design, settings, self.method)
+        self._batch = BatchPipeline(self.arrays, plant.delay_periods)
 
     def reset(self) -> None:
-        self.observer.reset()
-        self.delay = DelayLine(self.plant.delay_periods, self.plant.force_limit_N)  # the plant's, mirrored
-        self._signals = (0.0,) * len(self.signal_names)
+        self._batch.reset()
 
     def __call__(self, m: Measurement) -> float:
-        x1 = np.array([m.vel_z1_m_per_s, m.z1_m, m.vel_z2_m_per_s, m.z2_m])
-        w_hat = self.observer.estimate(x1) if self.settings.observer == "on" else m.w_true_m
-        x_hat = self.predictor.predict(np.append(x1, w_hat), self.delay.pending())
-        s = float(self.g @ x_hat)
-        u_E = -float(self.g @ self.plant.F(x_hat)) / self.gb  # eq. 12
-        u = float(self.law(x_hat, s, u_E))
-        self.delay.push(u)
-        self.observer.update(x1, m.u_applied_N)
-        self._signals = (w_hat, s, u_E, *x_hat)
-        return u
+        x1 = np.array([[m.vel_z1_m_per_s, m.z1_m, m.vel_z2_m_per_s, m.z2_m]])
+        u = self._batch.step(x1, np.array([m.w_true_m]), np.array([m.u_applied_N]))
+        return float(u[0])
 
     def signals(self) -> tuple:
-        return self._signals
+        return tuple(float(v) for v in self._batch.signals[0])
 
 
 class LQController(_StatePipeline):
     """Method B: u = −gᵀx̂ (eq. 9)."""
 
-    def law(self, x_hat, s, u_E):
-        return -s
+    method = "B"
 
 
 class SlidingModeController(_StatePipeline):
     """Method A: u_s = −u_s*(|u_E| + ε)·sign(s) (eq. 14 on x̂, eq. 24), s = gᵀx̂ (eq. 11)."""
 
-    def law(self, x_hat, s, u_E):
-        st = self.settings
-        return -st.us_star * (abs(u_E) + st.epsilon_N) * np.sign(s)
+    method = "A"
 
 
 class ConventionalSlidingModeController(_StatePipeline):
     """Method D: u = u_E,lin − k_sw·s/(|s| + δ) (see the module docstring)."""
 
-    def law(self, x_hat, s, u_E):
-        st = self.settings
-        u_E_linear = -float(self.g @ (self.plant.A @ x_hat)) / self.gb
-        switch = np.sign(s) if st.boundary_layer == 0 else s / (abs(s) + st.boundary_layer)
-        return u_E_linear - st.switch_gain_N * switch
+    method = "D"

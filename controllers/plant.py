@@ -21,6 +21,8 @@ class PlantDescription:
       Q: (5, 5) state weight of eq. 8.   r: input weight of eq. 8, 1/N².
       dt_s: control period Δt.   delay_periods: l = d/Δt.
       force_limit_N: bound on the applied |u|, or None.
+      m1_kg, m2_kg, k_bump_N_per_m, gap_m: the masses and the bump springs of eq. 1, for ΔF of eq. 6
+        in closed form (the batch pipeline computes gᵀF(x) = (Aᵀg)ᵀx + gᵀΔF(x) from them).
     """
 
     A: np.ndarray
@@ -32,6 +34,10 @@ class PlantDescription:
     dt_s: float
     delay_periods: int
     force_limit_N: float | None = None
+    m1_kg: float = 1.0
+    m2_kg: float = 1.0
+    k_bump_N_per_m: float = 0.0
+    gap_m: float = 0.0
 
 
 # x_r = M x: the relative coordinates [ż1, z1 − z2, ż2, z2 − w] (design fact 1).

@@ -28,7 +28,8 @@ def plant_description(params, weights: CostWeights) -> PlantDescription:
     A, b, d = state_matrices(params)
     return PlantDescription(A=A, b=b, d=d, F=lambda x: nonlinear_drift(x, params), Q=weights.Q(), r=weights.r,
                             dt_s=params.control_period_s, delay_periods=params.delay_periods,
-                            force_limit_N=params.force_limit_N)
+                            force_limit_N=params.force_limit_N, m1_kg=params.m1_kg, m2_kg=params.m2_kg,
+                            k_bump_N_per_m=params.k1_bump_N_per_m, gap_m=params.a_m)
 
 
 def make_controller(method: str, params, control: ControlConfig):
