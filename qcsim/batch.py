@@ -1,0 +1,157 @@
+"""Batch runs: N configured runs on the 3-DOF rig stepped together.
+
+Each control tick: the N controllers are one array computation (`controllers.batch`), then the
+physics of all N rigs advances one control period in MuJoCo's C code (`mujoco.rollout`, threads
+`nthread`), with no Python per physics step. A batch equals N single runs (`qcsim.experiments.run`)
+bit for bit: the same models, road forces, delay line and controller arithmetic (tested).
+
+Constraints: every run on the 3-DOF plant with the same duration, timestep, control period and
+delay periods l (rigs may differ in any other parameter, road, method or controller setting).
+Memory: the road forces of every rig for the whole run (N × duration/h floats) plus the sampled
+signals (N × duration/Δt × 20 floats); no physics step is kept.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from controllers.batch import METHOD_CODES, BatchDelayLine, BatchPipeline, PipelineArrays
+from controllers.laws import ControlSettings, pipeline_arrays
+from controllers.lq import design_lq
+from qcsim import metrics as metrics_mod
+from qcsim.errors import QcsimInputError
+from qcsim.experiments import RunResult, plant_description, stability_report
+from qcsim.model import build_model, read_parameters
+from qcsim.plants import PLANT_COLUMNS
+from qcsim.simulation import DIVERGENCE_LIMIT_M, Trajectory
+
+PASSIVE = 3  # method code: u = 0
+SIGNALS = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s", "xhat_z2_m",
+           "xhat_w_m")
+
+
+def _check(configs):
+    if not configs:
+        raise QcsimInputError("configs", [], "at least one run")
+    first = configs[0]
+    for c in configs:
+        if c.plant != "3dof":
+            raise QcsimInputError("plant", c.plant, "3dof for batch runs")
+        if c.noise.active:
+            raise QcsimInputError("noise", c.noise, "no sensor noise in batch runs (yet)")
+        same = (c.duration_s == first.duration_s and c.rig.timestep_s == first.rig.timestep_s
+                and c.rig.control_period_s == first.rig.control_period_s
+                and c.rig.delay_periods == first.rig.delay_periods)
+        if not same:
+            raise QcsimInputError("configs", "mixed timing",
+                                  "one duration, timestep, control period and delay for the whole batch")
+
+
+def _arrays(config, params):
+    """Pipeline constants of one run; the passive method gets a valid design and u forced to 0."""
+    method = config.method if config.method != "C" else "B"
+    description = plant_description(params, config.control.design_weights)
+    arrays = pipeline_arrays(description, design_lq(description, config.control.design),
+                             config.control.settings if config.method != "C" else ControlSettings(), method)
+    if config.method == "C":
+        arrays.method = np.array([PASSIVE])
+    return arrays
+
+
+def run_batch(configs, *, nthread: int = 0) -> list[RunResult]:
+    """Run every config together; returns what `qcsim.experiments.run` returns for each."""
+    _check(configs)
+    n = len(configs)
+    models = [build_model(c.rig) for c in configs]
+    params = [read_parameters(m) for m in models]
+    p0 = params[0]
+    steps, dt, h = p0.steps_per_control, p0.control_period_s, p0.timestep_s
+    ticks = round(configs[0].duration_s / dt)
+    roads = [c.make_road() for c in configs]
+    forces = np.stack([p.K_support_N_per_m * r((np.arange(ticks * steps) + 0.5) * h) for p, r in zip(params, roads)])
+    w_ticks = np.stack([r(np.arange(ticks + 1) * dt) for r in roads])
+
+    stacked = PipelineArrays.stack([_arrays(c, p) for c, p in zip(configs, params)])
+    pipeline = BatchPipeline(stacked, p0.delay_periods)
+    plant_delay = BatchDelayLine(n, p0.delay_periods, stacked.limit)
+
+    obj = mujoco.mjtObj
+    m0 = models[0]
+    vib = mujoco.mj_name2id(m0, obj.mjOBJ_ACTUATOR, "vibrator")
+    pneu = mujoco.mj_name2id(m0, obj.mjOBJ_ACTUATOR, "pneumatic")
+    acc_adr = int(m0.sensor_adr[mujoco.mj_name2id(m0, obj.mjOBJ_SENSOR, "S1_body_accelerometer")]) + 2
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    nstate = mujoco.mj_stateSize(m0, spec)
+    threads = max(nthread, 1)
+    datas = [mujoco.MjData(m0) for _ in range(threads)]
+    state = np.empty((n, nstate))
+    for i, (m, d) in enumerate(zip(models, [mujoco.MjData(models[0])] * n)):
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_getState(m, d, state[i], spec)
+    gravity = np.array([p.gravity_m_per_s2 for p in params])
+    ratio = np.array([p.tire_deflection_ratio for p in params])
+
+    rows = np.zeros((n, ticks + 1, len(PLANT_COLUMNS)))
+    u_cmd = np.zeros((n, ticks + 1))
+    extra = np.zeros((n, ticks + 1, len(SIGNALS)))
+    alive = np.ones(n, dtype=bool)
+    last = np.full(n, ticks)
+    diverged_at = [None] * n
+    control = np.zeros((n, steps, m0.nu))
+    out_state = np.empty((n, steps, nstate))
+    out_sensor = np.empty((n, steps, m0.nsensordata))
+    pipeline.reset()
+    plant_delay.reset()
+    with mj_rollout.Rollout(nthread=nthread) as roller:
+        for i in range(ticks + 1):
+            qpos, qvel = state[:, 1:4], state[:, 4:7]
+            upcoming = plant_delay.upcoming()
+            sample_ok = np.all(np.isfinite(state[:, 1:7]), axis=1) & (np.max(np.abs(qpos), axis=1) <= DIVERGENCE_LIMIT_M)
+            sample_ok &= np.abs(state[:, 0] - i * steps * h) < 1e-9 * max(1.0, i * steps * h) + 1e-12  # no silent reset
+            for k in np.flatnonzero(alive & ~sample_ok):
+                alive[k], last[k], diverged_at[k] = False, i - 1, i * dt
+            z1, z2, wp = qpos[:, 0], qpos[:, 1], qpos[:, 2]
+            v1, v2 = qvel[:, 0], qvel[:, 1]
+            rows[:, i] = np.column_stack([np.zeros(n), v1, z1, v2, z2, w_ticks[:, i], z1 - z2, ratio * (z2 - wp),
+                                          upcoming, wp])
+            x1 = np.column_stack([v1, z1, v2, z2])
+            u = pipeline.step(x1, w_ticks[:, i], upcoming)
+            u = np.where(stacked.method == PASSIVE, 0.0, u)
+            u_cmd[:, i] = u
+            extra[:, i] = pipeline.signals
+            if i == ticks:
+                break
+            applied = plant_delay.push(np.where(alive, u, 0.0))
+            control[:, :, vib] = forces[:, i * steps:(i + 1) * steps]
+            control[:, :, pneu] = applied[:, None]
+            roller.rollout(models, datas, state, control, nstep=steps, state=out_state,
+                           sensordata=out_sensor, skip_checks=True)
+            rows[:, i, 0] = out_sensor[:, 0, acc_adr] - gravity  # the sensors of t_i, as a single run samples them
+            state = out_state[:, -1].copy()
+    # The acceleration at the last instant: one forward pass per rig, as a single run's last sample.
+    d = mujoco.MjData(m0)
+    for k, m in enumerate(models):
+        mujoco.mj_setState(m, d, state[k], spec)
+        d.ctrl[pneu] = plant_delay.upcoming()[k]
+        mujoco.mj_forward(m, d)
+        rows[k, ticks, 0] = d.sensordata[acc_adr] - gravity[k]
+
+    results = []
+    for k, config in enumerate(configs):
+        keep = slice(0, last[k] + 1)
+        columns = {"time_s": np.arange(last[k] + 1) * dt}
+        columns.update({name: rows[k, keep, j].copy() for j, name in enumerate(PLANT_COLUMNS)})
+        columns["u_command_N"] = u_cmd[k, keep].copy()
+        if config.method != "C":
+            columns.update({name: extra[k, keep, j].copy() for j, name in enumerate(SIGNALS)})
+        trajectory = Trajectory(columns, diverged_at[k] is not None, diverged_at[k], "3dof")
+        metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
+        psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
+        stability = None if config.method == "C" else stability_report(params[k], config.control)
+        results.append(RunResult(config, params[k], trajectory, metrics, psd, stability))
+    return results
+
+
+METHODS = tuple(METHOD_CODES) + ("C",)

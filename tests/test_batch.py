@@ -1,0 +1,56 @@
+"""Batch runs equal single runs bit for bit, on mixed methods, rig parameters and roads.
+
+Bits are compared after adding +0.0, which turns −0.0 into +0.0 and changes nothing else: a single
+run records u_applied from MuJoCo's actuator-force sensor, the batch from its delay line, and the
+two may differ in the sign of a zero force."""
+
+import numpy as np
+import pytest
+
+from qcsim.batch import run_batch
+from qcsim.config import build_config
+from qcsim.errors import QcsimInputError
+from qcsim.experiments import run
+
+MIXED = [("A", {"kind": "sine", "amplitude_m": 2e-3}, {}, {}),
+         ("B", {"kind": "random", "rms_m": 1e-3, "seed": 2}, {"m1_kg": 40.0}, {"design": "discrete"}),
+         ("C", {"kind": "sine", "amplitude_m": 3e-3}, {"k1_N_per_m": 17000.0}, {}),
+         ("D", {"kind": "random", "rms_m": 1e-3, "seed": 5}, {"m2_kg": 12.0, "force_limit_N": 30.0}, {}),
+         ("A", {"kind": "iso8608", "road_class": "B", "speed_m_per_s": 12.0}, {"c3_table_Ns_per_m": 20.0},
+          {"us_star": 1.3, "T": [0.0, 0.0, 0.02, 0.0], "predictor": "rectangle"}),
+         ("B", {"kind": "sine", "amplitude_m": 1e-3}, {}, {"observer": "true", "design_r": 1e-6})]
+
+
+def _configs(duration_s=3.0):
+    return [build_config({"run": {"method": m, "duration_s": duration_s, "transient_s": 1.0}, "road": road,
+                          "rig": rig, "controller": ctl}) for m, road, rig, ctl in MIXED]
+
+
+@pytest.mark.parametrize("nthread", [0, 2])
+def test_batch_equals_single_runs_bit_for_bit(nthread):
+    configs = _configs()
+    batch = run_batch(configs, nthread=nthread)
+    for config, b in zip(configs, batch):
+        single = run(config)
+        assert b.trajectory.columns.keys() == single.trajectory.columns.keys()
+        for name, values in single.trajectory.columns.items():
+            assert (values + 0.0).tobytes() == (b.trajectory.columns[name] + 0.0).tobytes(), (config.method, name)
+        assert b.metrics == single.metrics
+
+
+def test_divergence_in_a_batch_matches_the_single_run():
+    configs = [build_config({"run": {"method": "B", "duration_s": 2.0, "transient_s": 1.0},
+                             "controller": {"design_r": 1e-8}}),  # the printed r: diverges at 0.47 s
+               build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}})]
+    batch = run_batch(configs)
+    single = run(configs[0])
+    assert batch[0].metrics["diverged"] and batch[0].metrics["diverged_at_s"] == single.metrics["diverged_at_s"]
+    np.testing.assert_array_equal(batch[0].trajectory.columns["z1_m"], single.trajectory.columns["z1_m"])
+    assert not batch[1].metrics["diverged"] and batch[1].metrics == run(configs[1]).metrics
+
+
+def test_mixed_timing_is_a_clear_error():
+    a = build_config({"run": {"duration_s": 2.0, "transient_s": 1.0}})
+    b = build_config({"run": {"duration_s": 3.0, "transient_s": 1.0}})
+    with pytest.raises(QcsimInputError, match="one duration"):
+        run_batch([a, b])
