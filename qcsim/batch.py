@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from controllers.batch import METHOD_CODES, BatchDelayLine, BatchPipeline, PipelineArrays
+from controllers.batch import BatchDelayLine, BatchPipeline, PipelineArrays
 from controllers.laws import ControlSettings, pipeline_arrays
 from controllers.lq import design_lq
 from qcsim import metrics as metrics_mod
@@ -60,8 +60,11 @@ def _arrays(config, params):
     return arrays
 
 
-def run_batch(configs, *, nthread: int = 0) -> list[RunResult]:
-    """Run every config together; returns what `qcsim.experiments.run` returns for each."""
+def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[RunResult]:
+    """Run every config together; returns what `qcsim.experiments.run` returns for each.
+
+    stability: also compute each rig's LQ stability report (a few ms per rig; `run` always does).
+    """
     _check(configs)
     n = len(configs)
     models = [build_model(c.rig) for c in configs]
@@ -149,9 +152,8 @@ def run_batch(configs, *, nthread: int = 0) -> list[RunResult]:
         trajectory = Trajectory(columns, diverged_at[k] is not None, diverged_at[k], "3dof")
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
-        stability = None if config.method == "C" else stability_report(params[k], config.control)
-        results.append(RunResult(config, params[k], trajectory, metrics, psd, stability))
+        report = stability_report(params[k], config.control) if stability and config.method != "C" else None
+        results.append(RunResult(config, params[k], trajectory, metrics, psd, report))
     return results
 
 
-METHODS = tuple(METHOD_CODES) + ("C",)

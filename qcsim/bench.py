@@ -1,4 +1,5 @@
-"""`qcsim bench`: the closed loop's cost measured side by side with its floor and with scipy.
+"""`qcsim bench`: the closed loop's cost measured side by side with its floor and with scipy,
+and (run_closed_loop_benchmark) Method A single and batch runs against raw rollout.
 
 Contenders, timed in one process, interleaved, best of `repeats` each (machines are shared and
 noisy; the minimum is the least disturbed measurement):
@@ -113,4 +114,81 @@ def format_benchmark(r: dict) -> str:
         f"  throughput closed loop / rollout = {r['closed_loop_vs_rollout']:.2f}",
         f"  throughput closed loop / scipy   = {r['closed_loop_vs_scipy']:.1f}",
         f"  real-time factor of the closed loop = {r['realtime_factor']:.0f}x",
-    ])
+    ] + ([] if "batch_vs_rollout" not in r else [
+        "Method A, raw rollout of the same steps and threads as the floor:",
+        f"  single {r['single_seconds']['duration_s']:g} s run: {r['single_seconds']['closed_loop_method_A']:.2f} s "
+        f"against {r['single_seconds']['rollout']:.2f} s, single_vs_rollout = {r['single_vs_rollout']:.2f}",
+        f"  batch of {r['batch_seconds']['rigs']} x {r['batch_seconds']['duration_s']:g} s on "
+        f"{r['batch_seconds']['threads']} threads: {r['batch_seconds']['closed_loop_method_A']:.1f} s against "
+        f"{r['batch_seconds']['rollout']:.1f} s, batch_vs_rollout = {r['batch_vs_rollout']:.2f}",
+        f"  batch scaling from 1 thread: {r['batch_scaling_1_to_n_threads']:.2f}x",
+    ]))
+
+
+def _raw_rollout_seconds(models, forces, steps, nthread) -> float:
+    """One rollout call over the whole batch and every step: the engine's floor for that batch."""
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    data = mujoco.MjData(models[0])
+    state0 = np.empty((len(models), mujoco.mj_stateSize(models[0], spec)))
+    for k, m in enumerate(models):
+        mujoco.mj_resetData(m, data)
+        mujoco.mj_getState(m, data, state0[k], spec)
+    control = np.zeros((len(models), forces.shape[1], models[0].nu))
+    control[:, :, 0] = forces
+    datas = [mujoco.MjData(models[0]) for _ in range(max(nthread, 1))]
+    with rollout.Rollout(nthread=nthread) as roller:
+        t0 = time.perf_counter()
+        roller.rollout(models, datas, state0, control)
+        return time.perf_counter() - t0
+
+
+def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: int = 1000,
+                              batch_duration_s: float = 10.0, nthread: int = 2) -> dict:
+    """single_vs_rollout and batch_vs_rollout for Method A, and the batch's scaling 1 → nthread threads.
+
+    Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
+    the controllers, observer, predictor and bookkeeping cost nothing beside the engine.
+    """
+    from qcsim.batch import run_batch
+    from qcsim.config import build_config
+    from qcsim.experiments import run
+    from qcsim.model import build_model
+
+    single = build_config({"run": {"method": "A", "duration_s": single_duration_s,
+                                   "transient_s": min(1.0, single_duration_s / 2)},
+                           "road": {"kind": "sine", "amplitude_m": 2e-3}})
+    t0 = time.perf_counter()
+    run(single)
+    single_s = time.perf_counter() - t0
+    model = build_model(single.rig)
+    p = single.rig
+    steps = round(single_duration_s / p.timestep_s)
+    road = single.make_road()
+    forces = p.K_support_N_per_m * road((np.arange(steps) + 0.5) * p.timestep_s)
+    single_floor = _raw_rollout_seconds([model], forces[None], steps, 0)
+
+    rng = np.random.default_rng(0)
+    configs = [build_config({"run": {"method": "A", "duration_s": batch_duration_s,
+                                     "transient_s": min(1.0, batch_duration_s / 2)},
+                             "road": {"kind": "random", "rms_m": 1e-3, "seed": int(seed)},
+                             "rig": {"m1_kg": float(44.3 * rng.uniform(0.8, 1.2))}})
+               for seed in range(batch_rigs)]
+    timings = {}
+    for threads in sorted({1, nthread}):
+        t0 = time.perf_counter()
+        run_batch(configs, nthread=threads)
+        timings[threads] = time.perf_counter() - t0
+    models = [build_model(c.rig) for c in configs]
+    bsteps = round(batch_duration_s / p.timestep_s)
+    bforces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(bsteps) + 0.5) * p.timestep_s)
+                        for c in configs])
+    batch_floor = _raw_rollout_seconds(models, bforces, bsteps, nthread)
+    return {
+        "single_vs_rollout": single_floor / single_s,
+        "single_seconds": {"closed_loop_method_A": single_s, "rollout": single_floor, "duration_s": single_duration_s},
+        "batch_vs_rollout": batch_floor / timings[nthread],
+        "batch_seconds": {"closed_loop_method_A": timings[nthread], "rollout": batch_floor, "rigs": batch_rigs,
+                          "duration_s": batch_duration_s, "threads": nthread},
+        "batch_scaling_1_to_n_threads": timings[1] / timings[nthread],
+        "batch_seconds_by_threads": {str(k): v for k, v in timings.items()},
+    }

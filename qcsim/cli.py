@@ -64,6 +64,13 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--max-evals", type=int, default=20, metavar="N", help="evaluations per tuning (default 20)")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
+    sweep = sub.add_parser("sweep", help="many runs from a sweep TOML (grid and Monte Carlo), in batches")
+    sweep.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (see qcsim/sweep.py)")
+    sweep.add_argument("--out", default="runs/sweep", metavar="DIR", help="output directory (default runs/sweep)")
+    sweep.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
+    sweep.add_argument("--resume", action="store_true", help="continue DIR: skip the rows already in results.csv")
+
     view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
     view.add_argument("file", metavar="FILE", help="a recording written with --rrd")
 
@@ -71,6 +78,11 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds (default 20)")
     bench.add_argument("--repeats", type=int, default=3, metavar="N", help="timings per contender (default 3)")
+    bench.add_argument("--batch-rigs", type=int, default=1000, metavar="N",
+                       help="rigs in the batch benchmark (default 1000; 0 skips it)")
+    bench.add_argument("--batch-duration", type=float, default=10.0, metavar="S",
+                       help="seconds per batch run (default 10)")
+    bench.add_argument("--threads", type=int, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
     return parser
 
 
@@ -248,6 +260,46 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from qcsim.sweep import completed_rows, load_plan, run_sweep
+
+    if args.workers < 1:
+        raise QcsimInputError("--workers", args.workers, "a whole number >= 1")
+    plan = load_plan(args.config)  # every row checked before any run starts
+    executor = client = None
+    if args.scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise QcsimInputError("--scheduler", args.scheduler, "needs Dask: pip install 'dask[distributed]'") from None
+        client = Client(args.scheduler)
+        executor = client.get_executor()
+    try:
+        summary = run_sweep(plan, args.out, executor=executor, workers=args.workers, resume=args.resume)
+    except KeyboardInterrupt:
+        import pathlib
+
+        kept = len(completed_rows(pathlib.Path(args.out) / "results.csv"))
+        print(f"qcsim: interrupted; {kept} of {len(plan.rows)} rows kept in {args.out}/results.csv "
+              "(--resume continues)", file=sys.stderr)
+        return 130
+    finally:
+        if client is not None:
+            client.close()
+    for method, stats in summary["by_method"].items():
+        acc, j = stats["rms_acc_z1"], stats["J"]
+        line = f"{method}: {stats['rows']} rows, {stats['diverged']} diverged"
+        if acc:
+            line += (f"; acc_z1 RMS mean {acc['mean']:.4g}, std {acc['std']:.3g}, worst {acc['worst']:.4g} m/s^2; "
+                     f"J mean {j['mean']:.4g}, worst {j['worst']:.4g}")
+        print(line)
+    if summary["failed_rows"]:
+        print(f"qcsim: {len(summary['failed_rows'])} rows failed (see {args.out}/failures.csv)", file=sys.stderr)
+        return 1
+    print(f"wrote {args.out}: results.csv, results.parquet, summary.json, distribution.png")
+    return 0
+
+
 def _cmd_view(args) -> int:
     from qcsim.recording import view
 
@@ -275,6 +327,11 @@ def _cmd_bench(args) -> int:
     if not (args.duration > 0 and args.repeats >= 1):
         raise QcsimInputError("duration/repeats", (args.duration, args.repeats), "duration > 0 and repeats >= 1")
     result = run_benchmark(duration_s=args.duration, repeats=args.repeats)
+    if args.batch_rigs > 0:
+        from qcsim.bench import run_closed_loop_benchmark
+
+        result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
+                                                batch_duration_s=args.batch_duration, nthread=args.threads))
     print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
     return 0
 
@@ -282,8 +339,8 @@ def _cmd_bench(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "bench": _cmd_bench,
-                    "view": _cmd_view}
+        commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "sweep": _cmd_sweep,
+                    "bench": _cmd_bench, "view": _cmd_view}
         return commands[args.command](args)
     except QcsimInputError as e:
         print(f"qcsim: error: {e}", file=sys.stderr)

@@ -29,13 +29,13 @@ def _configs(duration_s=3.0):
 @pytest.mark.parametrize("nthread", [0, 2])
 def test_batch_equals_single_runs_bit_for_bit(nthread):
     configs = _configs()
-    batch = run_batch(configs, nthread=nthread)
+    batch = run_batch(configs, nthread=nthread, stability=True)
     for config, b in zip(configs, batch):
         single = run(config)
         assert b.trajectory.columns.keys() == single.trajectory.columns.keys()
         for name, values in single.trajectory.columns.items():
             assert (values + 0.0).tobytes() == (b.trajectory.columns[name] + 0.0).tobytes(), (config.method, name)
-        assert b.metrics == single.metrics
+        assert b.metrics == single.metrics and b.stability == single.stability
 
 
 def test_divergence_in_a_batch_matches_the_single_run():
