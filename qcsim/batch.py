@@ -7,8 +7,13 @@ bit for bit: the same models, road forces, delay line and controller arithmetic 
 
 Constraints: every run on the 3-DOF plant with the same duration, timestep, control period and
 delay periods l (rigs may differ in any other parameter, road, method or controller setting).
-Memory: the road forces of every rig for the whole run (N × duration/h floats) plus the sampled
-signals (N × duration/Δt × 20 floats); no physics step is kept.
+Memory per rig, whatever the duration: its vibrator force for one road block (ROAD_BLOCK_PERIODS
+control periods, 10 s: 20 000 floats, 160 kB) and its state. With `record=True` (the default) it
+also keeps its sampled signals, about 20 floats per control period (96 kB per minute at 100 Hz);
+with `record=False` (sweeps) only running sums for the metrics, so a 1000-rig, 60 s batch holds
+about 0.2 GB, not every step (0.96 GB of road forces alone, or 0.9 GB of samples).
+record=False gives the same metrics as single runs to rounding (~1e-15 relative: the sums are
+accumulated tick by tick instead of by numpy's pairwise mean), and no trajectory or PSD.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from qcsim import metrics as metrics_mod
 from qcsim.errors import QcsimInputError
 from qcsim.experiments import RunResult, plant_description, stability_report
 from qcsim.model import build_model, read_parameters
-from qcsim.plants import PLANT_COLUMNS
+from qcsim.plants import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
 from qcsim.simulation import DIVERGENCE_LIMIT_M, Trajectory
 
 PASSIVE = 3  # method code: u = 0
@@ -60,10 +65,11 @@ def _arrays(config, params):
     return arrays
 
 
-def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[RunResult]:
+def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True) -> list[RunResult]:
     """Run every config together; returns what `qcsim.experiments.run` returns for each.
 
     stability: also compute each rig's LQ stability report (a few ms per rig; `run` always does).
+    record: keep every sampled signal (trajectories, PSD); False keeps only the metrics' sums.
     """
     _check(configs)
     n = len(configs)
@@ -73,7 +79,6 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[Run
     steps, dt, h = p0.steps_per_control, p0.control_period_s, p0.timestep_s
     ticks = round(configs[0].duration_s / dt)
     roads = [c.make_road() for c in configs]
-    forces = np.stack([p.K_support_N_per_m * r((np.arange(ticks * steps) + 0.5) * h) for p, r in zip(params, roads)])
     w_ticks = np.stack([r(np.arange(ticks + 1) * dt) for r in roads])
 
     stacked = PipelineArrays.stack([_arrays(c, p) for c, p in zip(configs, params)])
@@ -96,9 +101,11 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[Run
     gravity = np.array([p.gravity_m_per_s2 for p in params])
     ratio = np.array([p.tire_deflection_ratio for p in params])
 
-    rows = np.zeros((n, ticks + 1, len(PLANT_COLUMNS)))
-    u_cmd = np.zeros((n, ticks + 1))
-    extra = np.zeros((n, ticks + 1, len(SIGNALS)))
+    kept = ticks + 1 if record else 1
+    rows = np.zeros((n, kept, len(PLANT_COLUMNS)))
+    u_cmd = np.zeros((n, kept))
+    extra = np.zeros((n, kept, len(SIGNALS)))
+    sums = _Sums(configs, dt) if not record else None
     alive = np.ones(n, dtype=bool)
     last = np.full(n, ticks)
     diverged_at = [None] * n
@@ -109,6 +116,9 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[Run
     plant_delay.reset()
     with mj_rollout.Rollout(nthread=nthread) as roller:
         for i in range(ticks + 1):
+            r = i if record else 0  # the row this tick is written to
+            if not record and i > 0:  # the previous tick, complete with its acceleration, still valid if alive
+                sums.add(i - 1, rows[:, 0], alive)
             qpos, qvel = state[:, 1:4], state[:, 4:7]
             upcoming = plant_delay.upcoming()
             sample_ok = np.all(np.isfinite(state[:, 1:7]), axis=1) & (np.max(np.abs(qpos), axis=1) <= DIVERGENCE_LIMIT_M)
@@ -117,21 +127,25 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[Run
                 alive[k], last[k], diverged_at[k] = False, i - 1, i * dt
             z1, z2, wp = qpos[:, 0], qpos[:, 1], qpos[:, 2]
             v1, v2 = qvel[:, 0], qvel[:, 1]
-            rows[:, i] = np.column_stack([np.zeros(n), v1, z1, v2, z2, w_ticks[:, i], z1 - z2, ratio * (z2 - wp),
+            rows[:, r] = np.column_stack([np.zeros(n), v1, z1, v2, z2, w_ticks[:, i], z1 - z2, ratio * (z2 - wp),
                                           upcoming, wp])
             x1 = np.column_stack([v1, z1, v2, z2])
             u = pipeline.step(x1, w_ticks[:, i], upcoming)
             u = np.where(stacked.method == PASSIVE, 0.0, u)
-            u_cmd[:, i] = u
-            extra[:, i] = pipeline.signals
+            u_cmd[:, r] = u
+            extra[:, r] = pipeline.signals
             if i == ticks:
                 break
             applied = plant_delay.push(np.where(alive, u, 0.0))
-            control[:, :, vib] = forces[:, i * steps:(i + 1) * steps]
+            offset = i % ROAD_BLOCK_PERIODS
+            if offset == 0:  # the next road block, exactly as a single run generates it
+                block = min(ROAD_BLOCK_PERIODS, ticks - i)
+                forces = np.stack([vibrator_forces(road, p, i, block) for road, p in zip(roads, params)])
+            control[:, :, vib] = forces[:, offset * steps:(offset + 1) * steps]
             control[:, :, pneu] = applied[:, None]
             roller.rollout(models, datas, state, control, nstep=steps, state=out_state,
                            sensordata=out_sensor, skip_checks=True)
-            rows[:, i, 0] = out_sensor[:, 0, acc_adr] - gravity  # the sensors of t_i, as a single run samples them
+            rows[:, r, 0] = out_sensor[:, 0, acc_adr] - gravity  # the sensors of t_i, as a single run samples them
             state = out_state[:, -1].copy()
     # The acceleration at the last instant: one forward pass per rig, as a single run's last sample.
     d = mujoco.MjData(m0)
@@ -139,10 +153,17 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[Run
         mujoco.mj_setState(m, d, state[k], spec)
         d.ctrl[pneu] = plant_delay.upcoming()[k]
         mujoco.mj_forward(m, d)
-        rows[k, ticks, 0] = d.sensordata[acc_adr] - gravity[k]
+        rows[k, kept - 1, 0] = d.sensordata[acc_adr] - gravity[k]
+    if not record:
+        sums.add(ticks, rows[:, 0], alive)
 
     results = []
     for k, config in enumerate(configs):
+        if not record:
+            trajectory = Trajectory({}, diverged_at[k] is not None, diverged_at[k], "3dof")
+            report = stability_report(params[k], config.control) if stability and config.method != "C" else None
+            results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report))
+            continue
         keep = slice(0, last[k] + 1)
         columns = {"time_s": np.arange(last[k] + 1) * dt}
         columns.update({name: rows[k, keep, j].copy() for j, name in enumerate(PLANT_COLUMNS)})
@@ -157,3 +178,38 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False) -> list[Run
     return results
 
 
+
+
+class _Sums:
+    """Running sums of squares over each rig's metrics window (record=False)."""
+
+    COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m", "susp": "susp_m",
+               "tire": "tire_m", "u": "u_applied_N", "vel_z2": "vel_z2_m_per_s"}
+
+    def __init__(self, configs, dt):
+        self.configs, self.dt = configs, dt
+        self.index = [PLANT_COLUMNS.index(c) for c in self.COLUMNS.values()]
+        self.t0 = np.array([c.window_s[0] for c in configs])
+        self.t1 = np.array([c.window_s[1] for c in configs])
+        self.sq = np.zeros((len(configs), len(self.COLUMNS)))
+        self.count = np.zeros(len(configs))
+
+    def add(self, tick, row, alive):
+        t = tick * self.dt
+        take = alive & (t >= self.t0 - 1e-9) & (t <= self.t1 + 1e-9)
+        self.sq[take] += np.square(row[take][:, self.index])
+        self.count[take] += 1
+
+    def metrics(self, k, trajectory) -> dict:
+        config = self.configs[k]
+        out = {"window_s": [float(config.window_s[0]), float(config.window_s[1])], "diverged": trajectory.diverged,
+               "diverged_at_s": trajectory.diverged_at_s}
+        if trajectory.diverged:
+            out.update(rms={key: None for key in metrics_mod.RMS_COLUMNS}, J=None)
+            return out
+        mean = dict(zip(self.COLUMNS, self.sq[k] / self.count[k]))
+        out["rms"] = {key: float(np.sqrt(mean[key])) for key in metrics_mod.RMS_COLUMNS}
+        w = config.control.weights
+        out["J"] = float(w.q1 * mean["vel_z1"] + w.q2 * mean["susp"] + w.q3 * mean["vel_z2"] + w.q4 * mean["tire"]
+                         + w.r * mean["u"])
+        return out

@@ -19,6 +19,19 @@ from qcsim.errors import QcsimInputError
 from qcsim.model import RIG_XML, build_model, read_parameters
 from qcsim.params import RigParameters
 
+# The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
+# single runs and batches alike (so both compute the same bits), which bounds its memory.
+ROAD_BLOCK_PERIODS = 1000
+
+
+def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: int) -> np.ndarray:
+    """f_e = K·w at the midpoints of the physics steps of control periods [first, first + n), N."""
+    steps = params.steps_per_control
+    start = first_period * steps
+    index = np.arange(start, start + n_periods * steps)
+    return params.K_support_N_per_m * road((index + 0.5) * params.timestep_s)
+
+
 PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "road_w_m",
                  "susp_m", "tire_m", "u_applied_N", "w_prime_m")
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
@@ -50,15 +63,16 @@ class MujocoPlant:
                                          "S5_wheel_position", "S6_table_position", "pneumatic_force")]
         self._forces = np.zeros(0)
         self._road_at_ticks = np.zeros(1)
+        self._n_periods = 0
         self._tick = 0
 
     def reset(self, n_periods: int) -> None:
-        """Back to rest at t = 0; the road for `n_periods` control periods is generated here."""
+        """Back to rest at t = 0, for a run of `n_periods` control periods (forces come per block)."""
         p = self.params
         mujoco.mj_resetData(self.model, self.data)
         self.delay.reset()
-        h, n = p.timestep_s, n_periods * p.steps_per_control
-        self._forces = p.K_support_N_per_m * self.road((np.arange(n) + 0.5) * h)
+        self._n_periods = n_periods
+        self._forces = np.zeros(0)
         self._road_at_ticks = self.road(np.arange(n_periods + 1) * p.control_period_s)
         self._tick = 0
 
@@ -66,9 +80,12 @@ class MujocoPlant:
         m, d = self.model, self.data
         d.ctrl[self._pneu] = self.delay.push(u_command_N)
         steps = self.params.steps_per_control
-        start = self._tick * steps
+        offset = self._tick % ROAD_BLOCK_PERIODS
+        if offset == 0:
+            n = min(ROAD_BLOCK_PERIODS, self._n_periods - self._tick)
+            self._forces = vibrator_forces(self.road, self.params, self._tick, n)
         ctrl, vib, step = d.ctrl, self._vib, mujoco.mj_step
-        for f in self._forces[start:start + steps]:
+        for f in self._forces[offset * steps:(offset + 1) * steps]:
             ctrl[vib] = f
             step(m, d)
         self._tick += 1

@@ -159,7 +159,7 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
 
     configs = [_config_for(base, settings) for _, settings in rows]
     out = []
-    for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread)):
+    for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False)):
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
                     **{f"rms_{k}": v for k, v in m["rms"].items()}, "J": m["J"]})

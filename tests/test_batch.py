@@ -54,3 +54,30 @@ def test_mixed_timing_is_a_clear_error():
     b = build_config({"run": {"duration_s": 3.0, "transient_s": 1.0}})
     with pytest.raises(QcsimInputError, match="one duration"):
         run_batch([a, b])
+
+
+def test_metrics_only_batches_match_single_runs_to_rounding():
+    """record=False keeps running sums instead of samples: the same metrics to ~1e-15 relative (the
+    sums accumulate tick by tick, numpy's mean pairwise), and the same divergence times."""
+    configs = _configs() + [build_config({"run": {"method": "B", "duration_s": 3.0, "transient_s": 1.0},
+                                          "controller": {"design_r": 1e-8}})]  # diverges
+    for config, b in zip(configs, run_batch(configs, nthread=2, record=False)):
+        single = run(config).metrics
+        assert b.trajectory.columns == {} and b.psd == ()
+        assert b.metrics["diverged"] == single["diverged"] and b.metrics["diverged_at_s"] == single["diverged_at_s"]
+        if single["diverged"]:
+            assert b.metrics["J"] is None
+            continue
+        assert b.metrics["J"] == pytest.approx(single["J"], rel=1e-12)
+        for key, value in single["rms"].items():
+            assert b.metrics["rms"][key] == pytest.approx(value, rel=1e-12, abs=1e-300), key
+
+
+def test_long_runs_cross_road_blocks_identically():
+    """12 s crosses a 10 s road block: batch and single runs still agree bit for bit."""
+    config = build_config({"run": {"method": "A", "duration_s": 12.0, "transient_s": 1.0},
+                           "road": {"kind": "random", "rms_m": 1e-3, "seed": 9}})
+    (b,) = run_batch([config])
+    single = run(config)
+    for name, values in single.trajectory.columns.items():
+        assert (values + 0.0).tobytes() == (b.trajectory.columns[name] + 0.0).tobytes(), name
