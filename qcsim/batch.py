@@ -110,6 +110,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     last = np.full(n, ticks)
     diverged_at = [None] * n
     control = np.zeros((n, steps, m0.nu))
+    forces = np.empty((n, min(ROAD_BLOCK_PERIODS, ticks) * steps))
     out_state = np.empty((n, steps, nstate))
     out_sensor = np.empty((n, steps, m0.nsensordata))
     pipeline.reset()
@@ -138,9 +139,10 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
                 break
             applied = plant_delay.push(np.where(alive, u, 0.0))
             offset = i % ROAD_BLOCK_PERIODS
-            if offset == 0:  # the next road block, exactly as a single run generates it
+            if offset == 0:  # the next road block, exactly as a single run generates it, into one buffer
                 block = min(ROAD_BLOCK_PERIODS, ticks - i)
-                forces = np.stack([vibrator_forces(road, p, i, block) for road, p in zip(roads, params)])
+                for k, (road, p) in enumerate(zip(roads, params)):
+                    forces[k, :block * steps] = vibrator_forces(road, p, i, block)
             control[:, :, vib] = forces[:, offset * steps:(offset + 1) * steps]
             control[:, :, pneu] = applied[:, None]
             roller.rollout(models, datas, state, control, nstep=steps, state=out_state,

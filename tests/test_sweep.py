@@ -143,3 +143,34 @@ def test_cli_sweep_end_to_end(tmp_path):
     assert "A: 3 rows, 0 diverged" in proc.stdout and "C: 3 rows" in proc.stdout
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["by_method"]["C"]["rms_u"]["worst"] == 0.0
+
+
+def test_ctrl_c_keeps_completed_rows_and_resume_finishes(tmp_path):
+    """SIGINT (Ctrl-C) to a running `qcsim sweep`: exit 130, completed batches kept, --resume completes."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    text = SWEEP.replace("samples = 3", "samples = 6").replace("batch_size = 2", "batch_size = 1")
+    path = _file(tmp_path, text)
+    out = tmp_path / "out"
+    args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", str(path), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait for the first completed row on disk
+        if (out / "results.csv").exists() and len((out / "results.csv").read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    kept = _rows(out)
+    if proc.returncode == 0:  # it finished before the signal arrived: nothing to resume
+        assert len(kept) == 12
+        return
+    assert proc.returncode == 130 and "interrupted" in err and "--resume" in err
+    assert 1 <= len(kept) < 12
+    done = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = _rows(out)
+    assert sorted(int(r["row"]) for r in rows) == list(range(12))  # each row exactly once
