@@ -24,7 +24,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from controllers.batch import BatchDelayLine, BatchPipeline, PipelineArrays
-from controllers.laws import ControlSettings, pipeline_arrays
+from controllers.laws import ControlSettings, LQController, pipeline_arrays
 from controllers.lq import design_lq
 from qcsim import metrics as metrics_mod
 from qcsim.errors import QcsimInputError
@@ -34,8 +34,7 @@ from qcsim.plants import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
 from qcsim.simulation import DIVERGENCE_LIMIT_M, Trajectory
 
 PASSIVE = 3  # method code: u = 0
-SIGNALS = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s", "xhat_z2_m",
-           "xhat_w_m")
+SIGNALS = LQController.signal_names  # the pipeline's signals, named as in single runs
 
 
 def _check(configs):
