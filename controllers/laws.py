@@ -12,8 +12,11 @@ Why the linear model for D: with F(x̂) of eq. 6, u_E cancels the bump springs k
 predicted 40 ms ahead by the linear model; added to the force directly, that delayed negative
 stiffness diverged on the 3-DOF rig within 1-2 s on both roads for every k_sw and δ tried.
 Method A only takes the magnitude |u_E| (sign from s), and keeps eq. 12 with F as printed.
-The surface must be minimum-phase for D: the continuous design's is (slowest zero −0.03 rad/s);
-the sampled-data design's has a zero at +1.56 rad/s (r = 3e-6), so D on it is unstable.
+D slides on the configured design's surface. The sampled-data design's (the default) is
+non-minimum-phase: u → s has a zero at +2.27 rad/s at r = 1e-8 (the continuous design's slowest
+zero is −0.03 rad/s). Ideal sliding would let that slow mode grow; on the rig the delay and the
+bump springs keep it bounded (60 s runs on both roads do not diverge, but the body wanders up to
+20 mm on the random road), which is part of why D loses to B.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
     [noise]                    # SensorNoise fields (qcsim.simulation)
     pos_m = 1e-5
     [controller]               # design, q1-q4, r (CostWeights) and ControlSettings fields
-    design = "continuous"      # eq. 10 as printed, or "discrete" (sampled-data at Δt)
+    design = "discrete"        # sampled-data at Δt (default), or "continuous" (eq. 10 as printed)
     us_star = 1.01
     T = [0.0, 0.0, 0.007, 0.012]
 """
@@ -44,19 +44,19 @@ PLANTS = ("3dof", "2dof")
 class ControlConfig:
     """The controller table: LQ design variant, the weights of eq. 8, and the law's settings.
 
-    `weights` define J (eq. 8) for the metrics, as printed. The LQ design is eq. 10 as printed
-    (`design = "continuous"`; "discrete" is the sampled-data design at Δt) with the same q1-q4 but
-    `design_r` for r. Assumed default 3e-6: the printed r = 1e-8 makes the sampled, delayed loop
-    unstable on the 3-DOF rig (spectral radius 1.53 continuous, 1.03 discrete; the m3 table mode
-    at 45.7 Hz has a damping ratio of 0.0012 and is what goes unstable); 3e-6 is the smallest r
-    on a ×3 grid from 1e-8 with a stable 3-DOF loop for both designs (1e-6: 1.0005, unstable).
-    The printed value is one flag away: design_r = 1e-8.
+    `weights` define J (eq. 8) for the metrics, as printed. The LQ gain is designed with the same
+    q1-q4 and `design_r` for r (default the printed 1e-8; separate so that a design can be varied
+    without changing J). Assumed `design = "discrete"`, the sampled-data design at Δt: eq. 10 as
+    printed (`design = "continuous"`) puts a pole near -233 rad/s, and sampled at Δt = 0.01 s with
+    the delay that loop is unstable (spectral radius 1.53 on the 3-DOF rig, 1.54 on the reduced
+    model; design.md fact 2). The sampled-data design at r = 1e-8 gives 0.987 on the 3-DOF rig
+    with its Assumed table damping (0.985 reduced); on the undamped rig of eq. 4 it gives 1.030.
     """
 
-    design: str = "continuous"
+    design: str = "discrete"
     weights: CostWeights = CostWeights()
     settings: ControlSettings = ControlSettings()
-    design_r: float = 3e-6
+    design_r: float = 1e-8
 
     @property
     def design_weights(self) -> CostWeights:

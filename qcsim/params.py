@@ -26,9 +26,9 @@ class RigParameters:
       k2_tire_N_per_m: tyre spring k2' (eq. 3-4).
       K_support_N_per_m: support spring K under m3 (eq. 4).
       a_m: bump-spring gap a (eq. 1).
-      c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none (0, the
-        default); the rig's real vibrator surely has some, and its 45.7 Hz table mode, with a
-        damping ratio of 0.0012 without it, limits the feedback gain (models/README.md).
+      c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none; Assumed
+        31.8, 2 % of critical for m3 on k2' + K. Without it the 45.7 Hz table mode has a damping
+        ratio of 0.0012 and the printed LQ gain destabilises it (models/README.md).
       gravity_m_per_s2: gravitational acceleration (carried by the spring preloads).
       timestep_s: physics timestep of the engine.
       control_period_s: sampling and control period Δt (section 5).
@@ -45,7 +45,7 @@ class RigParameters:
     k2_tire_N_per_m: float = 120e3
     K_support_N_per_m: float = 100e3
     a_m: float = 1.4e-3
-    c3_table_Ns_per_m: float = 0.0
+    c3_table_Ns_per_m: float = 31.8
     gravity_m_per_s2: float = 9.81
     timestep_s: float = 5e-4
     control_period_s: float = 0.01

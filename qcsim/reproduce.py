@@ -26,6 +26,7 @@ from qcsim.config import build_config
 from qcsim.experiments import record, run
 from qcsim.metrics import window_mask
 from qcsim.output import atomic_directory, write_json
+from qcsim.params import RigParameters
 from qcsim.recording import Recording
 from qcsim.tune import tune_observer, tune_sliding
 
@@ -38,6 +39,12 @@ ROADS = {
                "road": {"kind": "random", "bandwidth_hz": 5.0, "seed": 0}, "figs": ("Fig. 5", "Fig. 6", "Fig. 7"),
                "fig_files": ("fig5_random_acceleration.png", "fig6_random_spectral_density.png",
                              "fig7_random_road_estimate.png")},
+}
+
+# The two Assumed departures from the printed rig and design, each undone in turn (run as printed).
+PRINTED_VARIANTS = {
+    "continuous": {"controller": {"design": "continuous"}},  # eq. 10 as printed
+    "undamped_table": {"rig": {"c3_table_Ns_per_m": 0.0}},   # eq. 4 as printed
 }
 
 
@@ -132,6 +139,11 @@ def verdicts(results: dict, phase: dict | None) -> list[dict]:
         for row in ("acc_z1", "vel_z1", "z1", "susp", "tire", "J"):
             ok, text = _ordered({m: value(road_name, m, row) for m in "ABC"})
             out.append({"claim": f"A < B < C for {row} on the {road_name} road", "reproduced": ok, "numbers": text})
+        # The weaker half of the claim, that both active suspensions beat the passive one (section 6).
+        ok_a, _ = _ordered({m: value(road_name, m, "acc_z1") for m in "AC"})
+        ok_b, text = _ordered({m: value(road_name, m, "acc_z1") for m in "BC"})
+        out.append({"claim": f"A and B both below C for acc_z1 on the {road_name} road", "reproduced": ok_a and ok_b,
+                    "numbers": ", ".join([_ordered({"A": value(road_name, "A", "acc_z1")})[1], text])})
     ok, text = _ordered({m: value("random", m, "u") for m in "AB"})
     out.append({"claim": "A's u below B's on the random road", "reproduced": ok,
                 "numbers": f"u [N]: {text} (Paper 42.7 N, 43.2 N)"})
@@ -169,10 +181,9 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                 results[road_name][method] = run(build_config({"run": {**run_cfg, "method": method}, "road": road}))
                 bar.update(1)
             for method in "AB":
-                for design in ("continuous", "discrete"):
-                    r = run(build_config({"run": {**run_cfg, "method": method}, "road": road,
-                                          "controller": {"design": design, "design_r": 1e-8}}))
-                    printed[road_name, method, design] = r.metrics
+                for variant, overrides in PRINTED_VARIANTS.items():
+                    r = run(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
+                    printed[road_name, method, variant] = r.metrics
                     bar.update(1)
         tune_base = build_config({"run": {**run_cfg, "method": "A"}, "road": road_settings["sine"]})
         tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar),
@@ -204,9 +215,10 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
         seconds = time.perf_counter() - t_start
         summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
                    "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
-                   "printed_settings": {f"{road}/{method}/{design}": {"diverged": m["diverged"],
-                                                                     "diverged_at_s": m["diverged_at_s"]}
-                                        for (road, method, design), m in printed.items()},
+                   "printed_settings": {f"{road}/{method}/{variant}": {"diverged": m["diverged"],
+                                                                      "diverged_at_s": m["diverged_at_s"],
+                                                                      "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"]}
+                                        for (road, method, variant), m in printed.items()},
                    "observer_phase_sine": phase, "verdicts": claims,
                    "tuned": {k: v.as_dict() for k, v in tuned.items()}}
         write_json(tmp / "summary.json", summary)
@@ -230,19 +242,24 @@ def report_markdown(summary, tables, results) -> str:
              f"(acc RMS {cal['sine']['achieved_acc_rms']:.5g} against 1.74 m/s²). Random (flat PSD to 5 Hz, seed 0): "
              f"RMS {1e3 * cal['random']['amplitude_m']:.4g} mm (acc RMS {cal['random']['achieved_acc_rms']:.5g} "
              "against 1.32 m/s²).",
-             f"- **LQ weight r for the design: {control.design_r:g}**, not the printed 1e-8. With 1e-8 the "
-             "sampled, delayed loop is unstable on the 3-DOF rig. The unstable mode is m3's 45.7 Hz table mode, "
-             "which eq. 4 leaves undamped (damping ratio 0.0012). J below uses the printed weights.",
-             f"- **LQ design variant: {control.design}** (eq. 10 as printed), in relative coordinates.",
+             f"- **LQ design variant: {control.design}** (sampled-data: the discrete-time Riccati equation on the "
+             "zero-order-hold model at Δt, same weights), in relative coordinates. Eq. 10 as printed (continuous) "
+             "puts a pole near −233 rad/s; sampled at 0.01 s with the delay, that loop is unstable.",
+             f"- **LQ weight r for the design: {control.design_r:g}**, as printed; J below uses the printed weights.",
+             f"- **Table damping c3 = {RigParameters().c3_table_Ns_per_m:g} N s/m** (2 % of critical for m3 on "
+             "k2' + K). Eq. 4 has none, which leaves m3's 45.7 Hz table mode with a damping ratio of 0.0012, and "
+             "that is the mode the printed gain destabilises on the 3-DOF rig.",
              "- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = 20 N. u_E,lin is the equivalent "
              "control of the linear design model; with eq. 12's F, D diverges.",
              "- **Table 1's passive suspension entry:** the paper prints 1.89×10⁻² m, but q1·ż1² alone already "
              "makes its J. The ratio is given against both, and 1.89×10⁻³ is Assumed.",
              "- **Observer T, u_s*, ε:** the paper's values (0, 0, 0.007, 0.012), 1.01, 0.01. Their tuned "
              "counterparts are below.", "",
-             "## The printed setting (r = 1e-8) run as printed", ""]
+             "## The printed settings run as printed", "",
+             "Each of the two Assumed changes undone in turn (road/method/variant):", ""]
     for key, value in summary["printed_settings"].items():
-        state = f"diverged at {value['diverged_at_s']:.2f} s" if value["diverged"] else "ran without diverging"
+        state = (f"diverged at {value['diverged_at_s']:.2f} s" if value["diverged"] else
+                 f"ran without diverging (acc RMS {value['acc_z1_rms_m_per_s2']:.3g} m/s²)")
         lines.append(f"- {key}: {state}")
     for road_name in ROADS:
         spec = ROADS[road_name]

@@ -40,7 +40,7 @@ def test_batch_equals_single_runs_bit_for_bit(nthread):
 
 def test_divergence_in_a_batch_matches_the_single_run():
     configs = [build_config({"run": {"method": "B", "duration_s": 2.0, "transient_s": 1.0},
-                             "controller": {"design_r": 1e-8}}),  # the printed r: diverges at 0.47 s
+                             "controller": {"design": "continuous"}}),  # eq. 10 as printed: diverges
                build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}})]
     batch = run_batch(configs)
     single = run(configs[0])
@@ -60,7 +60,7 @@ def test_metrics_only_batches_match_single_runs_to_rounding():
     """record=False keeps running sums instead of samples: the same metrics to ~1e-15 relative (the
     sums accumulate tick by tick, numpy's mean pairwise), and the same divergence times."""
     configs = _configs() + [build_config({"run": {"method": "B", "duration_s": 3.0, "transient_s": 1.0},
-                                          "controller": {"design_r": 1e-8}})]  # diverges
+                                          "controller": {"design": "continuous"}})]  # diverges
     for config, b in zip(configs, run_batch(configs, nthread=2, record=False)):
         single = run(config).metrics
         assert b.trajectory.columns == {} and b.psd == ()

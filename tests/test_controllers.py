@@ -136,8 +136,7 @@ def test_method_A_bound_and_delay():
     from qcsim.roads import SineRoad
     from qcsim.simulation import simulate
 
-    control_config = ControlConfig.from_table({"r": 3e-6})
-    controller = make_controller("A", PARAMS, control_config)
+    controller = make_controller("A", PARAMS, ControlConfig())
     tr = simulate(MujocoPlant(PARAMS, SineRoad(amplitude_m=2e-3)), controller, duration_s=5.0)
     assert not tr.diverged
     u, u_E = tr.columns["u_command_N"], tr.columns["u_E_N"]
@@ -150,35 +149,50 @@ def test_stability_report_flags_the_printed_continuous_design(paper_plant):
     g = design_lq(paper_plant, "continuous").g  # r = 1e-8 as printed
     report = loop_stability("reduced", *reduced_plant(paper_plant), paper_plant, g, T=PAPER_T, predictor="exact")
     assert not report.stable and report.spectral_radius > 1.4
-    stable_plant = plant_description(PARAMS, CostWeights(r=3e-6))
-    g = design_lq(stable_plant, "discrete").g
-    for name, (A_p, b_p, C) in (("reduced", reduced_plant(stable_plant)), ("3dof", linear_3dof_matrices(PARAMS))):
-        assert loop_stability(name, A_p, b_p, C, stable_plant, g, T=PAPER_T, predictor="exact").stable
+    g = design_lq(paper_plant, "discrete").g  # the sampled-data design at the same r
+    for name, (A_p, b_p, C) in (("reduced", reduced_plant(paper_plant)), ("3dof", linear_3dof_matrices(PARAMS))):
+        assert loop_stability(name, A_p, b_p, C, paper_plant, g, T=PAPER_T, predictor="exact").stable
 
 
-def test_table_damping_makes_the_printed_sampled_design_stable():
-    """m3's 45.7 Hz mode (damping ratio 0.0012) is what the printed r = 1e-8 destabilises: with a
-    2 % damping ratio on it (c3 = 31.8 N s/m) the sampled-data design is stable on the 3-DOF loop."""
+def test_table_damping_is_what_makes_the_printed_sampled_design_stable():
+    """m3's 45.7 Hz mode is what the printed r = 1e-8 destabilises: on eq. 4's undamped table
+    (c3 = 0, damping ratio 0.0012) the sampled-data design's 3-DOF loop is unstable (1.030), with
+    the Assumed 2 % (c3 = 31.8 N s/m, the default) it is stable (0.987); the reduced model, which
+    has no m3, is stable either way (0.985)."""
     from qcsim.config import ControlConfig
     from qcsim.experiments import stability_report
 
-    printed = ControlConfig(design_r=1e-8)
-    assert not stability_report(PARAMS, printed)["discrete"]["3dof"]["stable"]
-    damped = stability_report(PARAMS.replace(c3_table_Ns_per_m=31.8), printed)["discrete"]["3dof"]
-    assert damped["stable"] and damped["spectral_radius"] < 0.99
+    assert PARAMS.c3_table_Ns_per_m == 31.8
+    damped = stability_report(PARAMS, ControlConfig())["discrete"]
+    undamped = stability_report(PARAMS.replace(c3_table_Ns_per_m=0.0), ControlConfig())["discrete"]
+    print(f"3-DOF spectral radius: c3 = 0: {undamped['3dof']['spectral_radius']:.4f}, "
+          f"c3 = 31.8: {damped['3dof']['spectral_radius']:.4f}; reduced {damped['reduced']['spectral_radius']:.4f}")
+    assert not undamped["3dof"]["stable"] and undamped["reduced"]["stable"]
+    assert damped["3dof"]["stable"] and damped["3dof"]["spectral_radius"] < 0.99
 
 
 def test_sliding_surface_zeros():
-    """D needs a minimum-phase surface: the continuous design's sliding dynamics (eigenvalues of
-    A_r − b_r k_E, k_E the equivalent-control gain) are stable, the sampled-data design's are not."""
-    plant = plant_description(PARAMS, CostWeights(r=3e-6))
+    """The sliding dynamics (eigenvalues of A_r − b_r k_E, k_E the equivalent-control gain) are the
+    zeros of u → s = gᵀx, computed independently as the finite generalised eigenvalues of the
+    Rosenbrock pencil ([A b; gᵀ 0], [I 0; 0 0]) by scipy: the continuous design's are stable,
+    the sampled-data design's (the default, r = 1e-8) have one at +2.27 rad/s (controllers/laws.py)."""
+    from scipy.linalg import eigvals
+
+    plant = plant_description(PARAMS, CostWeights())
     A_r, b_r, _ = relative_model(plant)
     for variant, stable in (("continuous", True), ("discrete", False)):
         g = design_lq(plant, variant).g_r
         k_E = (g @ A_r) / (g @ b_r)
         ev = np.linalg.eigvals(A_r - np.outer(b_r, k_E))
-        ev = ev[np.abs(ev) > 1e-6]  # drop the s-direction's zero eigenvalue
+        order = lambda z: z[np.lexsort((z.imag, np.round(z.real, 6)))]  # conjugate pairs in a fixed order
+        ev = order(ev[np.abs(ev) > 1e-6])  # drop the s-direction's zero eigenvalue
+        pencil = np.block([[A_r, b_r[:, None]], [g[None, :], np.zeros((1, 1))]])
+        zeros = eigvals(pencil, np.diag([1.0, 1.0, 1.0, 1.0, 0.0]))
+        zeros = order(zeros[np.isfinite(zeros)])
+        np.testing.assert_allclose(ev, zeros, rtol=1e-6)
+        print(f"{variant}: sliding-dynamics eigenvalues {np.round(ev, 3)} rad/s")
         assert (np.max(ev.real) < 0) == stable, (variant, ev)
+    assert np.max(ev.real) == pytest.approx(2.27, abs=0.01)
 
 
 def test_lq_controller_is_minus_g_x_hat(paper_plant):
@@ -195,18 +209,15 @@ def test_lq_controller_is_minus_g_x_hat(paper_plant):
     assert u == pytest.approx(-1.01 * (abs(u_E) + 0.01) * np.sign(s), rel=1e-12)
 
 
-def test_assumed_design_r_is_the_nearest_stable_on_the_3dof_loop():
-    """The Assumed default design_r: stable on the 3-DOF linearisation; one ×3 step lower is not,
-    and neither is the printed r = 1e-8 (both designs)."""
+def test_default_design_is_the_printed_r_with_the_sampled_data_design():
+    """Defaults: r = 1e-8 as printed, the sampled-data design (Assumed), stable on the reduced and
+    3-DOF loops; eq. 10's continuous design at the same r is unstable on both (design.md fact 2)."""
     from qcsim.config import ControlConfig
     from qcsim.experiments import stability_report
 
     default = ControlConfig()
+    assert default.design == "discrete" and default.design_r == default.weights.r == 1e-8
     report = stability_report(PARAMS, default)
-    for variant in ("continuous", "discrete"):
-        assert report[variant]["3dof"]["stable"] and report[variant]["reduced"]["stable"], variant
-        lower = stability_report(PARAMS, ControlConfig(design_r=default.design_r / 3))
-        assert not lower[variant]["3dof"]["stable"], variant
-    printed = stability_report(PARAMS, ControlConfig(design_r=1e-8))
-    assert not printed["discrete"]["3dof"]["stable"] and not printed["continuous"]["reduced"]["stable"]
-    assert printed["continuous"]["reduced"]["spectral_radius"] > 1.5
+    assert report["discrete"]["3dof"]["stable"] and report["discrete"]["reduced"]["stable"]
+    for model in ("reduced", "3dof"):
+        assert report["continuous"][model]["spectral_radius"] > 1.5, model

@@ -2,7 +2,8 @@
 
 Tolerances: MuJoCo steps RK4 at h = 0.5 ms with the road force held over each step at its
 midpoint, a second-order scheme, so its error scales as (ωh)². The stiffest case is the tyre
-deflection under a force switching every 10 ms, which rings the lightly damped m3 mode (≈ 44 Hz,
+deflection under a force switching every 10 ms on the undamped table of eq. 4 (c3 = 0), which
+rings the m3 mode (≈ 44 Hz,
 ωh ≈ 0.14): there we measured 7e-5 on the RMS and 4e-4 of the peak on the trajectory (at 1 ms:
 1.5e-3 and 7e-3, which is why the default step is 0.5 ms); on every other signal ≤ 1.1e-5.
 Bounds: 0.1 % on RMS, 0.5 % of the peak on trajectories; scipy's DOP853 at rtol 1e-10 is exact
@@ -30,19 +31,20 @@ def _force_sequence(seed, n):
     return 60.0 * np.random.default_rng(seed).uniform(-1, 1, n + 1)
 
 
+# (road, force seed or None for passive, table damping c3 in N s/m: the default 31.8, or eq. 4's 0,
+# the lightly damped table mode that is the integrator's hardest case)
 CASES = {
-    "sine-passive": (SineRoad(amplitude_m=3e-3, frequency_hz=4.0), None),
-    "random-passive": (RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=3), None),
-    "sine-forced": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 11),
-    "sine-forced-table-damping": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 12),
+    "sine-passive": (SineRoad(amplitude_m=3e-3, frequency_hz=4.0), None, 31.8),
+    "random-passive": (RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=3), None, 31.8),
+    "sine-forced-undamped-table": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 11, 0.0),
+    "sine-forced": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 12, 31.8),
 }
-DAMPED_TABLE = {"sine-forced-table-damping": 31.8}  # c3 for a 2 % damping ratio of the table mode
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_mujoco_rig_matches_scipy_3dof(case, params):
-    road, force_seed = CASES[case]
-    params = params.replace(c3_table_Ns_per_m=DAMPED_TABLE.get(case, 0.0))
+    road, force_seed, c3 = CASES[case]
+    params = params.replace(c3_table_Ns_per_m=c3)
     n = round(DURATION_S / params.control_period_s)
     make = (lambda: PassiveController()) if force_seed is None else \
         (lambda: SequenceController(_force_sequence(force_seed, n)))
@@ -70,10 +72,11 @@ def test_mujoco_rig_matches_scipy_3dof(case, params):
 
 
 def _linear_3dof_response(params, freq_hz):
-    """Complex amplitudes of z1 and z1 − z2 per unit road amplitude, from eq. 2-4 without k1'."""
+    """Complex amplitudes of z1 and z1 − z2 per unit road amplitude, from eq. 2-4 without k1'
+    (with the table damping c3 on m3)."""
     p = params
     m = np.diag([p.m1_kg, p.m2_kg, p.m3_kg])
-    c = p.c_Ns_per_m * np.array([[1, -1, 0], [-1, 1, 0], [0, 0, 0]])
+    c = p.c_Ns_per_m * np.array([[1, -1, 0], [-1, 1, 0], [0, 0, 0]]) + np.diag([0, 0, p.c3_table_Ns_per_m])
     k = np.array([[p.k1_N_per_m, -p.k1_N_per_m, 0],
                   [-p.k1_N_per_m, p.k1_N_per_m + p.k2_tire_N_per_m, -p.k2_tire_N_per_m],
                   [0, -p.k2_tire_N_per_m, p.k2_tire_N_per_m + p.K_support_N_per_m]])

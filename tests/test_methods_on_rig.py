@@ -1,8 +1,9 @@
 """Methods A, B, C, D on the 3-DOF MuJoCo rig with the default settings, and on the 2-DOF model.
 
 Roads: the 4 Hz sine at 2 mm and the 5 Hz random road at 1 mm RMS (amplitudes Assumed: the
-paper does not print them; issue 5 calibrates them). Not asserted, because it is not so at the
-defaults: B against C on the sine (see README, "Controllers").
+paper does not print them; issue 5 calibrates them). Measured at the defaults (sampled-data LQ
+at the printed r = 1e-8, table damping 31.8 N s/m), body acceleration RMS in m/s²:
+sine A 1.41, B 0.727, C 1.53, D 1.14; random A 0.625, B 0.216, C 1.51, D 0.566.
 """
 
 import numpy as np
@@ -39,8 +40,9 @@ def test_sliding_mode_A_beats_passive_on_body_acceleration(rig_runs, road):
     assert rig_runs[road, "A"].metrics["rms"]["acc_z1"] < rig_runs[road, "C"].metrics["rms"]["acc_z1"]
 
 
-def test_lq_B_beats_passive_on_the_random_road(rig_runs):
-    assert rig_runs["random", "B"].metrics["rms"]["acc_z1"] < 0.5 * rig_runs["random", "C"].metrics["rms"]["acc_z1"]
+@pytest.mark.parametrize("road", list(ROADS))
+def test_lq_B_beats_passive_on_body_acceleration(rig_runs, road):
+    assert rig_runs[road, "B"].metrics["rms"]["acc_z1"] < 0.6 * rig_runs[road, "C"].metrics["rms"]["acc_z1"]
 
 
 def test_controller_signals_are_recorded(rig_runs):

@@ -73,7 +73,7 @@ def test_one_recording_holds_every_run(reproduction):
 
 def test_report_names_every_assumption_and_verdict(reproduction):
     report = (reproduction / "report.md").read_text()
-    for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Method D's law",
+    for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Table damping", "Method D's law",
                    "Table 1's passive suspension entry", "Observer T", "run as printed", "Verdicts",
                    "A's u below B's on the random road", "phase shift", "Tuned in simulation"):
         assert phrase in report, phrase
@@ -82,7 +82,7 @@ def test_report_names_every_assumption_and_verdict(reproduction):
             assert f"]({figure})" in report
     summary = json.loads((reproduction / "summary.json").read_text())
     assert set(summary["printed_settings"]) == {f"{r}/{m}/{d}" for r in ("sine", "random") for m in "AB"
-                                                for d in ("continuous", "discrete")}
+                                                for d in ("continuous", "undamped_table")}
 
 
 @pytest.mark.parametrize("kind, target", [("sine", 1.74), ("random", 1.32)])
@@ -117,3 +117,23 @@ def test_verdicts_survive_a_diverged_run():
     claims = verdicts(results, None)
     assert claims and not any(c["reproduced"] for c in claims)
     assert all("diverged" in c["numbers"] for c in claims)
+
+
+def test_verdict_rules_on_known_values():
+    """A < B < C is strict; 'A and B both below C' holds when B beats A; A vs D is an order too."""
+    import dataclasses
+
+    from qcsim.reproduce import verdicts
+
+    base = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}}))
+    with_value = lambda v: dataclasses.replace(base, metrics={**base.metrics, "J": v,
+                                                              "rms": {k: v for k in base.metrics["rms"]}})
+    results = {"sine": {"A": with_value(1.0), "B": with_value(0.5), "C": with_value(2.0), "D": with_value(3.0)},
+               "random": {"A": with_value(1.0), "B": with_value(2.5), "C": with_value(2.0), "D": with_value(0.9)}}
+    claims = {c["claim"]: c["reproduced"] for c in verdicts(results, None)}
+    assert not claims["A < B < C for acc_z1 on the sine road"]
+    assert claims["A and B both below C for acc_z1 on the sine road"]
+    assert not claims["A and B both below C for acc_z1 on the random road"]
+    assert claims["A much better than the conventional sliding mode D (sine road, z̈1)"]
+    assert not claims["A much better than the conventional sliding mode D (random road, z̈1)"]
+    assert claims["A's u below B's on the random road"]
