@@ -16,7 +16,7 @@ D slides on the configured design's surface. The sampled-data design's (the defa
 non-minimum-phase: u → s has a zero at +2.27 rad/s at r = 1e-8 (the continuous design's slowest
 zero is −0.03 rad/s). Ideal sliding would let that slow mode grow; on the rig the delay and the
 bump springs keep it bounded (60 s runs on both roads do not diverge, but the body wanders up to
-20 mm on the random road), which is part of why D loses to B.
+18 mm on the random road), which is part of why D loses to B.
 """
 
 from __future__ import annotations

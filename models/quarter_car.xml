@@ -55,9 +55,9 @@
     </body>
 
     <body name="vibrator_table" pos="0 0 0.15">
-      <!-- damping: c3, the table's damping to ground. Eq. 4 has none; Assumed 2 % of critical,
-           2·0.02·sqrt((k2' + K)·m3) = 31.8 N s/m (see models/README.md). -->
-      <joint name="w_prime" class="rig_mass" damping="31.8"/>
+      <!-- damping: c3, the table's damping to ground. Eq. 4 has none; Assumed 3 % of critical,
+           2·0.03·sqrt((k2' + K)·m3) = 47.8 N s/m (see models/README.md). -->
+      <joint name="w_prime" class="rig_mass" damping="47.8"/>
       <inertial pos="0 0 0" mass="2.88" diaginertia="0.01 0.01 0.01"/>
       <geom name="vibrator_table" class="rig_mass" size="0.12 0.08 0.02" rgba="0.5 0.3 0.2 1"/>
     </body>

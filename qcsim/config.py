@@ -49,7 +49,7 @@ class ControlConfig:
     without changing J). Assumed `design = "discrete"`, the sampled-data design at Δt: eq. 10 as
     printed (`design = "continuous"`) puts a pole near -233 rad/s, and sampled at Δt = 0.01 s with
     the delay that loop is unstable (spectral radius 1.53 on the 3-DOF rig, 1.54 on the reduced
-    model; design.md fact 2). The sampled-data design at r = 1e-8 gives 0.987 on the 3-DOF rig
+    model; design.md fact 2). The sampled-data design at r = 1e-8 gives 0.985 on the 3-DOF rig
     with its Assumed table damping (0.985 reduced); on the undamped rig of eq. 4 it gives 1.030.
     """
 

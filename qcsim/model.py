@@ -14,7 +14,10 @@ import mujoco
 from qcsim.errors import QcsimInputError
 from qcsim.params import RigParameters
 
-MODEL_DIR = pathlib.Path(__file__).resolve().parent.parent / "models"
+# A wheel install carries the MJCF inside the package (pyproject maps models/ to qcsim/models);
+# a source checkout or an editable install finds the repository's models/ beside qcsim/.
+_PACKAGED = pathlib.Path(__file__).resolve().parent / "models"
+MODEL_DIR = _PACKAGED if (_PACKAGED / "quarter_car.xml").is_file() else pathlib.Path(__file__).resolve().parent.parent / "models"
 RIG_XML = MODEL_DIR / "quarter_car.xml"
 
 # Named elements the rest of qcsim relies on.

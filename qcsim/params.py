@@ -27,7 +27,7 @@ class RigParameters:
       K_support_N_per_m: support spring K under m3 (eq. 4).
       a_m: bump-spring gap a (eq. 1).
       c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none; Assumed
-        31.8, 2 % of critical for m3 on k2' + K. Without it the 45.7 Hz table mode has a damping
+        47.8, 3 % of critical for m3 on k2' + K. Without it the 45.7 Hz table mode has a damping
         ratio of 0.0012 and the printed LQ gain destabilises it (models/README.md).
       gravity_m_per_s2: gravitational acceleration (carried by the spring preloads).
       timestep_s: physics timestep of the engine.
@@ -45,7 +45,7 @@ class RigParameters:
     k2_tire_N_per_m: float = 120e3
     K_support_N_per_m: float = 100e3
     a_m: float = 1.4e-3
-    c3_table_Ns_per_m: float = 31.8
+    c3_table_Ns_per_m: float = 47.8
     gravity_m_per_s2: float = 9.81
     timestep_s: float = 5e-4
     control_period_s: float = 0.01

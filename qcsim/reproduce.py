@@ -47,6 +47,8 @@ PRINTED_VARIANTS = {
     "undamped_table": {"rig": {"c3_table_Ns_per_m": 0.0}},   # eq. 4 as printed
 }
 
+MUCH_BETTER = 0.8  # "much better" (section 7): at least 20 % lower
+
 
 def _progress(total, desc):
     return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
@@ -156,9 +158,11 @@ def verdicts(results: dict, phase: dict | None) -> list[dict]:
                     "numbers": f"amplitude ratio {phase['amplitude_ratio']:.3f}, lag {phase['phase_lag_deg']:.1f}° "
                                "(rule: ratio within 10 %, lag between 0 and 20°)"})
     for road_name in results:
-        ok, text = _ordered({m: value(road_name, m, "acc_z1") for m in "AD"})
+        a, d = value(road_name, "A", "acc_z1"), value(road_name, "D", "acc_z1")
+        _, text = _ordered({"A": a, "D": d})
         out.append({"claim": f"A much better than the conventional sliding mode D ({road_name} road, z̈1)",
-                    "reproduced": ok, "numbers": text + " m/s²"})
+                    "reproduced": None not in (a, d) and a <= MUCH_BETTER * d,
+                    "numbers": text + f" m/s² (rule: A at least {1 - MUCH_BETTER:.0%} below D)"})
     return out
 
 
@@ -246,7 +250,7 @@ def report_markdown(summary, tables, results) -> str:
              "zero-order-hold model at Δt, same weights), in relative coordinates. Eq. 10 as printed (continuous) "
              "puts a pole near −233 rad/s; sampled at 0.01 s with the delay, that loop is unstable.",
              f"- **LQ weight r for the design: {control.design_r:g}**, as printed; J below uses the printed weights.",
-             f"- **Table damping c3 = {RigParameters().c3_table_Ns_per_m:g} N s/m** (2 % of critical for m3 on "
+             f"- **Table damping c3 = {RigParameters().c3_table_Ns_per_m:g} N s/m** (3 % of critical for m3 on "
              "k2' + K). Eq. 4 has none, which leaves m3's 45.7 Hz table mode with a damping ratio of 0.0012, and "
              "that is the mode the printed gain destabilises on the 3-DOF rig.",
              "- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = 20 N. u_E,lin is the equivalent "

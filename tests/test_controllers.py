@@ -156,19 +156,45 @@ def test_stability_report_flags_the_printed_continuous_design(paper_plant):
 
 def test_table_damping_is_what_makes_the_printed_sampled_design_stable():
     """m3's 45.7 Hz mode is what the printed r = 1e-8 destabilises: on eq. 4's undamped table
-    (c3 = 0, damping ratio 0.0012) the sampled-data design's 3-DOF loop is unstable (1.030), with
-    the Assumed 2 % (c3 = 31.8 N s/m, the default) it is stable (0.987); the reduced model, which
-    has no m3, is stable either way (0.985)."""
+    (c3 = 0, damping ratio 0.0012) the sampled-data design's 3-DOF loop is unstable (1.030); with
+    the Assumed 3 % (c3 = 47.8 N s/m, the default) the table mode no longer limits it and the
+    3-DOF loop's radius is the reduced model's (0.985), which has no m3."""
     from qcsim.config import ControlConfig
     from qcsim.experiments import stability_report
 
-    assert PARAMS.c3_table_Ns_per_m == 31.8
+    assert PARAMS.c3_table_Ns_per_m == 47.8
     damped = stability_report(PARAMS, ControlConfig())["discrete"]
     undamped = stability_report(PARAMS.replace(c3_table_Ns_per_m=0.0), ControlConfig())["discrete"]
     print(f"3-DOF spectral radius: c3 = 0: {undamped['3dof']['spectral_radius']:.4f}, "
-          f"c3 = 31.8: {damped['3dof']['spectral_radius']:.4f}; reduced {damped['reduced']['spectral_radius']:.4f}")
+          f"c3 = 47.8: {damped['3dof']['spectral_radius']:.4f}; reduced {damped['reduced']['spectral_radius']:.4f}")
     assert not undamped["3dof"]["stable"] and undamped["reduced"]["stable"]
-    assert damped["3dof"]["stable"] and damped["3dof"]["spectral_radius"] < 0.99
+    assert damped["3dof"]["spectral_radius"] == pytest.approx(damped["reduced"]["spectral_radius"], abs=1e-4)
+    assert damped["3dof"]["spectral_radius"] < 0.99
+
+
+def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
+    """The defaults must survive the ±20 % rigs of scripts/monte_carlo.toml: the 64 corners of the
+    box of m1, m2, k1, k1', k2', K and 300 seeded draws inside it, each with its own design, have a
+    stable 3-DOF loop. At 2 % table damping (31.8 N s/m) some do not (the reason for 3 %)."""
+    import itertools
+
+    from qcsim.config import ControlConfig
+    from qcsim.experiments import stability_report
+
+    names = ("m1_kg", "m2_kg", "k1_N_per_m", "k1_bump_N_per_m", "k2_tire_N_per_m", "K_support_N_per_m")
+    factors = list(itertools.product((0.8, 1.2), repeat=len(names)))
+    factors += list(np.random.default_rng(2001).uniform(0.8, 1.2, (300, len(names))))
+
+    def radii(base):
+        return np.array([stability_report(base.replace(**{n: getattr(base, n) * f for n, f in zip(names, fs)}),
+                                          ControlConfig())["discrete"]["3dof"]["spectral_radius"] for fs in factors])
+
+    default = radii(PARAMS)
+    two_percent = radii(PARAMS.replace(c3_table_Ns_per_m=31.8))
+    print(f"worst 3-DOF spectral radius over {len(factors)} rigs: 3 % {default.max():.4f}, "
+          f"2 % {two_percent.max():.4f} ({np.sum(two_percent >= 1)} unstable)")
+    assert default.max() < 0.995
+    assert two_percent.max() > 1.0
 
 
 def test_sliding_surface_zeros():

@@ -31,13 +31,13 @@ def _force_sequence(seed, n):
     return 60.0 * np.random.default_rng(seed).uniform(-1, 1, n + 1)
 
 
-# (road, force seed or None for passive, table damping c3 in N s/m: the default 31.8, or eq. 4's 0,
+# (road, force seed or None for passive, table damping c3 in N s/m: the default 47.8, or eq. 4's 0,
 # the lightly damped table mode that is the integrator's hardest case)
 CASES = {
-    "sine-passive": (SineRoad(amplitude_m=3e-3, frequency_hz=4.0), None, 31.8),
-    "random-passive": (RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=3), None, 31.8),
+    "sine-passive": (SineRoad(amplitude_m=3e-3, frequency_hz=4.0), None, 47.8),
+    "random-passive": (RandomRoad(rms_m=2e-3, bandwidth_hz=5.0, seed=3), None, 47.8),
     "sine-forced-undamped-table": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 11, 0.0),
-    "sine-forced": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 12, 31.8),
+    "sine-forced": (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), 12, 47.8),
 }
 
 

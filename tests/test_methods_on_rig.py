@@ -2,8 +2,8 @@
 
 Roads: the 4 Hz sine at 2 mm and the 5 Hz random road at 1 mm RMS (amplitudes Assumed: the
 paper does not print them; issue 5 calibrates them). Measured at the defaults (sampled-data LQ
-at the printed r = 1e-8, table damping 31.8 N s/m), body acceleration RMS in m/s²:
-sine A 1.41, B 0.727, C 1.53, D 1.14; random A 0.625, B 0.216, C 1.51, D 0.566.
+at the printed r = 1e-8, table damping 47.8 N s/m), body acceleration RMS in m/s²:
+sine A 1.41, B 0.726, C 1.53, D 1.13; random A 0.622, B 0.216, C 1.50, D 0.558.
 """
 
 import numpy as np

@@ -120,7 +120,8 @@ def test_verdicts_survive_a_diverged_run():
 
 
 def test_verdict_rules_on_known_values():
-    """A < B < C is strict; 'A and B both below C' holds when B beats A; A vs D is an order too."""
+    """A < B < C is strict; 'A and B both below C' holds when B beats A; 'much better' than D
+    needs A at least 20 % lower (1.0 against 1.1 is not)."""
     import dataclasses
 
     from qcsim.reproduce import verdicts
@@ -129,7 +130,7 @@ def test_verdict_rules_on_known_values():
     with_value = lambda v: dataclasses.replace(base, metrics={**base.metrics, "J": v,
                                                               "rms": {k: v for k in base.metrics["rms"]}})
     results = {"sine": {"A": with_value(1.0), "B": with_value(0.5), "C": with_value(2.0), "D": with_value(3.0)},
-               "random": {"A": with_value(1.0), "B": with_value(2.5), "C": with_value(2.0), "D": with_value(0.9)}}
+               "random": {"A": with_value(1.0), "B": with_value(2.5), "C": with_value(2.0), "D": with_value(1.1)}}
     claims = {c["claim"]: c["reproduced"] for c in verdicts(results, None)}
     assert not claims["A < B < C for acc_z1 on the sine road"]
     assert claims["A and B both below C for acc_z1 on the sine road"]
