@@ -142,10 +142,10 @@ def verdicts(results: dict, phase: dict | None) -> list[dict]:
             ok, text = _ordered({m: value(road_name, m, row) for m in "ABC"})
             out.append({"claim": f"A < B < C for {row} on the {road_name} road", "reproduced": ok, "numbers": text})
         # The weaker half of the claim, that both active suspensions beat the passive one (section 6).
-        ok_a, _ = _ordered({m: value(road_name, m, "acc_z1") for m in "AC"})
-        ok_b, text = _ordered({m: value(road_name, m, "acc_z1") for m in "BC"})
-        out.append({"claim": f"A and B both below C for acc_z1 on the {road_name} road", "reproduced": ok_a and ok_b,
-                    "numbers": ", ".join([_ordered({"A": value(road_name, "A", "acc_z1")})[1], text])})
+        a, b, c = (value(road_name, m, "acc_z1") for m in "ABC")
+        _, text = _ordered({"A": a, "B": b, "C": c})
+        out.append({"claim": f"A and B both below C for acc_z1 on the {road_name} road",
+                    "reproduced": None not in (a, b, c) and a < c and b < c, "numbers": text})
     ok, text = _ordered({m: value("random", m, "u") for m in "AB"})
     out.append({"claim": "A's u below B's on the random road", "reproduced": ok,
                 "numbers": f"u [N]: {text} (Paper 42.7 N, 43.2 N)"})

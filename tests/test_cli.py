@@ -71,3 +71,18 @@ def test_bench_json(tmp_path):
                 "batch_vs_rollout", "batch_scaling_1_to_n_threads"):
         assert result[key] > 0
     assert result["physics_steps"] == 2000
+
+
+@pytest.mark.parametrize("plant", ["3dof", "2dof"])
+@pytest.mark.parametrize("road", ["sine", "random"])
+def test_all_four_methods_from_the_command_line(tmp_path, plant, road):
+    """Issue 3's 'done when': A, B, C and D run from the command line on both roads and both plants."""
+    out = tmp_path / "abcd"
+    proc = _qcsim("run", "--method", "A,B,C,D", "--road", road, "--amplitude", "0.001", "--duration", "3",
+                  "--transient", "1", "--plant", plant, "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for method in "ABCD":
+        metrics = json.loads((out / method / "metrics.json").read_text())
+        assert metrics["method"] == method and metrics["plant"] == plant and metrics["diverged"] is False
+        assert (metrics["rms"]["u"] > 0) == (method != "C")
+        assert ("stability" in metrics) == (method != "C")
