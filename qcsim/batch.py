@@ -3,12 +3,14 @@
 Each control tick: the N controllers are one array computation (`controllers.batch`), then the
 physics of all N rigs advances one control period in MuJoCo's C code (`mujoco.rollout`, threads
 `nthread`), with no Python per physics step. A batch equals N single runs (`qcsim.experiments.run`)
-bit for bit: the same models, road forces, delay line and controller arithmetic (tested).
+bit for bit: the same models, road forces, delay line, sensor noise streams and controller
+arithmetic (tested).
 
 Constraints: every run on the 3-DOF plant with the same duration, timestep, control period and
 delay periods l (rigs may differ in any other parameter, road, method or controller setting).
 Memory per rig, whatever the duration: its vibrator force for one road block (ROAD_BLOCK_PERIODS
-control periods, 10 s: 20 000 floats, 160 kB) and its state. With `record=True` (the default) it
+control periods, 10 s: 20 000 floats, 160 kB), its state, and with sensor noise one block of
+draws (6 000 floats, 48 kB). With `record=True` (the default) it
 also keeps its sampled signals, about 20 floats per control period (96 kB per minute at 100 Hz);
 with `record=False` (sweeps) only running sums for the metrics. Measured: a 1000-rig, 60 s
 Method A batch with record=False peaks at 0.59 GB resident (of which ~0.24 GB are the 1000
@@ -44,8 +46,6 @@ def _check(configs):
     for c in configs:
         if c.plant != "3dof":
             raise QcsimInputError("plant", c.plant, "3dof for batch runs")
-        if c.noise.active:
-            raise QcsimInputError("noise", c.noise, "no sensor noise in batch runs (yet)")
         same = (c.duration_s == first.duration_s and c.rig.timestep_s == first.rig.timestep_s
                 and c.rig.control_period_s == first.rig.control_period_s
                 and c.rig.delay_periods == first.rig.delay_periods)
@@ -111,6 +111,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     diverged_at = [None] * n
     control = np.zeros((n, steps, m0.nu))
     forces = np.empty((n, min(ROAD_BLOCK_PERIODS, ticks) * steps))
+    noise = _Noise(configs, min(ROAD_BLOCK_PERIODS, ticks + 1))
     out_state = np.empty((n, steps, nstate))
     out_sensor = np.empty((n, steps, m0.nsensordata))
     pipeline.reset()
@@ -130,8 +131,8 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
             v1, v2 = qvel[:, 0], qvel[:, 1]
             rows[:, r] = np.column_stack([np.zeros(n), v1, z1, v2, z2, w_ticks[:, i], z1 - z2, ratio * (z2 - wp),
                                           upcoming, wp])
-            x1 = np.column_stack([v1, z1, v2, z2])
-            u = pipeline.step(x1, w_ticks[:, i], upcoming)
+            x1, measured_u = noise.measure(i, np.column_stack([v1, z1, v2, z2]), upcoming, alive)
+            u = pipeline.step(x1, w_ticks[:, i], measured_u)
             u = np.where(stacked.method == PASSIVE, 0.0, u)
             u_cmd[:, r] = u
             extra[:, r] = pipeline.signals
@@ -180,6 +181,32 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     return results
 
 
+
+class _Noise:
+    """Each noisy rig's sensor noise, drawn from its own generator as a single run draws it: six
+    standard normals per tick (acc, vel_z1, z1, vel_z2, z2, u_applied; `SensorNoise.sigma`), in
+    blocks of `block` ticks (the same stream as one draw per tick)."""
+
+    def __init__(self, configs, block):
+        self.rigs = np.array([k for k, c in enumerate(configs) if c.noise.active], dtype=int)
+        self.rngs = [np.random.default_rng(configs[k].noise.seed) for k in self.rigs]
+        self.sigma = np.array([configs[k].noise.sigma() for k in self.rigs]).reshape(-1, 6)
+        self.block = block
+        self.draws = np.empty((len(self.rigs), block, 6))
+
+    def measure(self, tick, x1, u_applied, alive):
+        """What the controllers see at `tick`: x1 (N, 4) and u_applied (N,) with noise added."""
+        if not len(self.rigs):
+            return x1, u_applied
+        offset = tick % self.block
+        if offset == 0:
+            for j, rng in enumerate(self.rngs):
+                self.draws[j] = rng.standard_normal((self.block, 6))
+        # A single run stops drawing when it diverges; a dead rig's measurement is never used.
+        rigs = self.rigs[alive[self.rigs]]
+        noisy = np.column_stack([np.zeros(len(x1)), x1, u_applied])
+        noisy[rigs] = noisy[rigs] + self.sigma[alive[self.rigs]] * self.draws[alive[self.rigs], offset]
+        return noisy[:, 1:5], noisy[:, 5]
 
 
 class _Sums:

@@ -12,18 +12,22 @@ from qcsim.config import build_config
 from qcsim.errors import QcsimInputError
 from qcsim.experiments import run
 
-MIXED = [("A", {"kind": "sine", "amplitude_m": 2e-3}, {}, {}),
-         ("B", {"kind": "random", "rms_m": 1e-3, "seed": 2}, {"m1_kg": 40.0}, {"design": "discrete"}),
-         ("C", {"kind": "sine", "amplitude_m": 3e-3}, {"k1_N_per_m": 17000.0}, {}),
-         ("D", {"kind": "random", "rms_m": 1e-3, "seed": 5}, {"m2_kg": 12.0, "force_limit_N": 30.0}, {}),
+NOISE = {"pos_m": 1e-5, "vel_m_per_s": 1e-4, "acc_m_per_s2": 1e-2, "force_N": 0.5, "seed": 3}
+# (method, road, rig, controller, sensor noise)
+MIXED = [("A", {"kind": "sine", "amplitude_m": 2e-3}, {}, {}, NOISE),
+         ("B", {"kind": "random", "rms_m": 1e-3, "seed": 2}, {"m1_kg": 40.0},
+          {"design": "continuous", "design_r": 3e-6}, {}),
+         ("C", {"kind": "sine", "amplitude_m": 3e-3}, {"k1_N_per_m": 17000.0}, {}, {}),
+         ("D", {"kind": "random", "rms_m": 1e-3, "seed": 5}, {"m2_kg": 12.0, "force_limit_N": 30.0}, {},
+          {"vel_m_per_s": 2e-4, "seed": 7}),
          ("A", {"kind": "iso8608", "road_class": "B", "speed_m_per_s": 12.0}, {"c3_table_Ns_per_m": 20.0},
-          {"us_star": 1.3, "T": [0.0, 0.0, 0.02, 0.0], "predictor": "rectangle"}),
-         ("B", {"kind": "sine", "amplitude_m": 1e-3}, {}, {"observer": "true", "design_r": 1e-6})]
+          {"us_star": 1.3, "T": [0.0, 0.0, 0.02, 0.0], "predictor": "rectangle"}, {}),
+         ("B", {"kind": "sine", "amplitude_m": 1e-3}, {}, {"observer": "true", "design_r": 1e-6}, {**NOISE, "seed": 4})]
 
 
 def _configs(duration_s=3.0):
     return [build_config({"run": {"method": m, "duration_s": duration_s, "transient_s": 1.0}, "road": road,
-                          "rig": rig, "controller": ctl}) for m, road, rig, ctl in MIXED]
+                          "rig": rig, "controller": ctl, "noise": noise}) for m, road, rig, ctl, noise in MIXED]
 
 
 @pytest.mark.parametrize("nthread", [0, 2])
@@ -74,10 +78,16 @@ def test_metrics_only_batches_match_single_runs_to_rounding():
 
 
 def test_long_runs_cross_road_blocks_identically():
-    """12 s crosses a 10 s road block: batch and single runs still agree bit for bit."""
-    config = build_config({"run": {"method": "A", "duration_s": 12.0, "transient_s": 1.0},
-                           "road": {"kind": "random", "rms_m": 1e-3, "seed": 9}})
-    (b,) = run_batch([config])
+    """12 s crosses a 10 s road block (and a block of noise draws): batch and single runs still
+    agree bit for bit; the noise does change the run."""
+    road = {"kind": "random", "rms_m": 1e-3, "seed": 9}
+    config = build_config({"run": {"method": "A", "duration_s": 12.0, "transient_s": 1.0}, "road": road,
+                           "noise": NOISE})
+    quiet = build_config({"run": {"method": "A", "duration_s": 12.0, "transient_s": 1.0}, "road": road})
+    b, b_quiet = run_batch([config, quiet])
     single = run(config)
     for name, values in single.trajectory.columns.items():
         assert (values + 0.0).tobytes() == (b.trajectory.columns[name] + 0.0).tobytes(), name
+    assert not np.array_equal(b.trajectory.columns["u_command_N"], b_quiet.trajectory.columns["u_command_N"])
+    quiet_single = run(quiet).trajectory.columns["u_command_N"]
+    assert (quiet_single + 0.0).tobytes() == (b_quiet.trajectory.columns["u_command_N"] + 0.0).tobytes()
