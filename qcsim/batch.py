@@ -13,7 +13,7 @@ control periods, 10 s: 20 000 floats, 160 kB), its state, and with sensor noise 
 draws (6 000 floats, 48 kB). With `record=True` (the default) it
 also keeps its sampled signals, about 20 floats per control period (96 kB per minute at 100 Hz);
 with `record=False` (sweeps) only running sums for the metrics. Measured: a 1000-rig, 60 s
-Method A batch with record=False peaks at 0.59 GB resident (of which ~0.24 GB are the 1000
+Method A batch with record=False peaks at 0.60 GB resident (of which ~0.24 GB are the 1000
 compiled models and ~0.12 GB the imports), where all its road forces alone would be 0.96 GB.
 record=False gives the same metrics as single runs to rounding (~1e-15 relative: the sums are
 accumulated tick by tick instead of by numpy's pairwise mean), and no trajectory or PSD.
