@@ -10,9 +10,9 @@ Constraints: every run on the 3-DOF plant with the same duration, timestep, cont
 delay periods l (rigs may differ in any other parameter, road, method or controller setting).
 Memory per rig, whatever the duration: its vibrator force for one road block (ROAD_BLOCK_PERIODS
 control periods, 10 s: 20 000 floats, 160 kB), its state, and with sensor noise one block of
-draws (6 000 floats, 48 kB). With `record=True` (the default) it
-also keeps its sampled signals, about 20 floats per control period (96 kB per minute at 100 Hz);
-with `record=False` (sweeps) only running sums for the metrics. Measured: a 1000-rig, 60 s
+draws (6 000 floats, 48 kB). With `record=True` (the default) it also keeps its sampled signals,
+about 20 floats per control period (96 kB per minute at 100 Hz); with `record=False` (sweeps)
+only running sums for the metrics. Measured: a 1000-rig, 60 s
 Method A batch with record=False peaks at 0.60 GB resident (of which ~0.24 GB are the 1000
 compiled models and ~0.12 GB the imports), where all its road forces alone would be 0.96 GB.
 record=False gives the same metrics as single runs to rounding (~1e-15 relative: the sums are
@@ -203,9 +203,10 @@ class _Noise:
             for j, rng in enumerate(self.rngs):
                 self.draws[j] = rng.standard_normal((self.block, 6))
         # A single run stops drawing when it diverges; a dead rig's measurement is never used.
-        rigs = self.rigs[alive[self.rigs]]
+        live = alive[self.rigs]
+        rigs = self.rigs[live]
         noisy = np.column_stack([np.zeros(len(x1)), x1, u_applied])
-        noisy[rigs] = noisy[rigs] + self.sigma[alive[self.rigs]] * self.draws[alive[self.rigs], offset]
+        noisy[rigs] = noisy[rigs] + self.sigma[live] * self.draws[live, offset]
         return noisy[:, 1:5], noisy[:, 5]
 
 

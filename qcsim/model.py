@@ -16,8 +16,8 @@ from qcsim.params import RigParameters
 
 # A wheel install carries the MJCF inside the package (pyproject maps models/ to qcsim/models);
 # a source checkout or an editable install finds the repository's models/ beside qcsim/.
-_PACKAGED = pathlib.Path(__file__).resolve().parent / "models"
-MODEL_DIR = _PACKAGED if (_PACKAGED / "quarter_car.xml").is_file() else pathlib.Path(__file__).resolve().parent.parent / "models"
+_HERE = pathlib.Path(__file__).resolve().parent
+MODEL_DIR = _HERE / "models" if (_HERE / "models" / "quarter_car.xml").is_file() else _HERE.parent / "models"
 RIG_XML = MODEL_DIR / "quarter_car.xml"
 
 # Named elements the rest of qcsim relies on.

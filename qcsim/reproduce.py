@@ -47,7 +47,7 @@ PRINTED_VARIANTS = {
     "undamped_table": {"rig": {"c3_table_Ns_per_m": 0.0}},   # eq. 4 as printed
 }
 
-MUCH_BETTER = 0.8  # "much better" (section 7): at least 20 % lower
+MUCH_BETTER = 0.8  # "much better" (section 6): at least 20 % lower
 
 
 def _progress(total, desc):

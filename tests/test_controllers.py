@@ -206,11 +206,11 @@ def test_sliding_surface_zeros():
 
     plant = plant_description(PARAMS, CostWeights())
     A_r, b_r, _ = relative_model(plant)
+    order = lambda z: z[np.lexsort((z.imag, np.round(z.real, 6)))]  # conjugate pairs in a fixed order
     for variant, stable in (("continuous", True), ("discrete", False)):
         g = design_lq(plant, variant).g_r
         k_E = (g @ A_r) / (g @ b_r)
         ev = np.linalg.eigvals(A_r - np.outer(b_r, k_E))
-        order = lambda z: z[np.lexsort((z.imag, np.round(z.real, 6)))]  # conjugate pairs in a fixed order
         ev = order(ev[np.abs(ev) > 1e-6])  # drop the s-direction's zero eigenvalue
         pencil = np.block([[A_r, b_r[:, None]], [g[None, :], np.zeros((1, 1))]])
         zeros = eigvals(pencil, np.diag([1.0, 1.0, 1.0, 1.0, 0.0]))
