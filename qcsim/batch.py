@@ -33,7 +33,7 @@ from qcsim.errors import QcsimInputError
 from qcsim.experiments import RunResult, plant_description, stability_report
 from qcsim.model import build_model, read_parameters
 from qcsim.plants import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
-from qcsim.simulation import DIVERGENCE_LIMIT_M, Trajectory
+from qcsim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
 
 PASSIVE = 3  # method code: u = 0
 SIGNALS = LQController.signal_names  # the pipeline's signals, named as in single runs
@@ -109,6 +109,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     alive = np.ones(n, dtype=bool)
     last = np.full(n, ticks)
     diverged_at = [None] * n
+    reasons = [None] * n
     control = np.zeros((n, steps, m0.nu))
     forces = np.empty((n, min(ROAD_BLOCK_PERIODS, ticks) * steps))
     noise = _Noise(configs, min(ROAD_BLOCK_PERIODS, ticks + 1))
@@ -123,10 +124,14 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
                 sums.add(i - 1, rows[:, 0], alive)
             qpos, qvel = state[:, 1:4], state[:, 4:7]
             upcoming = plant_delay.upcoming()
-            sample_ok = np.all(np.isfinite(state[:, 1:7]), axis=1) & (np.max(np.abs(qpos), axis=1) <= DIVERGENCE_LIMIT_M)
-            sample_ok &= np.abs(state[:, 0] - i * steps * h) < 1e-9 * max(1.0, i * steps * h) + 1e-12  # no silent reset
-            for k in np.flatnonzero(alive & ~sample_ok):
+            finite = np.all(np.isfinite(state[:, 1:7]), axis=1)
+            bounded = np.max(np.abs(qpos), axis=1) <= DIVERGENCE_LIMIT_M
+            in_time = np.abs(state[:, 0] - i * steps * h) < 1e-9 * max(1.0, i * steps * h) + 1e-12  # no silent reset
+            for k in np.flatnonzero(alive & ~(finite & bounded & in_time)):
                 alive[k], last[k], diverged_at[k] = False, i - 1, i * dt
+                reasons[k] = ("MuJoCo reset the state after a warning (bad acceleration, position or velocity)"
+                              if not in_time[k] else "a signal became NaN or infinite" if not finite[k]
+                              else f"a displacement beyond {DIVERGENCE_LIMIT_M} m")
             z1, z2, wp = qpos[:, 0], qpos[:, 1], qpos[:, 2]
             v1, v2 = qvel[:, 0], qvel[:, 1]
             rows[:, r] = np.column_stack([np.zeros(n), v1, z1, v2, z2, w_ticks[:, i], z1 - z2, ratio * (z2 - wp),
@@ -134,6 +139,9 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
             x1, measured_u = noise.measure(i, np.column_stack([v1, z1, v2, z2]), upcoming, alive)
             u = pipeline.step(x1, w_ticks[:, i], measured_u)
             u = np.where(stacked.method == PASSIVE, 0.0, u)
+            for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):  # MuJoCo would discard it
+                alive[k], last[k], diverged_at[k] = False, i - 1, i * dt
+                reasons[k] = f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)"
             u_cmd[:, r] = u
             extra[:, r] = pipeline.signals
             if i == ticks:
@@ -163,7 +171,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     results = []
     for k, config in enumerate(configs):
         if not record:
-            trajectory = Trajectory({}, diverged_at[k] is not None, diverged_at[k], "3dof")
+            trajectory = Trajectory({}, diverged_at[k] is not None, diverged_at[k], "3dof", reasons[k])
             report = stability_report(params[k], config.control) if stability and config.method != "C" else None
             results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report))
             continue
@@ -173,7 +181,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
         columns["u_command_N"] = u_cmd[k, keep].copy()
         if config.method != "C":
             columns.update({name: extra[k, keep, j].copy() for j, name in enumerate(SIGNALS)})
-        trajectory = Trajectory(columns, diverged_at[k] is not None, diverged_at[k], "3dof")
+        trajectory = Trajectory(columns, diverged_at[k] is not None, diverged_at[k], "3dof", reasons[k])
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
         report = stability_report(params[k], config.control) if stability and config.method != "C" else None
@@ -233,7 +241,7 @@ class _Sums:
     def metrics(self, k, trajectory) -> dict:
         config = self.configs[k]
         out = {"window_s": [float(config.window_s[0]), float(config.window_s[1])], "diverged": trajectory.diverged,
-               "diverged_at_s": trajectory.diverged_at_s}
+               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
         if trajectory.diverged:
             out.update(rms={key: None for key in metrics_mod.RMS_COLUMNS}, J=None)
             return out

@@ -43,7 +43,14 @@ def _best(fn, repeats):
     return min(times)
 
 
-def run_benchmark(*, duration_s: float = 20.0, repeats: int = 3) -> dict:
+class _NoProgress:
+    def update(self, n=1):
+        pass
+
+
+def run_benchmark(*, duration_s: float = 20.0, repeats: int = 3, progress=None) -> dict:
+    """The passive contenders (module docstring); `progress` (a tqdm bar) advances per timing."""
+    progress = progress or _NoProgress()
     params = RigParameters()
     road = SineRoad(amplitude_m=2e-3, frequency_hz=4.0)
     plant = MujocoPlant(params, road)
@@ -79,8 +86,10 @@ def run_benchmark(*, duration_s: float = 20.0, repeats: int = 3) -> dict:
     for _ in range(repeats):  # interleaved, so drifts in machine load hit every contender alike
         for name, fn in contenders.items():
             best[name] = min(best[name], _best(fn, 1))
+            progress.update(1)
     scipy_s = _best(lambda: simulate(ScipyPlant(params, road, dof=3), PassiveController(),
                                      duration_s=duration_s), 1)
+    progress.update(1)
     roller.close()
     shutil.rmtree(tmpdir, ignore_errors=True)
     return {
@@ -143,7 +152,7 @@ def _raw_rollout_seconds(models, forces, steps, nthread) -> float:
 
 
 def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: int = 1000,
-                              batch_duration_s: float = 10.0, nthread: int = 2) -> dict:
+                              batch_duration_s: float = 10.0, nthread: int = 2, progress=None) -> dict:
     """single_vs_rollout and batch_vs_rollout for Method A, and the batch's scaling 1 → nthread threads.
 
     Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
@@ -154,6 +163,7 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     from qcsim.experiments import run
     from qcsim.model import build_model
 
+    progress = progress or _NoProgress()
     single = build_config({"run": {"method": "A", "duration_s": single_duration_s,
                                    "transient_s": min(1.0, single_duration_s / 2)},
                            "road": {"kind": "sine", "amplitude_m": 2e-3}})
@@ -166,6 +176,7 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     road = single.make_road()
     forces = p.K_support_N_per_m * road((np.arange(steps) + 0.5) * p.timestep_s)
     single_floor = _raw_rollout_seconds([model], forces[None], steps, 0)
+    progress.update(1)
 
     rng = np.random.default_rng(0)
     configs = [build_config({"run": {"method": "A", "duration_s": batch_duration_s,
@@ -178,11 +189,13 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
         t0 = time.perf_counter()
         run_batch(configs, nthread=threads)
         timings[threads] = time.perf_counter() - t0
+        progress.update(1)
     models = [build_model(c.rig) for c in configs]
     bsteps = round(batch_duration_s / p.timestep_s)
     bforces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(bsteps) + 0.5) * p.timestep_s)
                         for c in configs])
     batch_floor = _raw_rollout_seconds(models, bforces, bsteps, nthread)
+    progress.update(1)
     return {
         "single_vs_rollout": single_floor / single_s,
         "single_seconds": {"closed_loop_method_A": single_s, "rollout": single_floor, "duration_s": single_duration_s},

@@ -1,6 +1,7 @@
-"""The `qcsim` command line: `qcsim run`, `reproduce`, `tune`, `view`, `bench`.
+"""The `qcsim` command line: `qcsim run`, `reproduce`, `tune`, `sweep`, `view`, `bench`.
 
 Bad input is one line on stderr naming the parameter, its value and what is allowed, exit 2.
+Every output path is checked before anything runs (qcsim.output). Exit codes: EXIT_CODES.
 """
 
 from __future__ import annotations
@@ -11,13 +12,32 @@ import sys
 
 from qcsim.errors import QcsimInputError
 
+EXIT_CODES = {0: "success", 1: "a run diverged, or sweep rows failed (the outputs say which and when)",
+              2: "bad input: a setting, file or path (one line names it; nothing was run or changed)",
+              70: "an internal error of qcsim (one line; QCSIM_DEBUG=1 shows the traceback)",
+              130: "interrupted (Ctrl-C); nothing half-written"}
+
+
+class UsageError(Exception):
+    """A command line argparse cannot parse (printed as one line, exit 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
 # Which road field each generic flag sets, per road kind.
 _AMPLITUDE_FIELD = {"sine": "amplitude_m", "random": "rms_m", "bump": "height_m"}
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="qcsim", description="Quarter-car active-suspension rig simulator "
-                                     "(Yoshimura et al., sliding mode control), MuJoCo engine.")
+    from qcsim import __version__
+
+    epilog = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
+    parser = _Parser(prog="qcsim", description="Quarter-car active-suspension rig simulator "
+                     "(Yoshimura et al., sliding mode control), MuJoCo engine.", epilog=epilog)
+    parser.add_argument("--version", action="version", version=f"qcsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate one run and write metrics.json and trajectory.csv")
@@ -34,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--road-file", metavar="CSV", help="CSV road of t_s, w_m rows")
     run.add_argument("--duration", type=float, metavar="S", help="simulated time, seconds (default 20)")
     run.add_argument("--transient", type=float, metavar="S",
-                     help="metrics window starts here, seconds (default 5)")
+                     help="metrics window starts here, seconds (default: a quarter of the run, at most 5)")
     run.add_argument("--plant", help="3dof (MuJoCo rig, default) or 2dof (reduced model, scipy)")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="rig parameter override, e.g. m1_kg=40 (repeatable; names as in [rig])")
@@ -44,7 +64,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--stability", action="store_true",
                      help="print the closed-loop stability report of the LQ designs")
     run.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise], [controller])")
-    run.add_argument("--out", default="runs/latest", metavar="DIR", help="output directory (default runs/latest)")
+    run.add_argument("--out", default="runs/latest", metavar="DIR",
+                     help="output folder: new, empty, or one qcsim wrote (default runs/latest)")
     _add_viewer_flags(run)
 
     rep = sub.add_parser("reproduce", help="the paper's Tables 1-2 and Figures 2-7, a report, recordings")
@@ -93,17 +114,12 @@ def _add_viewer_flags(parser) -> None:
                         "e.g. rerun+http://127.0.0.1:9876/proxy")
 
 
-def _open_recording(args):
-    """A Recording when --rrd, --spawn or --connect asks for one, else None."""
-    if not (args.rrd or args.spawn or args.connect):
-        return None
-    from qcsim.recording import Recording
-
-    return Recording(rrd_path=args.rrd, spawn=args.spawn, connect_url=args.connect)
-
-
 def _methods(text) -> list[str]:
-    methods = [m.strip() for m in (text or "C").split(",")]
+    if text is None:
+        text = "C"
+    if not isinstance(text, str):
+        raise QcsimInputError("run.method", text, 'a method word in quotes: "A", "B", "C" or "D"')
+    methods = [m.strip() for m in text.split(",")]
     if len(set(methods)) != len(methods):
         raise QcsimInputError("method", text, "each method at most once")
     return methods
@@ -166,8 +182,9 @@ def _apply_road_flags(args, road: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    from qcsim.config import build_config, load_toml
-    from qcsim.experiments import record, run, write_run, write_runs
+    from qcsim.config import build_config, load_toml, warnings_for
+    from qcsim.experiments import RUN_FILES, record, run, write_run_files
+    from qcsim.output import check_output_dir, check_output_file, output_dir, output_file
 
     file_data = load_toml(args.config) if args.config else {}
     file_road = file_data.pop("road", {})
@@ -182,29 +199,53 @@ def _cmd_run(args) -> int:
     for method in methods:
         overrides["run"]["method"] = method
         configs.append(build_config(file_data, overrides))  # every setting checked before any run
-    recording = _open_recording(args)
-    results = []
-    try:
-        for config in configs:
-            results.append(run(config))
-        (write_run(results[0], args.out) if len(results) == 1 else write_runs(results, args.out))
-        if recording is not None:
-            record({"": results}, recording)
-    finally:
-        if recording is not None:
-            recording.close(ok=len(results) == len(configs))
+    # Every output checked before any run: nothing runs that could not be written.
+    names = RUN_FILES if len(configs) == 1 else tuple(methods)
+    out = check_output_dir(args.out, command="run", names=names)
+    rrd = check_output_file(args.rrd, out=out, reserved=names) if args.rrd else None
+    _check_viewer_flags(args)
+    for config in configs:
+        for warning in warnings_for(config):
+            print(f"qcsim: warning: method {config.method}: {warning}", file=sys.stderr)
+    results = [run(config) for config in configs]
+    with output_file(rrd if rrd is not None and rrd.inside is None else None) as (rrd_tmp, commit_rrd):
+        with output_dir(out, extra={"command_line": args.argv}) as tmp:
+            for result in results:
+                write_run_files(result, tmp if len(results) == 1 else tmp / result.config.method)
+            if args.rrd or args.spawn or args.connect:
+                from qcsim.recording import Recording
+
+                path = None if rrd is None else (tmp / rrd.inside if rrd.inside else rrd_tmp)
+                recording = Recording(rrd_path=path, spawn=args.spawn, connect_url=args.connect)
+                try:
+                    record({"": results}, recording)
+                finally:
+                    recording.close()
+        commit_rrd()  # the recording only after the outputs: both complete, or neither
     code = 0
     for config, result in zip(configs, results):
         if result.stability is not None:
             _print_stability(result.stability, config.control.design, verbose=args.stability)
         code = max(code, _report(config, result.metrics))
-    print(f"wrote {args.out}" + (f" and {args.rrd}" if args.rrd else ""))
+    print(f"wrote {out.path}" + (f" and {rrd.path}" if rrd is not None and rrd.inside is None else ""))
     return code
+
+
+def _check_viewer_flags(args) -> None:
+    """--spawn needs a display; --connect needs a viewer listening at a well-formed address."""
+    from qcsim.recording import MissingViewer, check_viewer_url, has_display
+
+    if args.spawn and not has_display():
+        raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
+                            "save with --rrd FILE and open it with `qcsim view FILE` where there is one")
+    if args.connect:
+        check_viewer_url(args.connect)
 
 
 def _report(config, m) -> int:
     if m["diverged"]:
-        print(f"qcsim: method {config.method} DIVERGED at t = {m['diverged_at_s']:.3f} s", file=sys.stderr)
+        print(f"qcsim: method {config.method} DIVERGED at t = {m['diverged_at_s']:.3f} s: {m['diverged_reason']}",
+              file=sys.stderr)
         return 1
     rms = m["rms"]
     print(f"method {config.method} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
@@ -214,13 +255,14 @@ def _report(config, m) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    from qcsim.config import RunConfig
     from qcsim.reproduce import reproduce
 
     if args.tune_evals < 1:
         raise QcsimInputError("--tune-evals", args.tune_evals, "a whole number >= 1")
-    from qcsim.config import RunConfig
     RunConfig(duration_s=args.duration, transient_s=args.transient)  # validates both, before any run
-    summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals)
+    summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals,
+                        command_line=args.argv)
     done = sum(v["reproduced"] for v in summary["verdicts"])
     print(f"reproduced {done} of {len(summary['verdicts'])} claims; wrote {args.out} "
           f"(report.md, tables, figures, recordings) in {summary['seconds']:.1f} s")
@@ -246,10 +288,13 @@ def _cmd_tune(args) -> int:
         road[AMPLITUDE_FIELD[road["kind"]]] = args.amplitude
     config = build_config({"run": run_table, "road": road})
     results = {}
-    if args.what in ("sliding", "both"):
-        results["sliding"] = tune_sliding(config, max_evals=args.max_evals)
-    if args.what in ("observer", "both"):
-        results["observer"] = tune_observer(config, max_evals=args.max_evals)
+    from tqdm import tqdm
+
+    parts = [p for p in ("sliding", "observer") if args.what in (p, "both")]
+    with tqdm(total=len(parts) * args.max_evals, desc="tune", disable=not sys.stderr.isatty(), leave=False) as bar:
+        for part in parts:
+            tuner = tune_sliding if part == "sliding" else tune_observer
+            results[part] = tuner(config, max_evals=args.max_evals, progress=bar)
     if args.json:
         print(json.dumps({k: v.as_dict() for k, v in results.items()}, indent=2))
         return 0
@@ -261,25 +306,28 @@ def _cmd_tune(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from qcsim.sweep import completed_rows, load_plan, run_sweep
+    from qcsim.sweep import completed_rows, load_plan, prepare_sweep, run_sweep
 
     if args.workers < 1:
         raise QcsimInputError("--workers", args.workers, "a whole number >= 1")
     plan = load_plan(args.config)  # every row checked before any run starts
+    target = prepare_sweep(plan, args.out, resume=args.resume)  # the folder too
     executor = client = None
     if args.scheduler:
         try:
             from dask.distributed import Client
         except ImportError:
             raise QcsimInputError("--scheduler", args.scheduler, "needs Dask: pip install 'dask[distributed]'") from None
-        client = Client(args.scheduler)
+        try:
+            client = Client(args.scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as e:
+            raise QcsimInputError("--scheduler", args.scheduler, f"the address of a running Dask scheduler ({e})") from None
         executor = client.get_executor()
     try:
-        summary = run_sweep(plan, args.out, executor=executor, workers=args.workers, resume=args.resume)
+        summary = run_sweep(plan, target, executor=executor, workers=args.workers, resume=args.resume,
+                            command_line=args.argv)
     except KeyboardInterrupt:
-        import pathlib
-
-        kept = len(completed_rows(pathlib.Path(args.out) / "results.csv"))
+        kept = len(completed_rows(target.path / "results.csv", plan))
         print(f"qcsim: interrupted; {kept} of {len(plan.rows)} rows kept in {args.out}/results.csv "
               "(--resume continues)", file=sys.stderr)
         return 130
@@ -303,8 +351,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_view(args) -> int:
     from qcsim.recording import view
 
-    view(args.file)
-    return 0
+    return view(args.file)
 
 
 def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
@@ -324,34 +371,62 @@ def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
 def _cmd_bench(args) -> int:
     from qcsim.bench import run_benchmark, format_benchmark
 
-    if not (args.duration > 0 and args.repeats >= 1):
-        raise QcsimInputError("duration/repeats", (args.duration, args.repeats), "duration > 0 and repeats >= 1")
-    result = run_benchmark(duration_s=args.duration, repeats=args.repeats)
-    if args.batch_rigs > 0:
-        from qcsim.bench import run_closed_loop_benchmark
+    from qcsim.errors import require_finite
 
-        result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
-                                                batch_duration_s=args.batch_duration, nthread=args.threads))
+    require_finite("--duration", args.duration, "a finite number of seconds > 0 and <= 3600", lambda v: 0 < v <= 3600)
+    require_finite("--batch-duration", args.batch_duration, "a finite number of seconds > 0 and <= 3600",
+                   lambda v: 0 < v <= 3600)
+    for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-rigs", args.batch_rigs, 0),
+                             ("--threads", args.threads, 1)):
+        if value < low:
+            raise QcsimInputError(flag, value, f"a whole number >= {low}")
+    from tqdm import tqdm
+
+    steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 2 if args.batch_rigs > 0 else 0)
+    with tqdm(total=steps, desc="bench", disable=not sys.stderr.isatty(), leave=False) as bar:
+        result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
+        if args.batch_rigs > 0:
+            from qcsim.bench import run_closed_loop_benchmark
+
+            result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
+                                                    batch_duration_s=args.batch_duration, nthread=args.threads,
+                                                    progress=bar))
     print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
     return 0
 
 
 def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+    """Run one command; returns its exit code (EXIT_CODES). Never lets a traceback reach the user
+    for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
+    import os
+
+    from qcsim.recording import MissingViewer
+
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        args = _parser().parse_args(argv)
+        args.argv = argv
         commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "sweep": _cmd_sweep,
                     "bench": _cmd_bench, "view": _cmd_view}
         return commands[args.command](args)
-    except QcsimInputError as e:
+    except SystemExit as e:  # --help and --version
+        return e.code if isinstance(e.code, int) else 0
+    except (QcsimInputError, UsageError, MissingViewer) as e:
         print(f"qcsim: error: {e}", file=sys.stderr)
         return 2
-    except RuntimeError as e:
-        from qcsim.recording import MissingViewer
-
-        if not isinstance(e, MissingViewer):
+    except KeyboardInterrupt:
+        print("qcsim: interrupted; nothing half-written was left", file=sys.stderr)
+        return 130
+    except OSError as e:
+        where = f" {e.filename}" if e.filename else ""
+        print(f"qcsim: error: cannot write or read{where}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 - the last line of defence against a traceback
+        if os.environ.get("QCSIM_DEBUG"):
             raise
-        print(f"qcsim: error: {e}", file=sys.stderr)
-        return 2
+        print(f"qcsim: internal error: {type(e).__name__}: {e} (QCSIM_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return 70
 
 
 if __name__ == "__main__":

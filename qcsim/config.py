@@ -31,7 +31,7 @@ from controllers.laws import ControlSettings
 from controllers.lq import DESIGNS
 from controllers.predictor import PREDICTORS
 from qcsim.equations import CostWeights
-from qcsim.errors import QcsimInputError, require_finite
+from qcsim.errors import QcsimInputError, require_finite, require_text
 from qcsim.params import RigParameters
 from qcsim.roads import ROADS, make_road
 from qcsim.simulation import SensorNoise
@@ -49,7 +49,7 @@ class ControlConfig:
     without changing J). Assumed `design = "discrete"`, the sampled-data design at Δt: eq. 10 as
     printed (`design = "continuous"`) puts a pole near -233 rad/s, and sampled at Δt = 0.01 s with
     the delay that loop is unstable (spectral radius 1.53 on the 3-DOF rig, 1.54 on the reduced
-    model; design.md fact 2). The sampled-data design at r = 1e-8 gives 0.985 on the 3-DOF rig
+    model). The sampled-data design at r = 1e-8 gives 0.985 on the 3-DOF rig
     with its Assumed table damping (0.985 reduced); on the undamped rig of eq. 4 it gives 1.030.
     """
 
@@ -63,8 +63,7 @@ class ControlConfig:
         return dataclasses.replace(self.weights, r=self.design_r)
 
     def __post_init__(self):
-        if self.design not in DESIGNS:
-            raise QcsimInputError("controller.design", self.design, "one of " + ", ".join(DESIGNS))
+        require_text("controller.design", self.design, DESIGNS)
         w = self.weights
         for name in ("q1", "q2", "q3", "q4", "r"):
             require_finite(f"controller.{name}", getattr(w, name), "a finite number > 0", lambda v: v > 0)
@@ -73,15 +72,13 @@ class ControlConfig:
         require_finite("controller.us_star", st.us_star, "a finite number > 0 (paper: 1.01)", lambda v: v > 0)
         for name in ("epsilon_N", "switch_gain_N", "boundary_layer"):
             require_finite(f"controller.{name}", getattr(st, name), "a finite number >= 0", lambda v: v >= 0)
-        if len(st.T) != 4:
-            raise QcsimInputError("controller.T", list(st.T), "four numbers T1, T2, T3, T4")
+        if not isinstance(st.T, (list, tuple)) or len(st.T) != 4:
+            raise QcsimInputError("controller.T", st.T, "a list of four numbers [T1, T2, T3, T4]")
         for i, v in enumerate(st.T):
             require_finite(f"controller.T{i + 1}", v, "a finite number")
         require_finite("controller.T3", st.T[2], "a finite number > 0 (observer stability, section 4)", lambda v: v > 0)
-        if st.observer not in ("on", "true"):
-            raise QcsimInputError("controller.observer", st.observer, "on (eq. 21-22) or true (the true road)")
-        if st.predictor not in PREDICTORS:
-            raise QcsimInputError("controller.predictor", st.predictor, "one of " + ", ".join(PREDICTORS))
+        require_text("controller.observer", st.observer, ("on", "true"))  # the observer of eq. 21-22, or the true road
+        require_text("controller.predictor", st.predictor, PREDICTORS)
 
     @classmethod
     def from_table(cls, values: dict) -> "ControlConfig":
@@ -94,34 +91,56 @@ class ControlConfig:
                 raise QcsimInputError(f"controller.{key}", values[key], "controller settings are " + ", ".join(sorted(known)))
         weights = CostWeights(**{k: values[k] for k in weight_names if k in values})
         settings = {k: values[k] for k in setting_names if k in values}
-        if "T" in settings:
+        if isinstance(settings.get("T"), list):
             settings["T"] = tuple(settings["T"])
         top = {k: values[k] for k in ("design", "design_r") if k in values}
         return cls(weights=weights, settings=ControlSettings(**settings), **top)
 
 
+# A run keeps its sampled signals in memory (about 20 floats a control period) and writes them to
+# trajectory.csv (about 450 bytes a row): this bounds both (320 MB and 0.9 GB; 5.6 h at Δt = 0.01 s).
+MAX_RUN_PERIODS = 2_000_000
+DEFAULT_TRANSIENT_S = 5.0
+
+
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
-    """Everything one run needs. `road` is the road's kind plus its settings."""
+    """Everything one run needs. `road` is the road's kind plus its settings.
+
+    transient_s: start of the metrics window; None (the default) takes the first quarter of the
+    run, at most DEFAULT_TRANSIENT_S (5 s).
+    """
 
     method: str = "C"
     plant: str = "3dof"
     duration_s: float = 20.0
-    transient_s: float = 5.0
+    transient_s: float | None = None
     road: dict = dataclasses.field(default_factory=lambda: {"kind": "sine"})
     rig: RigParameters = RigParameters()
     noise: SensorNoise = SensorNoise()
     control: ControlConfig = ControlConfig()
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise QcsimInputError("method", self.method, "one of " + ", ".join(METHODS))
-        if self.plant not in PLANTS:
-            raise QcsimInputError("plant", self.plant, "one of " + ", ".join(PLANTS))
-        require_finite("duration", self.duration_s, "a finite number of seconds > 0", lambda v: v > 0)
-        require_finite("transient", self.transient_s, "a finite number of seconds")
+        require_text("run.method", self.method, METHODS)
+        require_text("run.plant", self.plant, PLANTS)
+        require_finite("run.duration_s", self.duration_s, "a finite number of seconds > 0", lambda v: v > 0)
+        periods = self.duration_s / self.rig.control_period_s
+        if periods > MAX_RUN_PERIODS:
+            limit = MAX_RUN_PERIODS * self.rig.control_period_s
+            raise QcsimInputError("run.duration_s", self.duration_s,
+                                  f"at most {limit:g} s ({MAX_RUN_PERIODS} control periods of "
+                                  f"{self.rig.control_period_s:g} s: the samples of a longer run would take "
+                                  f"{periods * 160 / 1e9:.3g} GB of memory)")
+        if self.rig.delay_s >= self.duration_s:
+            raise QcsimInputError("rig.delay_s", self.rig.delay_s, f"a delay shorter than the run ({self.duration_s} s)")
+        if self.transient_s is None:
+            object.__setattr__(self, "transient_s", min(DEFAULT_TRANSIENT_S, self.duration_s / 4))
+        require_finite("run.transient_s", self.transient_s, "a finite number of seconds")
         if not 0 <= self.transient_s < self.duration_s:
-            raise QcsimInputError("transient", self.transient_s, f"0 <= transient < duration ({self.duration_s} s)")
+            raise QcsimInputError("run.transient_s", self.transient_s,
+                                  f"0 <= transient < duration ({self.duration_s} s)")
+        if not isinstance(self.road, dict):
+            raise QcsimInputError("road", self.road, "a table of road settings")
 
     def make_road(self):
         settings = dict(self.road)
@@ -133,15 +152,82 @@ class RunConfig:
         return (float(self.transient_s), float(self.duration_s))
 
 
+def road_rate_warnings(road, rig: RigParameters) -> list[str]:
+    """Refuse a road faster than the physics can resolve; warn when the controller cannot see it.
+
+    The physics samples the road every timestep h (Nyquist 1/(2h)); the controller samples the
+    rig every Δt (Nyquist 1/(2Δt)): content above either is aliased.
+    """
+    f = road.max_frequency_hz
+    if f is None:
+        return []
+    physics = 0.5 / rig.timestep_s
+    if f >= physics:
+        raise QcsimInputError(f"road.{road.frequency_setting}", getattr(road, road.frequency_setting),
+                              f"road content below the physics Nyquist frequency {physics:g} Hz "
+                              f"(this road reaches {f:g} Hz; timestep {rig.timestep_s:g} s)")
+    control = 0.5 / rig.control_period_s
+    if f >= control:
+        return [f"the road reaches {f:g} Hz, above the controller's Nyquist frequency {control:g} Hz "
+                f"(control period {rig.control_period_s:g} s): the controller sees it aliased"]
+    return []
+
+
+def settings_tables(config: RunConfig) -> dict:
+    """The run's effective settings, in full, in the TOML layout `build_config` reads back."""
+    road = config.make_road()
+    road_table = {"kind": road.kind, **{f.name: getattr(road, f.name) for f in dataclasses.fields(road)}}
+    rig = {k: v for k, v in dataclasses.asdict(config.rig).items() if v is not None}
+    control = config.control
+    controller = {"design": control.design, "design_r": control.design_r,
+                  **dataclasses.asdict(control.weights), **dataclasses.asdict(control.settings)}
+    controller["T"] = list(controller["T"])
+    return {"run": {"method": config.method, "plant": config.plant, "duration_s": config.duration_s,
+                    "transient_s": config.transient_s},
+            "road": road_table, "rig": rig, "noise": dataclasses.asdict(config.noise), "controller": controller}
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if value == value and abs(value) != float("inf") else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def to_toml(tables: dict, header: str = "") -> str:
+    """Tables of scalars and lists as TOML text (enough for settings files)."""
+    lines = [f"# {line}" for line in header.splitlines()]
+    for table, values in tables.items():
+        lines += ["", f"[{table}]"] + [f"{key} = {_toml_value(v)}" for key, v in values.items()]
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def parse_toml(path: pathlib.Path, name: str) -> dict:
+    """Read a TOML file; anything that is not UTF-8 TOML text is a one-line error naming `name`."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise QcsimInputError(name, str(path), "a TOML text file (this one is not UTF-8 text)") from None
+    except OSError as e:
+        raise QcsimInputError(name, str(path), f"a readable file ({e.strerror})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise QcsimInputError(name, str(path), f"valid TOML ({e})") from None
+
+
 def load_toml(path: str | pathlib.Path) -> dict:
     path = pathlib.Path(path)
     if not path.is_file():
         raise QcsimInputError("config", str(path), "an existing TOML file")
-    try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise QcsimInputError("config", str(path), f"valid TOML ({e})") from None
+    data = parse_toml(path, "config")
     allowed = {"run", "road", "rig", "noise", "controller"}
     for key in data:
         if key not in allowed or not isinstance(data[key], dict):
@@ -162,14 +248,18 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
             raise QcsimInputError(f"run.{key}", run[key], "run settings are " + ", ".join(sorted(run_fields)))
     road = dict(merged["road"])
     road.setdefault("kind", "sine")
-    if road["kind"] not in ROADS:
-        raise QcsimInputError("road", road["kind"], "one of " + ", ".join(ROADS))
+    require_text("road.kind", road["kind"], tuple(ROADS))
     rig = _dataclass_from("rig", RigParameters, merged["rig"])
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
     control = ControlConfig.from_table(merged["controller"])
     config = RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
-    config.make_road()  # validate the road settings now, before any run starts
+    road_rate_warnings(config.make_road(), config.rig)  # validate the road now, before any run starts
     return config
+
+
+def warnings_for(config: RunConfig) -> list[str]:
+    """What a run of `config` should tell its user before it starts (see road_rate_warnings)."""
+    return road_rate_warnings(config.make_road(), config.rig)
 
 
 def _dataclass_from(table, cls, values):

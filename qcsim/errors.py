@@ -16,15 +16,35 @@ class QcsimInputError(ValueError):
 
 
 def require_finite(name: str, value, allowed: str, ok=lambda v: True) -> None:
-    """Raise QcsimInputError unless `value` is a finite number (not a bool) with ok(value) true."""
-    if isinstance(value, bool):
-        raise QcsimInputError(name, value, allowed)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise QcsimInputError(name, value, allowed) from None
+    """Raise QcsimInputError unless `value` is a finite number (not a bool, not text) with ok(value) true."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise QcsimInputError(name, value, f"{allowed} (got {_kind(value)})")
+    number = float(value)
     if not math.isfinite(number) or not ok(number):
         raise QcsimInputError(name, value, allowed)
+
+
+def require_text(name: str, value, choices) -> None:
+    """Raise QcsimInputError unless `value` is one of the words `choices` (a string)."""
+    if not isinstance(value, str) or value not in choices:
+        words = ", ".join(f'"{c}"' for c in choices)
+        got = f" (got {_kind(value)}; write the word in quotes)" if not isinstance(value, str) else ""
+        raise QcsimInputError(name, value, f"one of the words {words}{got}")
+
+
+def _kind(value) -> str:
+    """How a value of the wrong type reads in a message (TOML's names for its types)."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, str):
+        return "text; write numbers without quotes"
+    if isinstance(value, numbers.Real):
+        return "a number"
+    if isinstance(value, (list, tuple)):
+        return "a list"
+    if isinstance(value, dict):
+        return "a table"
+    return f"a {type(value).__name__}"
 
 
 def require_seed(name: str, value) -> None:

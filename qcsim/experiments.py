@@ -14,13 +14,16 @@ from controllers.stability import loop_stability, reduced_plant
 from controllers.plant import PlantDescription
 from qcsim.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
 from qcsim import metrics as metrics_mod
-from qcsim.config import ControlConfig, RunConfig
-from qcsim.output import atomic_directory, write_columns_csv, write_json
+from qcsim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
+from qcsim.errors import QcsimInputError
+from qcsim.output import check_output_dir, output_dir, write_columns_csv, write_json
 from qcsim.plants import make_plant
 from qcsim.simulation import simulate
 
 
 LAWS = {"A": SlidingModeController, "B": LQController, "D": ConventionalSlidingModeController}
+# The files of one run's folder (`qcsim run --out`); settings.toml reruns it with --config.
+RUN_FILES = ("metrics.json", "trajectory.csv", "psd.csv", "settings.toml")
 
 
 def plant_description(params, weights: CostWeights) -> PlantDescription:
@@ -37,8 +40,20 @@ def make_controller(method: str, params, control: ControlConfig):
     if method == "C":
         return PassiveController()
     description = plant_description(params, control.design_weights)
-    design = design_lq(description, control.design)
-    return LAWS[method](description, design, control.settings)
+    return LAWS[method](description, solve_design(description, control.design), control.settings)
+
+
+def solve_design(description: PlantDescription, variant: str):
+    """The LQ design (eq. 10, or its sampled-data form); a rig or weights without one is bad input."""
+    import numpy as np
+
+    try:
+        design = design_lq(description, variant)
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise QcsimInputError("rig", "these parameters and weights", f"a rig with an LQ design (eq. 10): {e}") from None
+    if not np.all(np.isfinite(design.g)):
+        raise QcsimInputError("rig", "these parameters and weights", "a rig with a finite LQ gain (eq. 10)")
+    return design
 
 
 def stability_report(params, control: ControlConfig) -> dict:
@@ -48,7 +63,7 @@ def stability_report(params, control: ControlConfig) -> dict:
     st = control.settings
     report = {"design_r": control.design_r, "observer": st.observer, "predictor": st.predictor}
     for variant in DESIGNS:
-        design = design_lq(description, variant)
+        design = solve_design(description, variant)
         entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),
                  "riccati_residual": design.residual}
         for name, (A_p, b_p, C) in (("reduced", reduced_plant(description)), ("3dof", linear_3dof_matrices(params))):
@@ -71,12 +86,15 @@ class RunResult:
     stability: dict | None = None
 
     def metrics_document(self) -> dict:
-        """The `metrics.json` document (schema in design.md), SI units."""
+        """The `metrics.json` document (its fields: README, "Outputs"), SI units."""
         road = self.config.make_road().describe()
         doc = {"method": self.config.method, "plant": self.trajectory.plant, "road": road}
         doc.update(self.metrics)
         doc["duration_s"] = self.config.duration_s
         doc["rig"] = dataclasses.asdict(self.params)
+        doc["controller"] = settings_tables(self.config)["controller"]
+        doc["noise"] = dataclasses.asdict(self.config.noise)
+        doc["warnings"] = warnings_for(self.config)
         if self.stability is not None:
             doc["stability"] = self.stability
         return doc
@@ -94,9 +112,13 @@ def run(config: RunConfig) -> RunResult:
     return RunResult(config, plant.params, trajectory, result_metrics, psd, stability)
 
 
-def _write_files(result: RunResult, folder) -> None:
+def write_run_files(result: RunResult, folder) -> None:
+    """RUN_FILES of one run into `folder` (made if missing); callers write into a temporary folder."""
     folder.mkdir(exist_ok=True)
     write_json(folder / "metrics.json", result.metrics_document())
+    header = ("The effective settings of this run, in full: `qcsim run --config settings.toml` reruns it\n"
+              "exactly (SI units; the tables and names of a qcsim settings file).")
+    (folder / "settings.toml").write_text(to_toml(settings_tables(result.config), header))
     write_columns_csv(folder / "trajectory.csv", result.trajectory.columns)
     if len(result.psd):
         freq, psd = result.psd
@@ -104,16 +126,9 @@ def _write_files(result: RunResult, folder) -> None:
 
 
 def write_run(result: RunResult, out_dir) -> None:
-    """Write metrics.json, trajectory.csv and psd.csv into `out_dir`, atomically."""
-    with atomic_directory(out_dir) as tmp:
-        _write_files(result, tmp)
-
-
-def write_runs(results: list[RunResult], out_dir) -> None:
-    """Several methods: out_dir/<method>/ for each, written atomically as one directory."""
-    with atomic_directory(out_dir) as tmp:
-        for result in results:
-            _write_files(result, tmp / result.config.method)
+    """Write RUN_FILES into `out_dir` (new, empty, or qcsim's own: qcsim.output), atomically."""
+    with output_dir(check_output_dir(out_dir, names=RUN_FILES)) as tmp:
+        write_run_files(result, tmp)
 
 
 def record(groups: dict[str, list[RunResult]], recording) -> None:

@@ -38,7 +38,7 @@ def check_window(window_s, duration_s):
 def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights()) -> dict:
     """RMS rows, J and the diverged flag over `window_s` = (t0, t1) seconds."""
     result = {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
-              "diverged_at_s": trajectory.diverged_at_s}
+              "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
     if trajectory.diverged:
         result.update(rms={k: None for k in RMS_COLUMNS}, J=None)
         return result

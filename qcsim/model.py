@@ -94,7 +94,10 @@ def build_model(params: RigParameters | None = None, *,
     spec = load_spec(xml_path)
     if params is None:
         params = read_parameters(spec.compile())
-    return apply_parameters(spec, params).compile()
+    try:
+        return apply_parameters(spec, params).compile()
+    except ValueError as e:  # MuJoCo's compiler names what it could not build
+        raise QcsimInputError("rig", "these parameters", f"a rig MuJoCo can compile ({e})") from None
 
 
 def read_parameters(model: mujoco.MjModel) -> RigParameters:

@@ -12,6 +12,21 @@ import dataclasses
 from qcsim.errors import QcsimInputError, require_finite
 
 
+# Plausible ranges (low, high, unit) for a laboratory quarter-car rig, wide enough for any real one:
+# beyond them the engine or the LQ design fails or loses all precision, so they are refused up front.
+PLAUSIBLE = {
+    "m1_kg": (1e-3, 1e5, "kg"), "m2_kg": (1e-3, 1e5, "kg"), "m3_kg": (1e-3, 1e5, "kg"),
+    "c_Ns_per_m": (0.0, 1e7, "N s/m"), "k1_N_per_m": (1.0, 1e9, "N/m"), "k1_bump_N_per_m": (0.0, 1e9, "N/m"),
+    "k2_tire_N_per_m": (1.0, 1e9, "N/m"), "K_support_N_per_m": (1.0, 1e9, "N/m"), "a_m": (0.0, 0.5, "m"),
+    "c3_table_Ns_per_m": (0.0, 1e7, "N s/m"), "gravity_m_per_s2": (0.0, 100.0, "m/s²"),
+    "timestep_s": (1e-6, 0.01, "s"), "control_period_s": (1e-6, 1.0, "s"), "delay_s": (0.0, 1.0, "s"),
+}
+# The stability analysis is a matrix of (states + delay periods) squared; the road forces of one
+# block are ROAD_BLOCK_PERIODS × steps per control period: both stay small within these bounds.
+MAX_DELAY_PERIODS = 100
+MAX_STEPS_PER_CONTROL = 1000
+
+
 @dataclasses.dataclass(frozen=True)
 class RigParameters:
     """The quarter-car rig of Fig. 1, SI units throughout.
@@ -53,22 +68,26 @@ class RigParameters:
     force_limit_N: float | None = None
 
     def __post_init__(self):
-        for name in ("m1_kg", "m2_kg", "m3_kg", "k1_N_per_m", "k2_tire_N_per_m",
-                     "K_support_N_per_m", "timestep_s", "control_period_s"):
-            require_finite(name, getattr(self, name), "a finite number > 0", lambda v: v > 0)
-        for name in ("c_Ns_per_m", "k1_bump_N_per_m", "a_m", "c3_table_Ns_per_m", "gravity_m_per_s2", "delay_s"):
-            require_finite(name, getattr(self, name), "a finite number >= 0", lambda v: v >= 0)
+        for name, (low, high, unit) in PLAUSIBLE.items():
+            require_finite(f"rig.{name}", getattr(self, name), f"a finite number >= {low:g} and <= {high:g} {unit}",
+                           lambda v, lo=low, hi=high: lo <= v <= hi)
         if self.force_limit_N is not None:
-            require_finite("force_limit_N", self.force_limit_N, "a finite number > 0, or None",
-                     lambda v: v > 0)
+            require_finite("rig.force_limit_N", self.force_limit_N, "a finite number > 0 and <= 1e+07 N, or none",
+                           lambda v: 0 < v <= 1e7)
         steps = self.control_period_s / self.timestep_s
-        if abs(steps - round(steps)) > 1e-9 * steps:
-            raise QcsimInputError("control_period_s", self.control_period_s,
+        if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
+            raise QcsimInputError("rig.control_period_s", self.control_period_s,
                                   f"must be a whole multiple of timestep_s={self.timestep_s}")
+        if round(steps) > MAX_STEPS_PER_CONTROL:
+            raise QcsimInputError("rig.control_period_s", self.control_period_s,
+                                  f"at most {MAX_STEPS_PER_CONTROL} physics steps of timestep_s={self.timestep_s}")
         lags = self.delay_s / self.control_period_s
         if abs(lags - round(lags)) > 1e-9 * max(lags, 1.0):
-            raise QcsimInputError("delay_s", self.delay_s,
+            raise QcsimInputError("rig.delay_s", self.delay_s,
                                   f"must be a whole multiple of control_period_s={self.control_period_s}")
+        if round(lags) > MAX_DELAY_PERIODS:
+            raise QcsimInputError("rig.delay_s", self.delay_s,
+                                  f"at most {MAX_DELAY_PERIODS} control periods of {self.control_period_s} s")
 
     # Derived quantities ---------------------------------------------------------------------
 

@@ -90,13 +90,14 @@ class MujocoPlant:
             step(m, d)
         self._tick += 1
 
-    @property
-    def engine_failed(self) -> bool:
-        """True once MuJoCo flagged a bad state (it would reset the state silently)."""
+    def engine_warning(self) -> str | None:
+        """The first MuJoCo warning raised so far in this run, or None. Any warning fails the run:
+        MuJoCo answers a bad state by resetting it and a bad control by discarding it, silently."""
         w = self.data.warning
-        return any(w[k].number > 0 for k in (mujoco.mjtWarning.mjWARN_BADQACC,
-                                                mujoco.mjtWarning.mjWARN_BADQPOS,
-                                                mujoco.mjtWarning.mjWARN_BADQVEL))
+        for k in range(int(mujoco.mjtWarning.mjNWARNING)):
+            if w[k].number > 0:
+                return f"MuJoCo warning {mujoco.mjtWarning(k).name} (info {w[k].lastinfo})"
+        return None
 
     def sample(self) -> np.ndarray:
         m, d, p = self.model, self.data, self.params
@@ -121,7 +122,8 @@ class ScipyPlant:
         self._y = np.zeros(2 * dof)
         self._tick = 0
 
-    engine_failed = False
+    def engine_warning(self) -> str | None:
+        return None  # scipy raises instead (qcsim.analytic.integrate_interval)
 
     def reset(self, n_periods: int) -> None:
         self._y = np.zeros(2 * self.dof)

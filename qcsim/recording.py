@@ -31,7 +31,6 @@ from __future__ import annotations
 import os
 import pathlib
 import shutil
-import tempfile
 
 import numpy as np
 import rerun as rr
@@ -67,8 +66,8 @@ def has_display() -> bool:
 class Recording:
     """A RecordingStream to a file, a spawned viewer and/or a running viewer's URL.
 
-    A file is written to a temporary path beside it and moved into place by `close(ok=True)`;
-    `close(ok=False)` removes it, so no half-written recording is ever left.
+    `rrd_path` is written as given: the callers hand it a temporary path and move it into place
+    when the outputs it belongs with are complete (qcsim.output).
     """
 
     def __init__(self, *, rrd_path=None, spawn=False, connect_url=None, application_id="qcsim"):
@@ -76,28 +75,42 @@ class Recording:
             raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
                                 "save with --rrd FILE and open it with `qcsim view FILE` where there is one")
         self.stream = rr.RecordingStream(application_id)
-        self._tmp = self._target = None
         if rrd_path is not None:
-            self._target = pathlib.Path(rrd_path).resolve()
-            self._target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self._target.name}.tmp-", suffix=".rrd", dir=self._target.parent)
-            os.close(fd)
-            self._tmp = pathlib.Path(tmp)
-            self.stream.save(str(self._tmp))
+            self.stream.save(str(rrd_path))
         if spawn:
             self.stream.spawn()
         if connect_url:
             self.stream.connect_grpc(connect_url)
 
-    def close(self, *, ok: bool = True) -> None:
+    def close(self) -> None:
         self.stream.flush()
         self.stream.disconnect()
-        if self._tmp is not None:
-            if ok:
-                os.chmod(self._tmp, 0o644)  # mkstemp makes it private
-                os.replace(self._tmp, self._target)
-            else:
-                self._tmp.unlink(missing_ok=True)
+
+
+def check_viewer_url(url: str, *, timeout_s: float = 2.0) -> None:
+    """A `--connect` address: rerun+http(s)://HOST:PORT/proxy with a viewer listening there.
+
+    Checked with one TCP connection before the run, so a wrong address is one line at once and not
+    a gRPC error after the run.
+    """
+    import socket
+    import urllib.parse
+
+    from qcsim.errors import QcsimInputError
+
+    allowed = "an address like rerun+http://127.0.0.1:9876/proxy"
+    try:
+        parts = urllib.parse.urlsplit(url)
+        port = parts.port
+    except ValueError:
+        raise QcsimInputError("--connect", url, allowed) from None
+    if parts.scheme not in ("rerun+http", "rerun+https", "rerun") or not parts.hostname or port is None:
+        raise QcsimInputError("--connect", url, allowed)
+    try:
+        socket.create_connection((parts.hostname, port), timeout=timeout_s).close()
+    except OSError as e:
+        raise QcsimInputError("--connect", url, f"the address of a running Rerun viewer (nothing answers there: "
+                                                f"{e.strerror or e})") from None
 
 
 def _zigzag(bottom, top, *, coils=6, width=0.04):
@@ -234,21 +247,28 @@ def record_runs(rec, runs, geometry, *, prefix: str = "", send_blueprint: bool =
         rec.send_blueprint(blueprint([(prefix, [r[0] for r in runs])]))
 
 
-def view(path) -> None:
-    """Open a saved recording in the native viewer (needs a display)."""
+def view(path) -> int:
+    """Open a saved recording in the native viewer (needs a display); returns the viewer's exit code."""
     import subprocess
     import sys
 
+    from qcsim.errors import QcsimInputError
+
     path = pathlib.Path(path)
     if not path.is_file():
-        from qcsim.errors import QcsimInputError
         raise QcsimInputError("FILE", str(path), "an existing .rrd recording")
+    with open(path, "rb") as f:
+        if f.read(4) != b"RRF2":
+            raise QcsimInputError("FILE", str(path), "a Rerun recording (.rrd); this file is not one")
     if not has_display():
         raise MissingViewer("no display (DISPLAY or WAYLAND_DISPLAY is not set): open the file on a machine with "
                             f"one (`rerun {path}`), or serve it to a browser with `rerun --web-viewer {path}`")
     if shutil.which("rerun") is None and not _module_available("rerun_cli"):
         raise MissingViewer("the Rerun viewer is not installed (pip install rerun-sdk)")
-    subprocess.run([sys.executable, "-m", "rerun", str(path)], check=False)
+    code = subprocess.run([sys.executable, "-m", "rerun", str(path)], check=False).returncode
+    if code != 0:
+        print(f"qcsim: error: the Rerun viewer exited with code {code} on {path}", file=sys.stderr)
+    return 0 if code == 0 else 1
 
 
 def _module_available(name: str) -> bool:

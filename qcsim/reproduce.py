@@ -22,10 +22,10 @@ from tqdm import tqdm
 
 from qcsim import figures, paper
 from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
-from qcsim.config import build_config
+from qcsim.config import build_config, settings_tables, to_toml
 from qcsim.experiments import record, run
 from qcsim.metrics import window_mask
-from qcsim.output import atomic_directory, write_json
+from qcsim.output import check_output_dir, output_dir, write_json
 from qcsim.params import RigParameters
 from qcsim.recording import Recording
 from qcsim.tune import tune_observer, tune_sliding
@@ -166,8 +166,20 @@ def verdicts(results: dict, phase: dict | None) -> list[dict]:
     return out
 
 
-def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 15) -> dict:
-    """Run everything and write DIR; returns the summary written to summary.json."""
+# What `qcsim reproduce` writes at the top of its folder (checked against the user's files first).
+OUTPUT_NAMES = (*[f"{spec['file']}.{ext}" for spec in ROADS.values() for ext in ("md", "csv", "json")],
+                *[name for spec in ROADS.values() for name in spec["fig_files"]],
+                "reproduce.rrd", "summary.json", "report.md", "settings")
+
+
+def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 15,
+              command_line=None) -> dict:
+    """Run everything and write DIR; returns the summary written to summary.json.
+
+    DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.output).
+    settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
+    """
+    target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     t_start = time.perf_counter()
     calibrations, results, printed, road_settings = {}, {}, {}, {}
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
@@ -197,8 +209,14 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     sine_a = results["sine"]["A"]
     phase = None if sine_a.metrics["diverged"] else observer_phase(sine_a, 4.0, window)
     claims = verdicts(results, phase)
-    with atomic_directory(out_dir) as tmp:
+    with output_dir(target, extra={"command_line": command_line}) as tmp:
         tables = {}
+        (tmp / "settings").mkdir()
+        for road_name, runs in results.items():
+            for method, result in runs.items():
+                (tmp / "settings" / f"{road_name}_{method}.toml").write_text(to_toml(
+                    settings_tables(result.config), f"Method {method} on the {road_name} road of `qcsim reproduce`: "
+                    "`qcsim run --config` on this file reruns it exactly."))
         for road_name, spec in ROADS.items():
             rows = table_rows(road_name, results[road_name])
             tables[road_name] = rows

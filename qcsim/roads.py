@@ -27,6 +27,8 @@ import numpy as np
 from qcsim.errors import QcsimInputError, require_finite as _finite, require_seed
 
 ISO8608_CLASSES = "ABCDEFGH"
+# The rig's travel is centimetres: a road displacement beyond this is a unit mistake, not a road.
+MAX_ROAD_M = 0.5
 
 
 def _fade(t, fade_in_s):
@@ -37,7 +39,11 @@ def _fade(t, fade_in_s):
 
 
 class _Road:
-    """`describe()`: the road's kind and settings, for metrics.json."""
+    """`describe()`: the road's kind and settings, for metrics.json. `max_frequency_hz`: the highest
+    frequency the road holds (None: not band-limited by construction), set by `frequency_setting`."""
+
+    max_frequency_hz = None
+    frequency_setting = ""
 
     def describe(self) -> dict:
         return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
@@ -67,10 +73,17 @@ class SineRoad(_Road):
     kind = "sine"
     end_s = math.inf
 
+    frequency_setting = "frequency_hz"
+
     def __post_init__(self):
-        _finite("amplitude", self.amplitude_m, "a finite number >= 0 (metres)", lambda v: v >= 0)
-        _finite("frequency", self.frequency_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
-        _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+        _finite("road.amplitude_m", self.amplitude_m, f"a finite number >= 0 and <= {MAX_ROAD_M} (metres)",
+                lambda v: 0 <= v <= MAX_ROAD_M)
+        _finite("road.frequency_hz", self.frequency_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
+        _finite("road.fade_in_s", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return self.frequency_hz
 
     def __call__(self, t_s):
         t = np.asarray(t_s, dtype=float)
@@ -89,17 +102,27 @@ class RandomRoad(_Multisine):
     kind = "random"
     end_s = math.inf
 
+    frequency_setting = "bandwidth_hz"
+
     def __post_init__(self):
-        _finite("amplitude", self.rms_m, "a finite RMS >= 0 (metres)", lambda v: v >= 0)
-        _finite("bandwidth", self.bandwidth_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
-        _finite("period", self.period_s, "a finite number > 0 (seconds)", lambda v: v > 0)
-        _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
-        require_seed("seed", self.seed)
+        _finite("road.rms_m", self.rms_m, f"a finite RMS >= 0 and <= {MAX_ROAD_M} (metres)",
+                lambda v: 0 <= v <= MAX_ROAD_M)
+        _finite("road.bandwidth_hz", self.bandwidth_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
+        _finite("road.period_s", self.period_s, "a finite number > 0 and <= 1e4 (seconds)", lambda v: 0 < v <= 1e4)
+        _finite("road.fade_in_s", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+        require_seed("road.seed", self.seed)
+        if self.bandwidth_hz * self.period_s > 1e7:
+            raise QcsimInputError("road.bandwidth_hz", self.bandwidth_hz,
+                                  f"at most 1e7 components: bandwidth × period <= 1e7 (period {self.period_s} s)")
         n = max(1, int(math.floor(self.bandwidth_hz * self.period_s)))
         rng = np.random.default_rng(self.seed)
         object.__setattr__(self, "_freqs", np.arange(1, n + 1) / self.period_s)
         object.__setattr__(self, "_phases", rng.uniform(0.0, 2 * np.pi, n))
         object.__setattr__(self, "_amps", np.full(n, self.rms_m * math.sqrt(2.0 / n)))
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return self.bandwidth_hz
 
     def __call__(self, t_s):
         t = np.asarray(t_s, dtype=float)
@@ -148,17 +171,19 @@ class Iso8608Road(_Multisine):
     kind = "iso8608"
     end_s = math.inf
 
+    frequency_setting = "speed_m_per_s"
+
     def __post_init__(self):
         if not isinstance(self.road_class, str) or self.road_class.upper() not in ISO8608_CLASSES or len(self.road_class) != 1:
-            raise QcsimInputError("iso_class", self.road_class, "one of A, B, C, D, E, F, G, H")
-        _finite("speed", self.speed_m_per_s, "a finite number > 0 (m/s)", lambda v: v > 0)
-        _finite("n_min", self.n_min_per_m, "a finite number > 0 (cycles/m)", lambda v: v > 0)
-        _finite("n_max", self.n_max_per_m, f"a finite number > n_min={self.n_min_per_m} (cycles/m)",
+            raise QcsimInputError("road.road_class", self.road_class, "one of A, B, C, D, E, F, G, H")
+        _finite("road.speed_m_per_s", self.speed_m_per_s, "a finite number > 0 and <= 100 (m/s)", lambda v: 0 < v <= 100)
+        _finite("road.n_min_per_m", self.n_min_per_m, "a finite number > 0 (cycles/m)", lambda v: v > 0)
+        _finite("road.n_max_per_m", self.n_max_per_m, f"a finite number > n_min={self.n_min_per_m} (cycles/m)",
                 lambda v: v > self.n_min_per_m)
-        _finite("fade_in", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
-        if not isinstance(self.n_components, int) or self.n_components < 1:
-            raise QcsimInputError("n_components", self.n_components, "a whole number >= 1")
-        require_seed("seed", self.seed)
+        _finite("road.fade_in_s", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+        if isinstance(self.n_components, bool) or not isinstance(self.n_components, int) or not 1 <= self.n_components <= 100_000:
+            raise QcsimInputError("road.n_components", self.n_components, "a whole number from 1 to 100000")
+        require_seed("road.seed", self.seed)
         gd0 = self.gd_n0_m3
         dn = (self.n_max_per_m - self.n_min_per_m) / self.n_components
         n = self.n_min_per_m + dn * (np.arange(self.n_components) + 0.5)
@@ -166,6 +191,10 @@ class Iso8608Road(_Multisine):
         object.__setattr__(self, "_freqs", self.speed_m_per_s * n)
         object.__setattr__(self, "_phases", rng.uniform(0.0, 2 * np.pi, self.n_components))
         object.__setattr__(self, "_amps", np.sqrt(2.0 * gd0 * (n / 0.1) ** -2 * dn))
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return self.speed_m_per_s * self.n_max_per_m
 
     @property
     def gd_n0_m3(self) -> float:
@@ -190,10 +219,18 @@ class BumpRoad(_Road):
     kind = "bump"
     end_s = math.inf
 
+    frequency_setting = "duration_s"
+
     def __post_init__(self):
-        _finite("amplitude", self.height_m, "a finite bump height (metres)", lambda v: True)
-        _finite("bump_duration", self.duration_s, "a finite number > 0 (seconds)", lambda v: v > 0)
-        _finite("bump_start", self.start_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+        _finite("road.height_m", self.height_m, f"a finite bump height within ±{MAX_ROAD_M} (metres)",
+                lambda v: abs(v) <= MAX_ROAD_M)
+        _finite("road.duration_s", self.duration_s, "a finite number > 0 (seconds)", lambda v: v > 0)
+        _finite("road.start_s", self.start_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+
+    @property
+    def max_frequency_hz(self) -> float:
+        """The raised cosine's main lobe ends at 2/T; the sidelobes beyond fall off as f⁻³."""
+        return 2.0 / self.duration_s
 
     def __call__(self, t_s):
         t = np.asarray(t_s, dtype=float)
@@ -212,7 +249,10 @@ class CsvRoad(_Road):
     kind = "csv"
 
     def __post_init__(self):
+        if not isinstance(self.path, (str, pathlib.Path)) or not str(self.path):
+            raise QcsimInputError("road.path", self.path, "the path of a CSV file, as text")
         t, w = _read_road_csv(pathlib.Path(self.path))
+        object.__setattr__(self, "path", str(pathlib.Path(self.path).resolve()))  # provenance: where it was read
         object.__setattr__(self, "_t", t)
         object.__setattr__(self, "_w", w)
 
@@ -232,27 +272,35 @@ def _read_road_csv(path: pathlib.Path):
     if not path.is_file():
         raise QcsimInputError(name, str(path), "an existing CSV file of t_s,w_m rows")
     rows = []
-    with path.open(newline="") as f:
-        for lineno, row in enumerate(csv.reader(f), start=1):
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            if len(row) != 2:
-                raise QcsimInputError(name, f"{path}:{lineno}", "two columns per row: t_s, w_m")
-            try:
-                values = [float(cell) for cell in row]
-            except ValueError:
-                if not rows and lineno == 1:
-                    continue  # a header row
-                raise QcsimInputError(name, f"{path}:{lineno}", "numbers in both columns") from None
-            if not all(math.isfinite(v) for v in values):
-                raise QcsimInputError(name, f"{path}:{lineno}", "finite numbers (no NaN or inf)")
-            rows.append(values)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise QcsimInputError(name, str(path), "a CSV text file of t_s,w_m rows (this one is not UTF-8 text)") from None
+    if "\0" in text:
+        raise QcsimInputError(name, str(path), "a CSV text file of t_s,w_m rows (this one holds NUL bytes)")
+    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        if len(row) != 2:
+            raise QcsimInputError(name, f"{path}:{lineno}", "two columns per row: t_s, w_m")
+        try:
+            values = [float(cell) for cell in row]
+        except ValueError:
+            if not rows and lineno == 1:
+                continue  # a header row
+            raise QcsimInputError(name, f"{path}:{lineno}", "numbers in both columns") from None
+        if not all(math.isfinite(v) for v in values):
+            raise QcsimInputError(name, f"{path}:{lineno}", "finite numbers (no NaN or inf)")
+        if abs(values[1]) > MAX_ROAD_M:
+            raise QcsimInputError(name, f"{path}:{lineno}", f"road displacements w_m within ±{MAX_ROAD_M} m "
+                                                            f"(got {values[1]:g}; the column is metres)")
+        rows.append(values)
     if len(rows) < 2:
         raise QcsimInputError(name, str(path), "at least two rows of t_s, w_m")
     data = np.array(rows)
     if np.any(np.diff(data[:, 0]) <= 0):
         raise QcsimInputError(name, str(path), "strictly increasing times in the first column")
-    if data[0, 0] > 0:
+    if data[0, 0] != 0:
         raise QcsimInputError(name, str(path), f"times starting at 0 s (first is {data[0, 0]} s)")
     return data[:, 0].copy(), data[:, 1].copy()
 

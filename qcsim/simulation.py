@@ -20,6 +20,8 @@ from qcsim.plants import COL, PLANT_COLUMNS
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
 # travel is a few centimetres, so a metre is far outside anything physical.
 DIVERGENCE_LIMIT_M = 1.0
+# MuJoCo discards (with a warning) a control beyond mjMAXVAL = 1e10; a command that large has diverged.
+MAX_FORCE_N = 1e10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,12 +63,14 @@ class Trajectory:
     diverged: bool
     diverged_at_s: float | None
     plant: str
+    diverged_reason: str | None = None
 
     @property
     def time_s(self) -> np.ndarray:
         return self.columns["time_s"]
 
 
+_DISPLACEMENTS = [COL["z1_m"], COL["z2_m"], COL["w_prime_m"]]
 _MEASURED = [COL[c] for c in ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m",
                               "u_applied_N")]
 
@@ -96,13 +100,13 @@ def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None 
     rows = np.zeros((n + 1, len(PLANT_COLUMNS)))
     u_cmd = np.zeros(n + 1)
     extra = np.zeros((n + 1, len(names)))
-    diverged_at = None
+    diverged_at = reason = None
     last = n
     for i in range(n + 1):
         sample = plant.sample()
         t = i * dt
-        if plant.engine_failed or not np.all(np.isfinite(sample)) or \
-                np.max(np.abs(sample[[COL["z1_m"], COL["z2_m"], COL["w_prime_m"]]])) > DIVERGENCE_LIMIT_M:
+        reason = divergence_reason(sample, plant.engine_warning())
+        if reason is not None:
             diverged_at, last = t, i - 1
             break
         rows[i] = sample
@@ -110,8 +114,8 @@ def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None 
         if noise.active:
             measured = measured + sigma * rng.standard_normal(len(sigma))
         u = float(controller(Measurement(t, *measured, sample[COL["road_w_m"]])))
-        if not math.isfinite(u):
-            diverged_at, last = t, i - 1
+        if not math.isfinite(u) or abs(u) > MAX_FORCE_N:
+            diverged_at, last, reason = t, i - 1, f"the controller commanded u = {u:g} N (not finite, or beyond 1e10 N)"
             break
         u_cmd[i] = u
         extra[i] = controller.signals()
@@ -123,4 +127,16 @@ def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None 
     columns.update({name: rows[keep, j] for j, name in enumerate(PLANT_COLUMNS)})
     columns["u_command_N"] = u_cmd[keep]
     columns.update({name: extra[keep, j] for j, name in enumerate(names)})
-    return Trajectory(columns, diverged_at is not None, diverged_at, plant.name)
+    return Trajectory(columns, diverged_at is not None, diverged_at, plant.name, reason)
+
+
+def divergence_reason(sample, engine_warning: str | None = None) -> str | None:
+    """Why a sampled row (PLANT_COLUMNS) ends the run, or None: a MuJoCo warning, a non-finite
+    signal, or a displacement beyond DIVERGENCE_LIMIT_M."""
+    if engine_warning is not None:
+        return engine_warning
+    if not np.all(np.isfinite(sample)):
+        return "a signal became NaN or infinite"
+    if np.max(np.abs(sample[_DISPLACEMENTS])) > DIVERGENCE_LIMIT_M:
+        return f"a displacement beyond {DIVERGENCE_LIMIT_M} m"
+    return None

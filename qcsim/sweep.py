@@ -20,6 +20,11 @@ rig.m1_kg, controller.us_star, ...; the tables as in `qcsim run --config`):
 Rows = grid points × samples. Each batch's rows are appended to results.csv as soon as it is done
 (flushed), so Ctrl-C or a failed batch keeps everything completed; `--resume` skips the rows
 already there. Failed rows are listed in failures.csv with the error.
+
+The output folder (qcsim.output) is new, empty, or a sweep's own: its manifest holds the
+fingerprint of the expanded plan (every row's settings), and `--resume` refuses a folder whose
+plan differs. A row of results.csv that does not parse (a line cut short by a kill) is dropped and
+run again. sweep.toml is the sweep file as given, so `qcsim sweep --config sweep.toml` reruns it.
 """
 
 from __future__ import annotations
@@ -27,22 +32,24 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import dataclasses
+import hashlib
 import itertools
 import json
 import math
 import os
 import pathlib
 import sys
-import tomllib
 
 import numpy as np
 
-from qcsim.config import build_config
+from qcsim.config import build_config, parse_toml
 from qcsim.errors import QcsimInputError
 from qcsim.metrics import RMS_COLUMNS
+from qcsim.output import MANIFEST, OutputDir, check_output_dir, manifest_document, write_json_atomic
 
 TABLES = ("run", "road", "rig", "controller", "noise")
-RESULT_FIELDS = ("diverged", "diverged_at_s", *[f"rms_{k}" for k in RMS_COLUMNS], "J")
+RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[f"rms_{k}" for k in RMS_COLUMNS], "J")
+OUTPUT_NAMES = ("results.csv", "failures.csv", "results.parquet", "summary.json", "distribution.png", "sweep.toml")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +59,13 @@ class SweepPlan:
     setting_paths: tuple
     batch_size: int
     nthread: int
+    text: str = ""      # the sweep file as given
+
+    @property
+    def fingerprint(self) -> str:
+        """SHA-256 of the expanded plan: the base run and every row's settings (the batching aside)."""
+        doc = json.dumps({"base": self.base, "rows": self.rows}, sort_keys=True, default=repr)
+        return hashlib.sha256(doc.encode()).hexdigest()
 
 
 def _split(path: str):
@@ -74,15 +88,19 @@ def load_plan(path) -> SweepPlan:
     path = pathlib.Path(path)
     if not path.is_file():
         raise QcsimInputError("config", str(path), "an existing sweep TOML file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise QcsimInputError("config", str(path), f"valid TOML ({e})") from None
+    data = parse_toml(path, "config")
     for key in data:
         if key not in ("base", "grid", "random", "sweep"):
             raise QcsimInputError(f"sweep.{key}", data[key], "tables [base], [grid], [random], [sweep]")
     base = data.get("base", {})
     grid = data.get("grid", {})
+    for name, table in (("base", base), ("grid", grid), ("random", data.get("random", {})),
+                        ("sweep", data.get("sweep", {}))):
+        if not isinstance(table, dict):
+            raise QcsimInputError(f"sweep.{name}", table, f"a table [{name}]")
+    for table, values in base.items():
+        if table not in TABLES or not isinstance(values, dict):
+            raise QcsimInputError(f"base.{table}", values, "tables " + ", ".join(TABLES))
     for setting, values in grid.items():
         _split(setting)
         if not isinstance(values, list) or not values:
@@ -118,7 +136,7 @@ def load_plan(path) -> SweepPlan:
         if timing not in (None, key):
             raise QcsimInputError("sweep", "timing", "one duration, timestep, control period and delay for all rows")
         timing = key
-    return SweepPlan(base, rows, paths, batch_size, nthread)
+    return SweepPlan(base, rows, paths, batch_size, nthread, path.read_text())
 
 
 def _base_value(config, table, field):
@@ -162,43 +180,95 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
     for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False)):
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
+                    "diverged_reason": m["diverged_reason"],
                     **{f"rms_{k}": v for k, v in m["rms"].items()}, "J": m["J"]})
     return out
 
 
-def completed_rows(results_csv: pathlib.Path) -> set[int]:
+def _valid_rows(results_csv: pathlib.Path, plan: SweepPlan | None) -> tuple[list, list[dict]]:
+    """(header, rows) of results.csv keeping only complete rows: every field present, a row id of
+    the plan seen once, and metrics that parse (a line cut short by a kill is dropped)."""
     if not results_csv.is_file():
-        return set()
+        return [], []
+    ids = None if plan is None else {r[0] for r in plan.rows}
     with results_csv.open(newline="") as f:
-        return {int(r["row"]) for r in csv.DictReader(f)}
+        reader = csv.DictReader(f)
+        header = list(reader.fieldnames or [])
+        rows, seen = [], set()
+        for row in reader:
+            try:
+                row_id = int(row["row"])
+                complete = None not in row.values() and None not in row and row["diverged"] in ("True", "False")
+                if complete and row["diverged"] == "False":
+                    for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS]):
+                        float(row[key])
+            except (KeyError, TypeError, ValueError):
+                continue
+            if complete and row_id not in seen and (ids is None or row_id in ids):
+                seen.add(row_id)
+                rows.append(row)
+    return header, rows
+
+
+def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> set[int]:
+    return {int(r["row"]) for r in _valid_rows(results_csv, plan)[1]}
+
+
+def prepare_sweep(plan: SweepPlan, out_dir, *, resume: bool = False) -> OutputDir:
+    """Check the sweep's folder before any run: new, empty, or this sweep's own (module docstring)."""
+    if isinstance(out_dir, OutputDir):
+        return out_dir
+    target = check_output_dir(out_dir, command="sweep", names=OUTPUT_NAMES)
+    manifest = target.manifest
+    if manifest is None:
+        return target
+    if manifest.get("command") != "sweep":
+        raise QcsimInputError("--out", str(target.path), f"a sweep's folder (this one was written by "
+                                                         f"`qcsim {manifest.get('command')}`); nothing was changed")
+    if "results.csv" in target.previous and not resume:
+        raise QcsimInputError("--out", str(target.path), "a folder without a sweep's results, or --resume to "
+                                                         "continue it; nothing was changed")
+    if resume and manifest.get("plan_fingerprint") != plan.fingerprint:
+        raise QcsimInputError("--resume", str(target.path), "the same sweep plan as the folder's (the sweep file "
+                                                            "changed: other rows, settings or draws); nothing "
+                                                            "was changed")
+    return target
 
 
 def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = None, resume: bool = False,
-              progress: bool = True) -> dict:
-    """Run the plan's rows in batches; results stream into out_dir/results.csv. Returns the summary."""
+              progress: bool = True, command_line=None) -> dict:
+    """Run the plan's rows in batches; results stream into out_dir/results.csv. Returns the summary.
+
+    out_dir: a path (checked by `prepare_sweep`) or the OutputDir it returned.
+    """
     from tqdm import tqdm
 
-    out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    target = prepare_sweep(plan, out_dir, resume=resume)
+    out = target.path
     results_csv, failures_csv = out / "results.csv", out / "failures.csv"
-    if results_csv.exists() and not resume:
-        raise QcsimInputError("--out", str(out), "a folder without results.csv, or --resume to continue it")
-    done = completed_rows(results_csv)
-    todo = [r for r in plan.rows if r[0] not in done]
     fields = ["row", *plan.setting_paths, *RESULT_FIELDS]
+    extra = {"command_line": command_line, "plan_fingerprint": plan.fingerprint}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / MANIFEST, manifest_document(target, {*target.previous, "results.csv", "sweep.toml"},
+                                                        complete=False, extra=extra))
+    _write_text_atomic(out / "sweep.toml", plan.text)
+    header, kept = _valid_rows(results_csv, plan)
+    if header != fields:
+        kept = []
+    if not results_csv.exists() or header != fields or len(kept) != _data_lines(results_csv):
+        _rewrite_csv(results_csv, fields, kept)  # drop rows cut short, keep the complete ones
+    done = {int(r["row"]) for r in kept}
+    todo = [r for r in plan.rows if r[0] not in done]
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
     own = executor is None
     if own:
-        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1)
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=_ignore_sigint)
     failures = []
-    new_file = not results_csv.exists()
     bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
+    interrupted = False
     try:
         with results_csv.open("a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=fields)
-            if new_file:
-                writer.writeheader()
-                f.flush()
             futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
             for future in concurrent.futures.as_completed(futures):
                 batch = futures[future]
@@ -213,25 +283,64 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
                 f.flush()
                 os.fsync(f.fileno())
                 bar.update(len(rows))
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
         bar.close()
         if own:
-            executor.shutdown(wait=False, cancel_futures=True)
+            if interrupted:  # stop now: running batches are lost either way, completed rows are on disk
+                for process in list((getattr(executor, "_processes", None) or {}).values()):
+                    process.terminate()
+            executor.shutdown(wait=not interrupted, cancel_futures=True)
     if failures:
-        with failures_csv.open("w", newline="") as f:
+        tmp = out / ".failures.csv.tmp"
+        with tmp.open("w", newline="") as f:
             csv.writer(f).writerows([("row", "error"), *failures])
+        os.replace(tmp, failures_csv)
+    elif "failures.csv" in target.previous:
+        failures_csv.unlink(missing_ok=True)  # qcsim's own, from an earlier try: every row has now completed
     summary = summarise(results_csv)
     summary["failed_rows"] = [row for row, _ in failures]
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    write_json_atomic(out / "summary.json", summary)
     _write_parquet(results_csv, out / "results.parquet")
     plot_distributions(results_csv, out / "distribution.png")
+    files = ["results.csv", "sweep.toml", "summary.json", "results.parquet", "distribution.png"]
+    files += ["failures.csv"] if failures else []
+    write_json_atomic(out / MANIFEST, manifest_document(target, files, complete=True, extra=extra))
     return summary
+
+
+def _ignore_sigint() -> None:
+    """Worker processes leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _data_lines(path: pathlib.Path) -> int:
+    with path.open(newline="") as f:
+        return max(0, sum(1 for _ in csv.reader(f)) - 1)
+
+
+def _rewrite_csv(path: pathlib.Path, fields, rows) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _write_text_atomic(path: pathlib.Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def _read(results_csv):
     """Rows sorted by row id: batches finish in any order, the statistics must not depend on it."""
-    with results_csv.open(newline="") as f:
-        return sorted(csv.DictReader(f), key=lambda r: int(r["row"]))
+    return sorted(_valid_rows(pathlib.Path(results_csv), None)[1], key=lambda r: int(r["row"]))
 
 
 def summarise(results_csv) -> dict:

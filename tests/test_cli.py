@@ -76,7 +76,7 @@ def test_bench_json(tmp_path):
 @pytest.mark.parametrize("plant", ["3dof", "2dof"])
 @pytest.mark.parametrize("road", ["sine", "random"])
 def test_all_four_methods_from_the_command_line(tmp_path, plant, road):
-    """Issue 3's 'done when': A, B, C and D run from the command line on both roads and both plants."""
+    """A, B, C and D run from the command line on both roads and both plants."""
     out = tmp_path / "abcd"
     proc = _qcsim("run", "--method", "A,B,C,D", "--road", road, "--amplitude", "0.001", "--duration", "3",
                   "--transient", "1", "--plant", plant, "--out", str(out), cwd=tmp_path)

@@ -237,7 +237,7 @@ def test_lq_controller_is_minus_g_x_hat(paper_plant):
 
 def test_default_design_is_the_printed_r_with_the_sampled_data_design():
     """Defaults: r = 1e-8 as printed, the sampled-data design (Assumed), stable on the reduced and
-    3-DOF loops; eq. 10's continuous design at the same r is unstable on both (design.md fact 2)."""
+    3-DOF loops; eq. 10's continuous design at the same r is unstable on both (its pole near −233 rad/s cannot be sampled at 0.01 s)."""
     from qcsim.config import ControlConfig
     from qcsim.experiments import stability_report
 

@@ -8,7 +8,7 @@ import pytest
 from qcsim.config import RunConfig
 from qcsim.experiments import RunResult, write_run
 from qcsim.metrics import compute_metrics
-from qcsim.output import atomic_directory
+from qcsim.output import check_output_dir, output_dir
 from qcsim.params import RigParameters
 from qcsim.plants import MujocoPlant, ScipyPlant
 from qcsim.roads import SineRoad
@@ -51,7 +51,7 @@ def test_diverged_run_writes_valid_json(tmp_path):
 
 def test_failure_while_writing_leaves_nothing(tmp_path):
     with pytest.raises(RuntimeError):
-        with atomic_directory(tmp_path / "out") as tmp:
+        with output_dir(check_output_dir(tmp_path / "out")) as tmp:
             (tmp / "metrics.json").write_text("{}")
             raise RuntimeError("interrupted")
     assert not any(tmp_path.iterdir())

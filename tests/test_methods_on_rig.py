@@ -1,7 +1,7 @@
 """Methods A, B, C, D on the 3-DOF MuJoCo rig with the default settings, and on the 2-DOF model.
 
 Roads: the 4 Hz sine at 2 mm and the 5 Hz random road at 1 mm RMS (amplitudes Assumed: the
-paper does not print them; issue 5 calibrates them). Measured at the defaults (sampled-data LQ
+paper does not print them; `qcsim reproduce` calibrates them). Measured at the defaults (sampled-data LQ
 at the printed r = 1e-8, table damping 47.8 N s/m), body acceleration RMS in m/s²:
 sine A 1.41, B 0.726, C 1.53, D 1.13; random A 0.622, B 0.216, C 1.50, D 0.558.
 """

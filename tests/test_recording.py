@@ -1,6 +1,7 @@
 """Rerun recordings: read back with the pinned Rerun's own reader, they hold the documented entity
 paths and the simulation's values (float64 series exactly, float32 geometry to float32 precision)."""
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -102,7 +103,7 @@ def test_cli_rrd_headless_and_multi_method(tmp_path):
                   "--rrd", str(tmp_path / "r.rrd"), cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "r.rrd"]  # no temporary left behind
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["B", "C"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["B", "C", "qcsim-manifest.json"]
     paths = {chunk.entity_path for chunk in RrdReader(tmp_path / "r.rrd").stream()}
     assert {"/B/series/acc_z1", "/C/series/acc_z1", "/B/rig/car_body", "/C/rig/car_body"} <= paths
 
@@ -126,8 +127,10 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     saved = tmp_path / "received.rrd"
+    # Its own process group: `python -m rerun` starts the viewer binary as a child, and both must end.
     server = subprocess.Popen([sys.executable, "-m", "rerun", "--bind", "127.0.0.1", "--port", str(port),
-                               "--save", str(saved)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               "--save", str(saved)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
     try:
         deadline = time.monotonic() + 30
         while True:  # wait until the server listens
@@ -143,8 +146,13 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         assert proc.returncode == 0, proc.stderr
         time.sleep(1.0)
     finally:
-        server.terminate()
+        import signal
+
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
+        time.sleep(0.5)
+        with contextlib.suppress(ProcessLookupError):  # nothing of the group may outlive the test
+            os.killpg(server.pid, signal.SIGKILL)
     import warnings
 
     with warnings.catch_warnings():  # a streamed file has no footer; the reader says so, then scans it

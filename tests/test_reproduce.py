@@ -18,7 +18,7 @@ EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "tabl
                   "table2_random.json", "fig2_sine_acceleration.png", "fig3_sine_spectral_density.png",
                   "fig4_sine_road_estimate.png", "fig5_random_acceleration.png", "fig6_random_spectral_density.png",
                   "fig7_random_road_estimate.png", "reproduce.rrd", "report.md",
-                  "summary.json"}
+                  "summary.json", "settings", "qcsim-manifest.json"}
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +32,13 @@ def reproduction(tmp_path_factory):
 
 def test_every_file_is_written(reproduction):
     assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES
+    # Provenance: each run's settings, which `qcsim run --config` accepts.
+    from qcsim.config import build_config, load_toml
+
+    settings = sorted(p.name for p in (reproduction / "settings").iterdir())
+    assert settings == sorted(f"{road}_{m}.toml" for road in ("sine", "random") for m in "ABCD")
+    config = build_config(load_toml(reproduction / "settings" / "random_B.toml"))
+    assert config.method == "B" and config.road["kind"] == "random" and config.duration_s == 6.0
     for name in EXPECTED_FILES:
         if name.endswith(".png"):
             data = (reproduction / name).read_bytes()

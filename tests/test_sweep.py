@@ -63,13 +63,16 @@ def test_local_processes_and_dask_give_the_same_table(tmp_path):
 def test_resume_skips_completed_rows(tmp_path, monkeypatch):
     import qcsim.sweep as sweep_mod
 
+    import shutil
+
     plan = load_plan(_file(tmp_path))
     full = run_sweep(plan, tmp_path / "full", workers=1, progress=False)
-    # An interrupted sweep: only the first batch made it to results.csv.
+    # An interrupted sweep: only the first batch made it to results.csv, and a third row was cut
+    # short by the kill (it must run again, not count as done).
     partial = tmp_path / "partial"
-    partial.mkdir()
+    shutil.copytree(tmp_path / "full", partial)
     lines = (tmp_path / "full" / "results.csv").read_text().splitlines(keepends=True)
-    (partial / "results.csv").write_text("".join(lines[:3]))
+    (partial / "results.csv").write_text("".join(lines[:3]) + lines[3][:25])
     done = {int(line.split(",")[0]) for line in lines[1:3]}
     ran = []
     real = sweep_mod._run_rows
@@ -84,6 +87,25 @@ def test_resume_skips_completed_rows(tmp_path, monkeypatch):
     resumed = run_sweep(plan, partial, executor=_Inline(), resume=True, progress=False)
     assert set(ran) == set(range(6)) - done  # nothing completed ran again
     assert _rows(partial) == _rows(tmp_path / "full") and resumed["rows"] == full["rows"] == 6
+
+
+def test_resume_refuses_another_plan_and_a_run_folder(tmp_path, capsys):
+    from qcsim.cli import main
+
+    plan = load_plan(_file(tmp_path))
+    run_sweep(plan, tmp_path / "done", executor=_Inline(), progress=False)
+    before = (tmp_path / "done" / "results.csv").read_bytes()
+    other = _file(tmp_path, SWEEP.replace("seed = 7", "seed = 8"), name="other.toml")  # other draws
+    assert main(["sweep", "--config", str(other), "--out", str(tmp_path / "done"), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "plan" in err and len(err.strip().splitlines()) == 1
+    assert main(["sweep", "--config", str(other), "--out", str(tmp_path / "done")]) == 2  # no --resume
+    assert "--resume" in capsys.readouterr().err
+    assert (tmp_path / "done" / "results.csv").read_bytes() == before
+    assert main(["run", "--duration", "1", "--out", str(tmp_path / "a_run")]) == 0
+    assert main(["sweep", "--config", str(other), "--out", str(tmp_path / "a_run")]) == 2
+    assert "qcsim run" in capsys.readouterr().err
+    assert (tmp_path / "done" / "sweep.toml").read_text() == SWEEP  # the file as given: it reruns the sweep
 
 
 class _Inline:
