@@ -19,6 +19,18 @@ from qcsim.errors import QcsimInputError
 from qcsim.model import RIG_XML, build_model, read_parameters
 from qcsim.params import RigParameters
 
+# MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the working folder: a
+# file qcsim did not ask for, in the user's folder. qcsim keeps the text instead; every warning
+# still fails its run (MujocoPlant.engine_warning reads the model data's warning counters).
+ENGINE_MESSAGES: list[str] = []
+
+
+def _keep_warning(text: str) -> None:
+    ENGINE_MESSAGES[:] = [*ENGINE_MESSAGES[-9:], text]
+
+
+mujoco.set_mju_user_warning(_keep_warning)
+
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
 ROAD_BLOCK_PERIODS = 1000
@@ -96,7 +108,8 @@ class MujocoPlant:
         w = self.data.warning
         for k in range(int(mujoco.mjtWarning.mjNWARNING)):
             if w[k].number > 0:
-                return f"MuJoCo warning {mujoco.mjtWarning(k).name} (info {w[k].lastinfo})"
+                text = f": {ENGINE_MESSAGES[-1]}" if ENGINE_MESSAGES else ""
+                return f"MuJoCo warning {mujoco.mjtWarning(k).name} (info {w[k].lastinfo}){text}"
         return None
 
     def sample(self) -> np.ndarray:
