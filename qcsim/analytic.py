@@ -24,7 +24,7 @@ RTOL, ATOL = 1e-10, 1e-13
 def rhs_3dof(t, y, params: RigParameters, road, u_N: float):
     """dy/dt of eq. 2-4: m1z̈1 = −c(ż1−ż2) − f + u; m2z̈2 = c(ż1−ż2) + f − k2'(z2−w') − u;
     m3ẅ' = −k2'(w'−z2) − Kw' − c3ẇ' + f_e with f_e = K·w(t) (c3 = 0 in eq. 4, the default)."""
-    z1, v1, z2, v2, wp, vp = y
+    z1, v1, z2, v2, wp, vp = (float(v) for v in y)
     p = params
     f = suspension_force(z1 - z2, p)
     damp = p.c_Ns_per_m * (v1 - v2)
@@ -39,7 +39,7 @@ def rhs_3dof(t, y, params: RigParameters, road, u_N: float):
 
 def rhs_2dof(t, y, params: RigParameters, road, u_N: float):
     """dy/dt of eq. 2 and 5 (m3 neglected): m2z̈2 = c(ż1−ż2) + f − k2(z2 − w) − u."""
-    z1, v1, z2, v2 = y
+    z1, v1, z2, v2 = (float(v) for v in y)
     p = params
     f = suspension_force(z1 - z2, p)
     damp = p.c_Ns_per_m * (v1 - v2)
@@ -55,7 +55,7 @@ RHS = {3: rhs_3dof, 2: rhs_2dof}
 def integrate_interval(dof: int, y0, t0: float, t1: float, params: RigParameters, road, u_N: float):
     """Integrate one interval with a constant actuator force; returns y(t1)."""
     sol = solve_ivp(RHS[dof], (t0, t1), y0, method="DOP853", rtol=RTOL, atol=ATOL,
-                    args=(params, _scalar(road), u_N))
+                    args=(params, interval_road(road, t0, t1), u_N))
     if not sol.success:
         raise RuntimeError(f"scipy integration failed on [{t0}, {t1}] s: {sol.message}")
     return sol.y[:, -1]
@@ -79,5 +79,29 @@ def simulate_open_loop(dof: int, params: RigParameters, road, u_applied_N, durat
     return np.arange(n + 1) * dt, y
 
 
-def _scalar(road):
-    return lambda t: float(road(np.float64(t)))
+# A road smooth on an interval and slower than this many radians over it is replaced there by its
+# Chebyshev interpolant (CHEB_NODES points): the error bound (ωΔt/2)^n / (n! 2^(n-1)) is 2e-15
+# relative at ωΔt = π, a road at the controller's Nyquist frequency. That keeps the integrator's
+# road calls (about fifty an interval) from summing a 1000-component multisine each time.
+CHEB_NODES = 16
+CHEB_MAX_RADIANS = np.pi
+
+
+def interval_road(road, t0: float, t1: float):
+    """w(t) for scalar t in [t0, t1]: the road itself, or its Chebyshev interpolant there."""
+    f = getattr(road, "max_frequency_hz", None)
+    smooth = getattr(road, "smooth_on", lambda a, b: False)(t0, t1)
+    if not smooth or f is None or 2 * np.pi * f * (t1 - t0) > CHEB_MAX_RADIANS:
+        return lambda t: float(road(np.float64(t)))
+    cheb = np.polynomial.Chebyshev.interpolate(road, CHEB_NODES - 1, domain=[t0, t1])
+    coef = [float(c) for c in cheb.coef]
+    mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
+
+    def w(t):  # Clenshaw's recurrence in plain floats
+        x = (t - mid) / half
+        b1 = b2 = 0.0
+        for c in reversed(coef[1:]):
+            b1, b2 = 2.0 * x * b1 - b2 + c, b1
+        return x * b1 - b2 + coef[0]
+
+    return w

@@ -17,10 +17,14 @@ def suspension_force(deflection_m, params: RigParameters):
     """Restoring force f(z1 − z2) of the suspension, eq. 1, in newtons.
 
     k1·δ inside the gap |δ| ≤ a; beyond it the bump springs k1' add k1'(δ ∓ a).
-    Works elementwise on arrays.
+    Works elementwise on arrays; a Python float takes a scalar path with the same arithmetic
+    (the analytic model calls it about a hundred times a control period).
     """
-    delta = np.asarray(deflection_m, dtype=float)
     a, kb = params.a_m, params.k1_bump_N_per_m
+    if type(deflection_m) is float:
+        d = deflection_m
+        return params.k1_N_per_m * d + (kb * (d - a) if d > a else kb * (d + a) if d < -a else 0.0)
+    delta = np.asarray(deflection_m, dtype=float)
     bump = np.where(delta > a, kb * (delta - a), np.where(delta < -a, kb * (delta + a), 0.0))
     return params.k1_N_per_m * delta + bump
 

@@ -44,12 +44,29 @@ class _Road:
 
     max_frequency_hz = None
     frequency_setting = ""
+    smooth = False  # infinitely differentiable, but for the kinks listed by kinks_s()
+
+    def kinks_s(self) -> tuple:
+        return ()
+
+    def smooth_on(self, t0: float, t1: float) -> bool:
+        """Whether w is smooth on [t0, t1] (a polynomial may stand in for it there)."""
+        return self.smooth and not any(t0 < k < t1 for k in self.kinks_s())
 
     def describe(self) -> dict:
         return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
 
 
-class _Multisine(_Road):
+class _Faded(_Road):
+    """A smooth profile faded in over fade_in_s: its second derivative jumps where the fade ends."""
+
+    smooth = True
+
+    def kinks_s(self) -> tuple:
+        return (self.fade_in_s,) if self.fade_in_s > 0 else ()
+
+
+class _Multisine(_Faded):
     """Σ a_k cos(2π f_k t + φ_k), evaluated in blocks to bound memory."""
 
     def _multisine(self, t):
@@ -64,7 +81,7 @@ class _Multisine(_Road):
 
 
 @dataclasses.dataclass(frozen=True)
-class SineRoad(_Road):
+class SineRoad(_Faded):
     """w(t) = amplitude·sin(2π f t), faded in (paper: the 4 Hz sinusoidal road)."""
 
     amplitude_m: float = 1e-3

@@ -66,3 +66,30 @@ class VelocityFeedback:
 
     def signals(self):
         return (self.last,)
+
+
+def run_cli(*args, cwd, env=None):
+    """`qcsim ARGS` in this process (fast: no interpreter start, no imports), in folder `cwd`, with
+    environment `env` if given. Returns a subprocess.CompletedProcess-like result."""
+    import contextlib
+    import io
+    import os
+    import subprocess
+
+    from qcsim.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    old_cwd, old_env = os.getcwd(), dict(os.environ)
+    try:
+        os.chdir(cwd)
+        if env is not None:
+            os.environ.clear()
+            os.environ.update(env)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main([str(a) for a in args])
+    finally:
+        os.chdir(old_cwd)
+        if env is not None:
+            os.environ.clear()
+            os.environ.update(old_env)
+    return subprocess.CompletedProcess(["qcsim", *args], code, out.getvalue(), err.getvalue())

@@ -1,4 +1,5 @@
-"""`qcsim run` and `qcsim bench` end to end, in a subprocess, reading the files they write."""
+"""`qcsim run` and `qcsim bench` end to end, reading the files they write: in this process (fast), and
+`qcsim bench` as a separate process through `python -m qcsim.cli`."""
 
 import csv
 import json
@@ -8,8 +9,14 @@ import sys
 
 import pytest
 
+from conftest import run_cli
+
 
 def _qcsim(*args, cwd):
+    return run_cli(*args, cwd=cwd)
+
+
+def _process(*args, cwd):
     return subprocess.run([sys.executable, "-m", "qcsim.cli", *args], cwd=cwd, capture_output=True, text=True)
 
 
@@ -63,7 +70,7 @@ def test_rerun_replaces_the_directory_whole(tmp_path):
 
 
 def test_bench_json(tmp_path):
-    proc = _qcsim("bench", "--json", "--duration", "1", "--repeats", "1", "--batch-rigs", "4", "--batch-duration", "1",
+    proc = _process("bench", "--json", "--duration", "1", "--repeats", "1", "--batch-rigs", "4", "--batch-duration", "1",
                   cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)

@@ -127,3 +127,25 @@ def test_reduced_2dof_model_against_3dof_rig(params):
             rel = abs(reduced["rms"][key] / full["rms"][key] - 1)
             print(f"{road.kind} {key}: 2-DOF vs 3-DOF relative difference {rel:.2e}")
             assert 1e-3 < rel < 5e-2, (road.kind, key, rel)
+
+
+def test_interval_road_stands_in_for_the_road_to_rounding():
+    """The analytic model's per-interval Chebyshev stand-in (qcsim.analytic.interval_road) agrees with
+    the road to 1e-12 of its peak on every smooth road up to the controller's Nyquist frequency, and
+    is the road itself wherever the road is not smooth (a fade's end inside, a bump, a CSV road)."""
+    from qcsim.analytic import interval_road
+    from qcsim.roads import BumpRoad, Iso8608Road
+
+    smooth = [RandomRoad(rms_m=2e-3, seed=3), SineRoad(amplitude_m=3e-3), SineRoad(frequency_hz=49.0, fade_in_s=0.0),
+              Iso8608Road(road_class="C", speed_m_per_s=10.0)]
+    for road in smooth:
+        peak = np.max(np.abs(road(np.linspace(0, 6, 6001))))
+        for t0 in np.arange(0.5, 6.0, 0.37).round(2):
+            w = interval_road(road, float(t0), float(t0) + 0.01)
+            t = np.linspace(t0, t0 + 0.01, 23)
+            err = max(abs(w(float(x)) - float(road(np.float64(x)))) for x in t)
+            assert err <= 1e-12 * peak, (road, t0, err)
+    for road, t0 in ((SineRoad(fade_in_s=0.505), 0.5), (BumpRoad(), 1.0), (SineRoad(frequency_hz=200.0), 2.0)):
+        w = interval_road(road, t0, t0 + 0.01)
+        x = t0 + 0.0071
+        assert w(x) == float(road(np.float64(x)))  # the road itself, evaluated exactly

@@ -2,11 +2,10 @@
 with a non-zero exit, and no output directory is left behind."""
 
 import math
-import subprocess
-import sys
 
 import pytest
 
+from conftest import run_cli
 from qcsim.errors import QcsimInputError
 from qcsim.params import RigParameters
 from qcsim.roads import CsvRoad, make_road
@@ -50,7 +49,7 @@ def test_malformed_csv_roads(tmp_path, text, problem):
 
 
 def _qcsim(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "qcsim.cli", *args], cwd=cwd, capture_output=True, text=True)
+    return run_cli(*args, cwd=cwd)
 
 
 @pytest.mark.parametrize("args, named", [

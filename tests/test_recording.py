@@ -11,6 +11,8 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
+from conftest import run_cli
+
 from qcsim.config import build_config
 from qcsim.experiments import record, run
 from qcsim.recording import DISPLACEMENT_SCALE, METHOD_SPACING_M, SERIES, Recording
@@ -93,8 +95,7 @@ def test_blueprint_is_in_the_recording(recorded):
 
 
 def _qcsim(*args, cwd, env=None):
-    return subprocess.run([sys.executable, "-m", "qcsim.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          env=env)
+    return run_cli(*args, cwd=cwd, env=env)
 
 
 def test_cli_rrd_headless_and_multi_method(tmp_path):

@@ -27,9 +27,9 @@ def test_random_road_rms_and_flat_band_limited_spectrum():
 
 def test_iso8608_class_slope_and_level():
     road = Iso8608Road(road_class="C", speed_m_per_s=10.0, seed=2, fade_in_s=0.0, n_components=4000)
-    fs = 200.0
+    fs = 64.0  # above twice the road's highest frequency, v·n_max = 28.3 Hz: nothing aliases into the band
     t = np.arange(0, 400, 1 / fs)
-    f, p = welch(road(t), fs=fs, nperseg=8192)
+    f, p = welch(road(t), fs=fs, nperseg=2048)
     band = (f > 1.0) & (f < 20.0)
     slope = np.polyfit(np.log(f[band]), np.log(p[band]), 1)[0]
     assert slope == pytest.approx(-2.0, abs=0.1)  # G_d ∝ n^-2
