@@ -104,7 +104,14 @@ class BatchPipeline:
         self.signals[:] = 0.0
 
     def step(self, x1, w_true, u_applied):
-        """x1 (N, 4) = [ż1, z1, ż2, z2]; w_true, u_applied (N,). Returns the commands u (N,)."""
+        """x1 (N, 4) = [ż1, z1, ż2, z2]; w_true, u_applied (N,). Returns the commands u (N,).
+
+        A rig whose run has diverged may feed non-finite values: its rows compute on them without
+        warnings (the caller never uses them), and every other row is unaffected."""
+        with np.errstate(all="ignore"):
+            return self._step(x1, w_true, u_applied)
+
+    def _step(self, x1, w_true, u_applied):
         c = self.c
         w_hat = np.where(c.observer_on, self.w_star + _dot(c.T, x1), w_true)
         x = np.concatenate([x1, w_hat[:, None]], axis=1)

@@ -54,6 +54,16 @@ def _check(configs):
                                   "one duration, timestep, control period and delay for the whole batch")
 
 
+def _open_loop_chunk(n: int) -> int:
+    """Control periods per rollout call for open-loop batches: a divisor of ROAD_BLOCK_PERIODS (so
+    a chunk never straddles a road block), at most 100, with its outputs (about 2.5 kB a period and
+    rig) held to about 16 MB."""
+    for chunk in (100, 50, 25, 20, 10, 5, 4, 2, 1):
+        if ROAD_BLOCK_PERIODS % chunk == 0 and n * chunk <= 6400:
+            return chunk
+    return 1
+
+
 def _arrays(config, params):
     """Pipeline constants of one run; the passive method gets a valid design and u forced to 0."""
     method = config.method if config.method != "C" else "B"
@@ -110,11 +120,16 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     last = np.full(n, ticks)
     diverged_at = [None] * n
     reasons = [None] * n
-    control = np.zeros((n, steps, m0.nu))
+    # With no controller in the loop (every rig passive) the forces are known ahead, so MuJoCo steps
+    # `chunk` control periods per call: the same steps, fewer calls (and no pipeline to evaluate).
+    open_loop = bool(np.all(stacked.method == PASSIVE))
+    chunk = _open_loop_chunk(n) if open_loop else 1
+    control = np.zeros((n, chunk * steps, m0.nu))
     forces = np.empty((n, min(ROAD_BLOCK_PERIODS, ticks) * steps))
     noise = _Noise(configs, min(ROAD_BLOCK_PERIODS, ticks + 1))
-    out_state = np.empty((n, steps, nstate))
-    out_sensor = np.empty((n, steps, m0.nsensordata))
+    out_state = np.empty((n, chunk * steps, nstate))
+    out_sensor = np.empty((n, chunk * steps, m0.nsensordata))
+    zeros = np.zeros(n)
     pipeline.reset()
     plant_delay.reset()
     with mj_rollout.Rollout(nthread=nthread) as roller:
@@ -136,9 +151,11 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
             v1, v2 = qvel[:, 0], qvel[:, 1]
             rows[:, r] = np.column_stack([np.zeros(n), v1, z1, v2, z2, w_ticks[:, i], z1 - z2, ratio * (z2 - wp),
                                           upcoming, wp])
-            x1, measured_u = noise.measure(i, np.column_stack([v1, z1, v2, z2]), upcoming, alive)
-            u = pipeline.step(x1, w_ticks[:, i], measured_u)
-            u = np.where(stacked.method == PASSIVE, 0.0, u)
+            if open_loop:
+                u = zeros
+            else:
+                x1, measured_u = noise.measure(i, np.column_stack([v1, z1, v2, z2]), upcoming, alive)
+                u = np.where(stacked.method == PASSIVE, 0.0, pipeline.step(x1, w_ticks[:, i], measured_u))
             for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):  # MuJoCo would discard it
                 alive[k], last[k], diverged_at[k] = False, i - 1, i * dt
                 reasons[k] = f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)"
@@ -152,12 +169,16 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
                 block = min(ROAD_BLOCK_PERIODS, ticks - i)
                 for k, (road, p) in enumerate(zip(roads, params)):
                     forces[k, :block * steps] = vibrator_forces(road, p, i, block)
-            control[:, :, vib] = forces[:, offset * steps:(offset + 1) * steps]
-            control[:, :, pneu] = applied[:, None]
-            roller.rollout(models, datas, state, control, nstep=steps, state=out_state,
-                           sensordata=out_sensor, skip_checks=True)
-            rows[:, r, 0] = out_sensor[:, 0, acc_adr] - gravity  # the sensors of t_i, as a single run samples them
-            state = out_state[:, -1].copy()
+            j = i % chunk  # this tick's place in the chunk of periods stepped by one rollout call
+            if j == 0:
+                span = min(chunk, ticks - i)
+                control[:, :span * steps, vib] = forces[:, offset * steps:(offset + span) * steps]
+                control[:, :, pneu] = applied[:, None]  # constant over a chunk: open loop has chunk > 1 only with u = 0
+                roller.rollout(models, datas, state, control[:, :span * steps], nstep=span * steps,
+                               state=out_state[:, :span * steps], sensordata=out_sensor[:, :span * steps],
+                               skip_checks=True)
+            rows[:, r, 0] = out_sensor[:, j * steps, acc_adr] - gravity  # the sensors of t_i, as a single run samples them
+            state = out_state[:, (j + 1) * steps - 1].copy()
     # The acceleration at the last instant: one forward pass per rig, as a single run's last sample.
     d = mujoco.MjData(m0)
     for k, m in enumerate(models):

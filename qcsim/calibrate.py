@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 from scipy.optimize import brentq
 
@@ -29,8 +30,13 @@ class Calibration:
     evaluations: int
 
 
-def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float = 1e-4) -> Calibration:
-    """Amplitude (sine amplitude or random RMS, m) at which Method C reaches `target_acc_rms`."""
+def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float = 1e-4, evaluate=None) -> Calibration:
+    """Amplitude (sine amplitude or random RMS, m) at which Method C reaches `target_acc_rms`.
+
+    evaluate: config -> metrics dict (default: one `qcsim.experiments.run`); `calibrate_amplitudes`
+    passes one that batches several calibrations' runs together.
+    """
+    evaluate = evaluate or (lambda c: run(c).metrics)
     kind = config.road["kind"]
     field = AMPLITUDE_FIELD[kind]
     passive = dataclasses.replace(config, method="C")
@@ -39,7 +45,7 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
     def acc_rms(log_amplitude):
         if log_amplitude not in cache:
             road = {**passive.road, field: math.exp(log_amplitude)}
-            cache[log_amplitude] = run(dataclasses.replace(passive, road=road)).metrics["rms"]["acc_z1"]
+            cache[log_amplitude] = evaluate(dataclasses.replace(passive, road=road))["rms"]["acc_z1"]
         return cache[log_amplitude]
 
     miss = lambda x: acc_rms(x) / target_acc_rms - 1.0
@@ -59,3 +65,70 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
     if abs(achieved / target_acc_rms - 1) > 10 * rtol:
         raise RuntimeError(f"calibration of the {kind} road missed: {achieved} against {target_acc_rms} m/s²")
     return Calibration(kind, target_acc_rms, amplitude, achieved, len(cache))
+
+
+def calibrate_amplitudes(jobs, *, nthread: int = 2, rtol: float = 1e-4) -> list[Calibration]:
+    """Several calibrations [(config, target), ...] in lockstep: each runs `calibrate_amplitude` in a
+    thread of its own, and the runs they ask for at the same time go into one batch (qcsim.batch,
+    `nthread` MuJoCo threads). Every calibration takes the same steps, and the batch gives the same
+    bits as single runs, so the amplitudes are those of calibrating one road at a time."""
+    lockstep = Lockstep(len(jobs), nthread)
+    out, errors = [None] * len(jobs), []
+
+    def work(k, config, target):
+        try:
+            out[k] = calibrate_amplitude(config, target, rtol=rtol, evaluate=lambda c: lockstep.evaluate(k, c))
+        except BaseException as e:  # noqa: BLE001 - handed to the caller below
+            errors.append(e)
+        finally:
+            lockstep.leave()
+
+    threads = [threading.Thread(target=work, args=(k, c, t), daemon=True) for k, (c, t) in enumerate(jobs)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    if errors:
+        raise errors[0]
+    return out
+
+
+class Lockstep:
+    """Runs that several threads ask for are gathered until every active thread waits, then run as
+    one batch by the last one to arrive (the others wait for their result)."""
+
+    def __init__(self, threads: int, nthread: int):
+        self.cv = threading.Condition()
+        self.active, self.nthread = threads, nthread
+        self.pending: dict = {}
+        self.results: dict = {}
+
+    def evaluate(self, key, config) -> dict:
+        with self.cv:
+            self.pending[key] = config
+            self._run_if_all_wait()
+            while key not in self.results:
+                self.cv.wait()
+            result = self.results.pop(key)
+        if isinstance(result, BaseException):
+            raise result
+        return result
+
+    def leave(self) -> None:
+        with self.cv:
+            self.active -= 1
+            self._run_if_all_wait()
+
+    def _run_if_all_wait(self) -> None:
+        if not self.pending or len(self.pending) < self.active:
+            return
+        from qcsim.batch import run_batch
+
+        keys = list(self.pending)
+        configs = [self.pending.pop(k) for k in keys]
+        try:
+            metrics = [r.metrics for r in run_batch(configs, nthread=self.nthread)]
+        except BaseException as e:  # noqa: BLE001 - every waiting thread gets the error
+            metrics = [e] * len(keys)
+        self.results.update(zip(keys, metrics))
+        self.cv.notify_all()

@@ -72,17 +72,17 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="runs/reproduce", metavar="DIR", help="output directory (default runs/reproduce)")
     rep.add_argument("--duration", type=float, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
     rep.add_argument("--transient", type=float, default=5.0, metavar="S", help="metrics window start (default 5)")
-    rep.add_argument("--tune-evals", type=int, default=15, metavar="N",
-                     help="evaluations for each of the two tunings (default 15)")
+    rep.add_argument("--tune-evals", type=int, default=16, metavar="N",
+                     help="runs for each of the two tunings, in generations of 8 (default 16)")
 
     tune = sub.add_parser("tune", help="tune u_s*, ε (min J) and the observer T (min RMS of w − ŵ) in simulation")
     tune.add_argument("--what", choices=("sliding", "observer", "both"), default="both")
     tune.add_argument("--road", default="sine", choices=("sine", "random"), help="road (default sine)")
     tune.add_argument("--amplitude", type=float, metavar="M",
                       help="road amplitude (sine) or RMS (random), m (default: calibrated as in reproduce)")
-    tune.add_argument("--duration", type=float, default=12.0, metavar="S", help="seconds per evaluation (default 12)")
-    tune.add_argument("--transient", type=float, default=4.0, metavar="S", help="window start (default 4)")
-    tune.add_argument("--max-evals", type=int, default=20, metavar="N", help="evaluations per tuning (default 20)")
+    tune.add_argument("--duration", type=float, metavar="S", help="seconds per run (default 12)")
+    tune.add_argument("--transient", type=float, metavar="S", help="window start (default 4)")
+    tune.add_argument("--max-evals", type=int, default=24, metavar="N", help="runs per tuning, in generations of 8 (default 24)")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
     sweep = sub.add_parser("sweep", help="many runs from a sweep TOML (grid and Monte Carlo), in batches")
@@ -270,30 +270,20 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from qcsim import paper
-    from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
-    from qcsim.config import build_config
-    from qcsim.reproduce import ROADS
-    from qcsim.tune import tune_observer, tune_sliding
+    from qcsim import tune
 
     if args.max_evals < 1:
         raise QcsimInputError("--max-evals", args.max_evals, "a whole number >= 1")
-    road = dict(ROADS[args.road]["road"])
-    run_table = {"method": "A", "duration_s": args.duration, "transient_s": args.transient}
-    if args.amplitude is None:
-        target = (paper.TABLE_1_SINE if args.road == "sine" else paper.TABLE_2_RANDOM)["C"]["acc_z1"]
-        road[AMPLITUDE_FIELD[road["kind"]]] = calibrate_amplitude(build_config({"run": run_table, "road": road}),
-                                                                  target).amplitude_m
-    else:
-        road[AMPLITUDE_FIELD[road["kind"]]] = args.amplitude
-    config = build_config({"run": run_table, "road": road})
+    config = tune.tuning_config(args.road, amplitude_m=args.amplitude,
+                                duration_s=tune.DURATION_S if args.duration is None else args.duration,
+                                transient_s=tune.TRANSIENT_S if args.transient is None else args.transient)
     results = {}
     from tqdm import tqdm
 
     parts = [p for p in ("sliding", "observer") if args.what in (p, "both")]
     with tqdm(total=len(parts) * args.max_evals, desc="tune", disable=not sys.stderr.isatty(), leave=False) as bar:
         for part in parts:
-            tuner = tune_sliding if part == "sliding" else tune_observer
+            tuner = tune.tune_sliding if part == "sliding" else tune.tune_observer
             results[part] = tuner(config, max_evals=args.max_evals, progress=bar)
     if args.json:
         print(json.dumps({k: v.as_dict() for k, v in results.items()}, indent=2))

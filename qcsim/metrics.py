@@ -13,7 +13,6 @@ import numpy as np
 from scipy.signal import welch
 
 from qcsim.equations import CostWeights, performance_index
-from qcsim.errors import QcsimInputError
 
 RMS_COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m",
                "susp": "susp_m", "tire": "tire_m", "u": "u_applied_N"}
@@ -27,12 +26,6 @@ def rms(x) -> float:
 def window_mask(time_s, window_s):
     t0, t1 = window_s
     return (time_s >= t0 - 1e-9) & (time_s <= t1 + 1e-9)
-
-
-def check_window(window_s, duration_s):
-    t0, t1 = window_s
-    if not (0 <= t0 < t1 <= duration_s + 1e-9):
-        raise QcsimInputError("window", [t0, t1], f"0 <= t0 < t1 <= duration ({duration_s} s)")
 
 
 def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights()) -> dict:

@@ -24,5 +24,7 @@ TABLE_2_RANDOM = {
 # the printed J = 6.19e-3, and q2·(1.89e-2)² would add 3.6e-5 more. It reads like 1.89e-3 m.
 TABLE_1_C_SUSP_ASSUMED = 1.89e-3
 
-PAPER_SETTINGS = {"u_s*": 1.01, "epsilon_N": 0.01, "T": (0.0, 0.0, 0.007, 0.012),
-                  "q": (1.0, 0.1, 0.01, 0.1), "r": 1e-8, "dt_s": 0.01, "d_s": 0.04}
+# The paper's two roads (section 6): a 4 Hz sine and a random road of 5 Hz bandwidth. Their
+# amplitudes are not printed (qcsim.calibrate finds them). The random road's seed is Assumed.
+ROADS = {"sine": {"kind": "sine", "frequency_hz": 4.0}, "random": {"kind": "random", "bandwidth_hz": 5.0, "seed": 0}}
+TABLES = {"sine": TABLE_1_SINE, "random": TABLE_2_RANDOM}

@@ -5,6 +5,8 @@ What it runs, on the 3-DOF MuJoCo rig with the default settings (README, "Contro
   2. Methods A, B, C, D on the 4 Hz sine and on the 5 Hz random road (seed 0).
   3. The printed LQ setting (r = 1e-8, both designs) for A and B: stable or diverged, and when.
   4. `qcsim tune` on the sine road: u_s*, ε and T beside the paper's.
+The runs go in batches (qcsim.batch, bit for bit the single runs): both roads' calibrations in
+lockstep, then every method and printed variant in one batch, then each tuning generation.
 Writes into DIR (atomically): table1_sine.{md,csv,json}, table2_random.{md,csv,json},
 fig2-fig7 PNGs, reproduce.rrd (every run, a blueprint tab per road), summary.json, report.md.
 Every number is labelled Paper, Sim or Assumed.
@@ -21,22 +23,23 @@ import numpy as np
 from tqdm import tqdm
 
 from qcsim import figures, paper
-from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
+from qcsim.batch import run_batch
+from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitudes
 from qcsim.config import build_config, settings_tables, to_toml
-from qcsim.experiments import record, run
+from qcsim.experiments import record
 from qcsim.metrics import window_mask
 from qcsim.output import check_output_dir, output_dir, write_json
 from qcsim.params import RigParameters
 from qcsim.recording import Recording
-from qcsim.tune import tune_observer, tune_sliding
+from qcsim.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
 
 METHODS = ("A", "B", "C", "D")
 ROADS = {
     "sine": {"table": "Table 1", "file": "table1_sine", "paper": paper.TABLE_1_SINE,
-             "road": {"kind": "sine", "frequency_hz": 4.0}, "figs": ("Fig. 2", "Fig. 3", "Fig. 4"),
+             "road": paper.ROADS["sine"], "figs": ("Fig. 2", "Fig. 3", "Fig. 4"),
              "fig_files": ("fig2_sine_acceleration.png", "fig3_sine_spectral_density.png", "fig4_sine_road_estimate.png")},
     "random": {"table": "Table 2", "file": "table2_random", "paper": paper.TABLE_2_RANDOM,
-               "road": {"kind": "random", "bandwidth_hz": 5.0, "seed": 0}, "figs": ("Fig. 5", "Fig. 6", "Fig. 7"),
+               "road": paper.ROADS["random"], "figs": ("Fig. 5", "Fig. 6", "Fig. 7"),
                "fig_files": ("fig5_random_acceleration.png", "fig6_random_spectral_density.png",
                              "fig7_random_road_estimate.png")},
 }
@@ -48,6 +51,7 @@ PRINTED_VARIANTS = {
 }
 
 MUCH_BETTER = 0.8  # "much better" (section 6): at least 20 % lower
+NTHREAD = 2  # MuJoCo threads for the batches (the 2-core machines this runs on)
 
 
 def _progress(total, desc):
@@ -172,7 +176,7 @@ OUTPUT_NAMES = (*[f"{spec['file']}.{ext}" for spec in ROADS.values() for ext in 
                 "reproduce.rrd", "summary.json", "report.md", "settings")
 
 
-def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 15,
+def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
               command_line=None) -> dict:
     """Run everything and write DIR; returns the summary written to summary.json.
 
@@ -181,29 +185,37 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     """
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     t_start = time.perf_counter()
-    calibrations, results, printed, road_settings = {}, {}, {}, {}
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
-    with _progress(2 * (1 + len(METHODS) + 4) + 2 * tune_evals, "reproduce") as bar:
-        for road_name, spec in ROADS.items():
-            base = build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])})
-            cal = calibrate_amplitude(base, paper.TABLE_1_SINE["C"]["acc_z1"] if road_name == "sine"
-                                      else paper.TABLE_2_RANDOM["C"]["acc_z1"])
-            bar.update(1)
-            calibrations[road_name] = cal
-            road = {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: cal.amplitude_m}
-            road_settings[road_name] = road
-            results[road_name] = {}
+    with _progress(4 + 2 * tune_evals, "reproduce") as bar:
+        # 1. Both roads' amplitudes, their Brent steps batched together.
+        jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
+                 spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
+        calibrations = dict(zip(ROADS, calibrate_amplitudes(jobs, nthread=NTHREAD)))
+        bar.update(2)
+        road_settings = {name: {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: calibrations[name].amplitude_m}
+                         for name, spec in ROADS.items()}
+        # 2. Every method and every printed-settings variant on both roads: one batch.
+        keys, configs = [], []
+        for road_name, road in road_settings.items():
             for method in METHODS:
-                results[road_name][method] = run(build_config({"run": {**run_cfg, "method": method}, "road": road}))
-                bar.update(1)
+                keys.append((road_name, method, None))
+                configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road}))
             for method in "AB":
                 for variant, overrides in PRINTED_VARIANTS.items():
-                    r = run(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
-                    printed[road_name, method, variant] = r.metrics
-                    bar.update(1)
-        tune_base = build_config({"run": {**run_cfg, "method": "A"}, "road": road_settings["sine"]})
-        tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar),
-                 "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar)}
+                    keys.append((road_name, method, variant))
+                    configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
+        results, printed = {name: {} for name in ROADS}, {}
+        for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD)):
+            if variant is None:
+                results[road_name][method] = result
+            else:
+                printed[road_name, method, variant] = result.metrics
+        bar.update(2)
+        # 3. The paper's experimental tuning, in simulation, on the sine road.
+        tune_base = build_config({"run": {"method": "A", "duration_s": TUNE_DURATION_S, "transient_s": TUNE_TRANSIENT_S},
+                                  "road": road_settings["sine"]})
+        tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD),
+                 "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD)}
 
     window = (transient_s, duration_s)
     sine_a = results["sine"]["A"]
@@ -242,7 +254,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                                                                       "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"]}
                                         for (road, method, variant), m in printed.items()},
                    "observer_phase_sine": phase, "verdicts": claims,
-                   "tuned": {k: v.as_dict() for k, v in tuned.items()}}
+                   "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": [TUNE_TRANSIENT_S, TUNE_DURATION_S]}
         write_json(tmp / "summary.json", summary)
         (tmp / "report.md").write_text(report_markdown(summary, tables, results))
     return summary
@@ -295,6 +307,9 @@ def report_markdown(summary, tables, results) -> str:
     for v in summary["verdicts"]:
         lines.append(f"| {v['claim']} | {'reproduced' if v['reproduced'] else '**not reproduced**'} | {v['numbers']} |")
     lines += ["", "## Tuned in simulation (`qcsim tune`, sine road, Method A)", "",
+              f"Differential evolution, each generation of candidates one batch; every candidate a "
+              f"{summary['tune_run_s'][1]:g} s run, its objective over {summary['tune_run_s'][0]:g}-"
+              f"{summary['tune_run_s'][1]:g} s.", "",
               "| setting | Paper | tuned (Sim) | objective: start → best | evaluations | time |", "|---|---|---|---|---|---|"]
     for tuned in summary["tuned"].values():
         names = ", ".join(tuned["names"])

@@ -3,9 +3,11 @@
   sliding:  u_s* and ε of Method A (eq. 14), minimising J (eq. 8); the paper found 1.01, 0.01.
   observer: T = (T1, T2, T3, T4) of eq. 20-22, minimising the RMS estimation error w − ŵ with
             Method A in the loop; the paper found (0, 0, 0.007, 0.012).
-Both start from the paper's values and use Nelder-Mead with bounds (no gradients: the objective is
-a whole closed-loop run, and a bumpy one), its first simplex a tenth of each bound's width from
-the start, with a hard budget of evaluations. A run that diverges scores PENALTY.
+Both use scipy's differential evolution, vectorised: each generation's candidates run together as
+one batch (qcsim.batch). The first population is the paper's values plus a Latin hypercube over
+the bounds (seeded, so a tuning is reproducible), POPULATION candidates (fewer on a budget of fewer
+runs, at least 5); the budget `max_evals` counts runs, whole generations only. No gradients: the
+objective is a whole closed-loop run, and a bumpy one. A run that diverges scores PENALTY.
 On the reduced model the estimation error obeys ė = −T3·A35·e + ẇ whatever T1, T2, T4 are, so
 only T3 moves it there; on the 3-DOF rig, and through the loop, the others can matter a little.
 """
@@ -16,13 +18,20 @@ import dataclasses
 import time
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import differential_evolution
+from scipy.stats import qmc
 
 from qcsim.config import RunConfig
-from qcsim.experiments import run
+from qcsim.errors import QcsimInputError
 from qcsim.metrics import rms, window_mask
 
 PENALTY = 1e3
+# Each candidate runs this long, its objective over [TRANSIENT_S, DURATION_S] (`qcsim tune` and
+# `qcsim reproduce` alike): long enough to settle, short enough for a population per generation.
+DURATION_S = 12.0
+TRANSIENT_S = 4.0
+POPULATION = 8
+MIN_POPULATION = 5  # scipy's differential evolution needs five members
 SLIDING_BOUNDS = {"us_star": (1.0, 3.0), "epsilon_N": (0.0, 20.0)}
 OBSERVER_BOUNDS = {"T1": (-0.05, 0.05), "T2": (-1.0, 1.0), "T3": (1e-3, 0.1), "T4": (-0.1, 0.1)}
 
@@ -43,44 +52,57 @@ class TuneResult:
         return dataclasses.asdict(self)
 
 
-class _Budget(Exception):
-    pass
-
-
-def _optimise(target, names, start, bounds, score, max_evals, objective, progress=None) -> TuneResult:
-    if max_evals < 1:
-        from qcsim.errors import QcsimInputError
+def _optimise(target, names, start, bounds, score_batch, max_evals, objective, progress=None) -> TuneResult:
+    """score_batch: (S, n) candidates -> (S,) scores, run as one batch."""
+    if isinstance(max_evals, bool) or not isinstance(max_evals, int) or max_evals < 1:
         raise QcsimInputError("max_evals", max_evals, "a whole number >= 1")
-    evaluations, best, seen = [], [np.inf, None], {}
-
-    def wrapped(x):
-        key = tuple(float(v) for v in x)
-        if key in seen:  # Nelder-Mead asks for its start vertex again: no second run
-            return seen[key]
-        if len(evaluations) >= max_evals:
-            raise _Budget
-        value = float(score(np.asarray(x, dtype=float)))
-        seen[key] = value
-        evaluations.append(value)
-        if value < best[0]:
-            best[0], best[1] = value, tuple(float(v) for v in x)
-        if progress is not None:
-            progress.update(1)
-        return value
-
     t0 = time.perf_counter()
     x0 = np.asarray(start, dtype=float)
-    start_score = wrapped(x0)
-    widths = np.array([hi - lo for lo, hi in bounds])
-    simplex = [x0] + [np.clip(x0 + 0.1 * widths[i] * np.eye(len(x0))[i], [b[0] for b in bounds],
-                              [b[1] for b in bounds]) for i in range(len(x0))]
-    try:
-        minimize(wrapped, x0, method="Nelder-Mead", bounds=bounds,
-                 options={"maxfev": max_evals, "initial_simplex": np.array(simplex), "xatol": 1e-4, "fatol": 1e-7})
-    except _Budget:
-        pass
-    return TuneResult(target, tuple(names), tuple(float(v) for v in start), start_score, best[1], best[0],
-                      len(evaluations), time.perf_counter() - t0, objective)
+    low, high = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+    size = min(POPULATION, max_evals)
+    init = np.vstack([x0, qmc.scale(qmc.LatinHypercube(d=len(x0), seed=0).random(max(size, MIN_POPULATION) - 1),
+                                    low, high)])
+    seen = {"evaluations": 0, "start": None, "best": (np.inf, None)}
+
+    def scores(candidates):  # candidates: (n, S), as differential_evolution hands them over
+        x = np.atleast_2d(np.asarray(candidates, dtype=float).T)
+        values = np.asarray(score_batch(x), dtype=float)
+        seen["evaluations"] += len(values)
+        if seen["start"] is None:
+            seen["start"] = float(values[0])  # the first member of the first population is x0
+        k = int(np.argmin(values))
+        if values[k] < seen["best"][0]:
+            seen["best"] = (float(values[k]), tuple(float(v) for v in x[k]))
+        if progress is not None:
+            progress.update(len(values))
+        return values
+
+    if size < MIN_POPULATION:  # too small a budget for evolution: the paper's values and a few samples
+        scores(init[:size].T)
+    else:
+        differential_evolution(scores, list(zip(low, high)), init=init, maxiter=max_evals // size - 1, polish=False,
+                               vectorized=True, updating="deferred", seed=0, tol=0.0, atol=0.0)
+    best_score, best = seen["best"]
+    return TuneResult(target, tuple(names), tuple(float(v) for v in start), seen["start"], best, best_score,
+                      seen["evaluations"], time.perf_counter() - t0, objective)
+
+
+def tuning_config(road_name: str, *, amplitude_m: float | None = None, duration_s: float = DURATION_S,
+                  transient_s: float = TRANSIENT_S) -> RunConfig:
+    """Method A on one of the paper's roads (qcsim.paper.ROADS), at `amplitude_m` (sine amplitude or
+    random-road RMS), or else at the calibrated one (qcsim.calibrate: the passive rig has the
+    paper's passive body-acceleration RMS over the same run)."""
+    from qcsim import paper
+    from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
+    from qcsim.config import build_config
+
+    road = dict(paper.ROADS[road_name])
+    run_table = {"method": "A", "duration_s": duration_s, "transient_s": transient_s}
+    if amplitude_m is None:
+        target = paper.TABLES[road_name]["C"]["acc_z1"]
+        amplitude_m = calibrate_amplitude(build_config({"run": run_table, "road": road}), target).amplitude_m
+    road[AMPLITUDE_FIELD[road["kind"]]] = amplitude_m
+    return build_config({"run": run_table, "road": road})
 
 
 def _with_settings(config: RunConfig, **changes) -> RunConfig:
@@ -88,28 +110,36 @@ def _with_settings(config: RunConfig, **changes) -> RunConfig:
     return dataclasses.replace(config, method="A", control=dataclasses.replace(config.control, settings=settings))
 
 
-def tune_sliding(config: RunConfig, *, max_evals: int = 20, progress=None) -> TuneResult:
+def _run_all(configs, nthread):
+    from qcsim.batch import run_batch
+
+    return run_batch(configs, nthread=nthread)
+
+
+def tune_sliding(config: RunConfig, *, max_evals: int = 20, progress=None, nthread: int = 2) -> TuneResult:
     """u_s*, ε of Method A minimising J over the run's window."""
 
     def score(x):
-        metrics = run(_with_settings(config, us_star=x[0], epsilon_N=x[1])).metrics
-        return PENALTY if metrics["diverged"] else metrics["J"]
+        results = _run_all([_with_settings(config, us_star=a, epsilon_N=e) for a, e in x], nthread)
+        return [PENALTY if r.metrics["diverged"] else r.metrics["J"] for r in results]
 
     st = config.control.settings
     return _optimise("sliding", SLIDING_BOUNDS, (st.us_star, st.epsilon_N), list(SLIDING_BOUNDS.values()),
                      score, max_evals, "J (eq. 8) of Method A", progress)
 
 
-def tune_observer(config: RunConfig, *, max_evals: int = 20, progress=None) -> TuneResult:
+def tune_observer(config: RunConfig, *, max_evals: int = 20, progress=None, nthread: int = 2) -> TuneResult:
     """T minimising the RMS of w − ŵ over the run's window, Method A in the loop."""
 
-    def score(x):
-        result = run(_with_settings(config, T=tuple(x)))
+    def error(result):
         if result.metrics["diverged"]:
             return PENALTY
         c = result.trajectory.columns
         mask = window_mask(c["time_s"], config.window_s)
         return rms(c["road_w_m"][mask] - c["w_hat_m"][mask])
+
+    def score(x):
+        return [error(r) for r in _run_all([_with_settings(config, T=tuple(float(v) for v in t)) for t in x], nthread)]
 
     return _optimise("observer", OBSERVER_BOUNDS, config.control.settings.T, list(OBSERVER_BOUNDS.values()),
                      score, max_evals, "RMS of w − ŵ [m], Method A", progress)
