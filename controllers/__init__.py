@@ -4,7 +4,7 @@ Nothing here imports MuJoCo, Rerun or `qcsim`: controllers receive the plant des
 (parameters, A, b, F) as arguments, and talk to the simulation only through `Measurement`.
 """
 
-from controllers.base import Controller, Measurement
-from controllers.passive import PassiveController
+from .base import Controller, Measurement
+from .passive import PassiveController
 
 __all__ = ["Controller", "Measurement", "PassiveController"]

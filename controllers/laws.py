@@ -25,12 +25,12 @@ import dataclasses
 
 import numpy as np
 
-from controllers.base import Measurement
-from controllers.batch import METHOD_CODES, BatchPipeline, PipelineArrays
-from controllers.lq import LQDesign
-from controllers.observer import PAPER_T, RoadObserver
-from controllers.plant import PlantDescription
-from controllers.predictor import Predictor
+from .base import Measurement
+from .batch import METHOD_CODES, BatchPipeline, PipelineArrays
+from .lq import LQDesign
+from .observer import PAPER_T, RoadObserver
+from .design_model import PlantDescription
+from .predictor import Predictor
 
 
 @dataclasses.dataclass(frozen=True)

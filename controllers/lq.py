@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from controllers.plant import RELATIVE, PlantDescription, relative_model
+from .design_model import RELATIVE, PlantDescription, relative_model
 
 DESIGNS = ("continuous", "discrete")
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controllers.base import Measurement
+from .base import Measurement
 
 
 class PassiveController:

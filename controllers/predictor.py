@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from controllers.lq import zoh
+from .lq import zoh
 
 PREDICTORS = ("exact", "rectangle", "off")
 

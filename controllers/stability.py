@@ -14,10 +14,10 @@ import dataclasses
 
 import numpy as np
 
-from controllers.lq import zoh
-from controllers.observer import RoadObserver
-from controllers.plant import PlantDescription
-from controllers.predictor import Predictor
+from .lq import zoh
+from .observer import RoadObserver
+from .design_model import PlantDescription
+from .predictor import Predictor
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,14 +25,14 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from controllers.batch import BatchDelayLine, BatchPipeline, PipelineArrays
-from controllers.laws import ControlSettings, LQController, pipeline_arrays
-from controllers.lq import design_lq
+from qcsim.controllers.batch import BatchDelayLine, BatchPipeline, PipelineArrays
+from qcsim.controllers.laws import ControlSettings, LQController, pipeline_arrays
+from qcsim.controllers.lq import design_lq
 from qcsim import metrics as metrics_mod
 from qcsim.errors import QcsimInputError
 from qcsim.experiments import RunResult, plant_description, stability_report
 from qcsim.model import build_model, read_parameters
-from qcsim.plants import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
+from qcsim.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
 from qcsim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
 
 PASSIVE = 3  # method code: u = 0

@@ -24,12 +24,12 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from controllers import PassiveController
+from qcsim.controllers import PassiveController
 from qcsim.metrics import acceleration_psd, compute_metrics
 from qcsim.model import rig_geometry
 from qcsim.recording import Recording, record_runs
 from qcsim.params import RigParameters
-from qcsim.plants import MujocoPlant, ScipyPlant
+from qcsim.simulators import MujocoPlant, ScipyPlant
 from qcsim.roads import SineRoad
 from qcsim.simulation import simulate
 
@@ -131,6 +131,10 @@ def format_benchmark(r: dict) -> str:
         f"{r['batch_seconds']['threads']} threads: {r['batch_seconds']['closed_loop_method_A']:.1f} s against "
         f"{r['batch_seconds']['rollout']:.1f} s, batch_vs_rollout = {r['batch_vs_rollout']:.2f}",
         f"  batch scaling from 1 thread: {r['batch_scaling_1_to_n_threads']:.2f}x",
+    ]) + ([] if "small_batch_vs_rollout" not in r else [
+        f"  batch of {r['small_batch_seconds']['rigs']} x {r['small_batch_seconds']['duration_s']:g} s: "
+        f"{r['small_batch_seconds']['closed_loop_method_A']:.1f} s against {r['small_batch_seconds']['rollout']:.1f} s, "
+        f"small_batch_vs_rollout = {r['small_batch_vs_rollout']:.2f}",
     ]))
 
 
@@ -152,7 +156,8 @@ def _raw_rollout_seconds(models, forces, steps, nthread) -> float:
 
 
 def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: int = 1000,
-                              batch_duration_s: float = 10.0, nthread: int = 2, progress=None) -> dict:
+                              batch_duration_s: float = 10.0, nthread: int = 2, progress=None,
+                              small_batch_rigs: int = 200) -> dict:
     """single_vs_rollout and batch_vs_rollout for Method A, and the batch's scaling 1 → nthread threads.
 
     Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
@@ -178,23 +183,21 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     single_floor = _raw_rollout_seconds([model], forces[None], steps, 0)
     progress.update(1)
 
-    rng = np.random.default_rng(0)
-    configs = [build_config({"run": {"method": "A", "duration_s": batch_duration_s,
-                                     "transient_s": min(1.0, batch_duration_s / 2)},
-                             "road": {"kind": "random", "rms_m": 1e-3, "seed": int(seed)},
-                             "rig": {"m1_kg": float(44.3 * rng.uniform(0.8, 1.2))}})
-               for seed in range(batch_rigs)]
+    configs = _method_a_rigs(batch_rigs, batch_duration_s)
     timings = {}
     for threads in sorted({1, nthread}):
         t0 = time.perf_counter()
         run_batch(configs, nthread=threads)
         timings[threads] = time.perf_counter() - t0
         progress.update(1)
-    models = [build_model(c.rig) for c in configs]
-    bsteps = round(batch_duration_s / p.timestep_s)
-    bforces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(bsteps) + 0.5) * p.timestep_s)
-                        for c in configs])
-    batch_floor = _raw_rollout_seconds(models, bforces, bsteps, nthread)
+    batch_floor = _batch_floor(configs, batch_duration_s, nthread)
+    progress.update(1)
+    small = _method_a_rigs(small_batch_rigs, SMALL_BATCH_DURATION_S) if small_batch_rigs > 0 else []
+    if small:
+        t0 = time.perf_counter()
+        run_batch(small, nthread=nthread)
+        small_s = time.perf_counter() - t0
+        small_floor = _batch_floor(small, SMALL_BATCH_DURATION_S, nthread)
     progress.update(1)
     return {
         "single_vs_rollout": single_floor / single_s,
@@ -204,4 +207,33 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
                           "duration_s": batch_duration_s, "threads": nthread},
         "batch_scaling_1_to_n_threads": timings[1] / timings[nthread],
         "batch_seconds_by_threads": {str(k): v for k, v in timings.items()},
+        **({"small_batch_vs_rollout": small_floor / small_s,
+            "small_batch_seconds": {"closed_loop_method_A": small_s, "rollout": small_floor, "rigs": small_batch_rigs,
+                                    "duration_s": SMALL_BATCH_DURATION_S, "threads": nthread}} if small else {}),
     }
+
+
+SMALL_BATCH_DURATION_S = 5.0  # with 200 rigs (the default), the size of a sweep's batch
+
+
+def _method_a_rigs(rigs: int, duration_s: float) -> list:
+    """Method A rigs on seeded random roads, each with its own m1 within ±20 %."""
+    from qcsim.config import build_config
+
+    rng = np.random.default_rng(0)
+    return [build_config({"run": {"method": "A", "duration_s": duration_s, "transient_s": min(1.0, duration_s / 2)},
+                          "road": {"kind": "random", "rms_m": 1e-3, "seed": int(seed)},
+                          "rig": {"m1_kg": float(44.3 * rng.uniform(0.8, 1.2))}})
+            for seed in range(rigs)]
+
+
+def _batch_floor(configs, duration_s: float, nthread: int) -> float:
+    """Raw rollout of the same rigs, steps, road forces and threads."""
+    from qcsim.model import build_model
+
+    models = [build_model(c.rig) for c in configs]
+    p = configs[0].rig
+    steps = round(duration_s / p.timestep_s)
+    forces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(steps) + 0.5) * p.timestep_s)
+                       for c in configs])
+    return _raw_rollout_seconds(models, forces, steps, nthread)

@@ -104,6 +104,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch-duration", type=float, default=10.0, metavar="S",
                        help="seconds per batch run (default 10)")
     bench.add_argument("--threads", type=int, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
+    bench.add_argument("--small-batch-rigs", type=int, default=200, metavar="N",
+                       help="rigs in the small batch benchmark, 5 s each (default 200; 0 skips it)")
     return parser
 
 
@@ -367,12 +369,12 @@ def _cmd_bench(args) -> int:
     require_finite("--batch-duration", args.batch_duration, "a finite number of seconds > 0 and <= 3600",
                    lambda v: 0 < v <= 3600)
     for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-rigs", args.batch_rigs, 0),
-                             ("--threads", args.threads, 1)):
+                             ("--threads", args.threads, 1), ("--small-batch-rigs", args.small_batch_rigs, 0)):
         if value < low:
             raise QcsimInputError(flag, value, f"a whole number >= {low}")
     from tqdm import tqdm
 
-    steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 2 if args.batch_rigs > 0 else 0)
+    steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 3 if args.batch_rigs > 0 else 0)
     with tqdm(total=steps, desc="bench", disable=not sys.stderr.isatty(), leave=False) as bar:
         result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
         if args.batch_rigs > 0:
@@ -380,7 +382,7 @@ def _cmd_bench(args) -> int:
 
             result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
                                                     batch_duration_s=args.batch_duration, nthread=args.threads,
-                                                    progress=bar))
+                                                    progress=bar, small_batch_rigs=args.small_batch_rigs))
     print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
     return 0
 

@@ -27,9 +27,9 @@ import dataclasses
 import pathlib
 import tomllib
 
-from controllers.laws import ControlSettings
-from controllers.lq import DESIGNS
-from controllers.predictor import PREDICTORS
+from qcsim.controllers.laws import ControlSettings
+from qcsim.controllers.lq import DESIGNS
+from qcsim.controllers.predictor import PREDICTORS
 from qcsim.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite, require_text
 from qcsim.params import RigParameters

@@ -7,17 +7,17 @@ from __future__ import annotations
 
 import dataclasses
 
-from controllers import PassiveController
-from controllers.laws import ConventionalSlidingModeController, LQController, SlidingModeController
-from controllers.lq import DESIGNS, design_lq
-from controllers.stability import loop_stability, reduced_plant
-from controllers.plant import PlantDescription
+from qcsim.controllers import PassiveController
+from qcsim.controllers.laws import ConventionalSlidingModeController, LQController, SlidingModeController
+from qcsim.controllers.lq import DESIGNS, design_lq
+from qcsim.controllers.stability import loop_stability, reduced_plant
+from qcsim.controllers.design_model import PlantDescription
 from qcsim.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
 from qcsim import metrics as metrics_mod
 from qcsim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
 from qcsim.errors import QcsimInputError
 from qcsim.output import check_output_dir, output_dir, write_columns_csv, write_json
-from qcsim.plants import make_plant
+from qcsim.simulators import make_plant
 from qcsim.simulation import simulate
 
 
@@ -56,17 +56,20 @@ def solve_design(description: PlantDescription, variant: str):
     return design
 
 
-def stability_report(params, control: ControlConfig) -> dict:
+def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof")) -> dict:
     """Closed-loop spectral radius of the sampled, delayed LQ loop (with the configured observer
-    and predictor) on the reduced model and on the 3-DOF linearisation, for both designs."""
+    and predictor) on the reduced model and on the 3-DOF linearisation (`loops`), for both designs
+    (`variants`; a study that needs one asks for that one only)."""
     description = plant_description(params, control.design_weights)
     st = control.settings
     report = {"design_r": control.design_r, "observer": st.observer, "predictor": st.predictor}
-    for variant in DESIGNS:
+    for variant in variants:
         design = solve_design(description, variant)
         entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),
                  "riccati_residual": design.residual}
-        for name, (A_p, b_p, C) in (("reduced", reduced_plant(description)), ("3dof", linear_3dof_matrices(params))):
+        plants = {"reduced": lambda: reduced_plant(description), "3dof": lambda: linear_3dof_matrices(params)}
+        for name in loops:
+            A_p, b_p, C = plants[name]()
             loop = loop_stability(name, A_p, b_p, C, description, design.g, T=st.T, predictor=st.predictor,
                                   observer=st.observer)
             entry[name] = {"spectral_radius": loop.spectral_radius, "stable": loop.stable}

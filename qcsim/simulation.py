@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 
-from controllers.base import Measurement
+from qcsim.controllers.base import Measurement
 from qcsim.errors import QcsimInputError, require_finite, require_seed
-from qcsim.plants import COL, PLANT_COLUMNS
+from qcsim.simulators import COL, PLANT_COLUMNS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
 # travel is a few centimetres, so a metre is far outside anything physical.

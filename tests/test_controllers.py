@@ -5,13 +5,13 @@ import control
 import numpy as np
 import pytest
 
-from controllers.base import Measurement
-from controllers.laws import ControlSettings, LQController, SlidingModeController
-from controllers.lq import design_lq, sampled_cost, zoh
-from controllers.observer import PAPER_T, RoadObserver
-from controllers.plant import RELATIVE, relative_model
-from controllers.predictor import Predictor
-from controllers.stability import loop_stability, reduced_plant
+from qcsim.controllers.base import Measurement
+from qcsim.controllers.laws import ControlSettings, LQController, SlidingModeController
+from qcsim.controllers.lq import design_lq, sampled_cost, zoh
+from qcsim.controllers.observer import PAPER_T, RoadObserver
+from qcsim.controllers.design_model import RELATIVE, relative_model
+from qcsim.controllers.predictor import Predictor
+from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.equations import CostWeights, linear_3dof_matrices
 from qcsim.experiments import plant_description
 from qcsim.params import RigParameters
@@ -132,7 +132,7 @@ def test_method_A_bound_and_delay():
     """|u| ≤ u_s*(|u_E| + ε) every tick, and u is applied exactly d after it is computed."""
     from qcsim.config import ControlConfig
     from qcsim.experiments import make_controller
-    from qcsim.plants import MujocoPlant
+    from qcsim.simulators import MujocoPlant
     from qcsim.roads import SineRoad
     from qcsim.simulation import simulate
 
@@ -187,7 +187,8 @@ def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
 
     def radii(base):
         return np.array([stability_report(base.replace(**{n: getattr(base, n) * f for n, f in zip(names, fs)}),
-                                          ControlConfig())["discrete"]["3dof"]["spectral_radius"] for fs in factors])
+                                          ControlConfig(), variants=("discrete",), loops=("3dof",))
+                         ["discrete"]["3dof"]["spectral_radius"] for fs in factors])
 
     default = radii(PARAMS)
     two_percent = radii(PARAMS.replace(c3_table_Ns_per_m=31.8))

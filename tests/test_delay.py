@@ -6,7 +6,7 @@ import pytest
 
 from conftest import StepController
 from qcsim.params import RigParameters
-from qcsim.plants import MujocoPlant, ScipyPlant
+from qcsim.simulators import MujocoPlant, ScipyPlant
 from qcsim.roads import SineRoad
 from qcsim.simulation import simulate
 

@@ -10,7 +10,7 @@ from qcsim.experiments import RunResult, write_run
 from qcsim.metrics import compute_metrics
 from qcsim.output import check_output_dir, output_dir
 from qcsim.params import RigParameters
-from qcsim.plants import MujocoPlant, ScipyPlant
+from qcsim.simulators import MujocoPlant, ScipyPlant
 from qcsim.roads import SineRoad
 from qcsim.simulation import simulate
 

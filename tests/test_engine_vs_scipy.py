@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from conftest import SequenceController
-from controllers import PassiveController
+from qcsim.controllers import PassiveController
 from qcsim.metrics import compute_metrics
-from qcsim.plants import MujocoPlant, ScipyPlant
+from qcsim.simulators import MujocoPlant, ScipyPlant
 from qcsim.roads import RandomRoad, SineRoad
 from qcsim.simulation import simulate
 
@@ -99,10 +99,16 @@ FREQUENCIES_HZ = [0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0]
 
 def test_linear_regime_frequency_response_matches_transfer_function(params):
     # 0.5 % on amplitude, 0.005 rad on phase; the held road costs (ωh)²/24 ≈ 2e-4 at 20 Hz.
+    from qcsim.batch import run_batch
+    from qcsim.config import build_config
+
     amplitude = 0.1e-3
-    for f in FREQUENCIES_HZ:
-        plant = MujocoPlant(params, SineRoad(amplitude_m=amplitude, frequency_hz=f, fade_in_s=2.0))
-        tr = simulate(plant, PassiveController(), duration_s=24.0)
+    # Every frequency one rig of one batch: the same engine as a single run, bit for bit (test_batch).
+    configs = [build_config({"run": {"method": "C", "duration_s": 24.0},
+                             "road": {"kind": "sine", "amplitude_m": amplitude, "frequency_hz": f, "fade_in_s": 2.0}})
+               for f in FREQUENCIES_HZ]
+    for f, result in zip(FREQUENCIES_HZ, run_batch(configs, nthread=2)):
+        tr = result.trajectory
         assert np.max(np.abs(tr.columns["susp_m"])) < params.a_m  # linear regime
         t = tr.time_s
         steady = t >= 24.0 - 8.0  # whole periods of every frequency listed

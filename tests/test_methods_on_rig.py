@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from qcsim.config import build_config
+from qcsim.batch import run_batch
 from qcsim.experiments import run
 
 ROADS = {"sine": {"kind": "sine", "amplitude_m": 2e-3}, "random": {"kind": "random", "rms_m": 1e-3}}
@@ -17,12 +18,10 @@ ROADS = {"sine": {"kind": "sine", "amplitude_m": 2e-3}, "random": {"kind": "rand
 
 @pytest.fixture(scope="module")
 def rig_runs():
-    out = {}
-    for road_name, road in ROADS.items():
-        for method in "ABCD":
-            config = build_config({"run": {"method": method, "duration_s": 20.0}, "road": road})
-            out[road_name, method] = run(config)
-    return out
+    # One batch: the same engine as eight single runs, bit for bit (test_batch), on both cores.
+    keys = [(road_name, method) for road_name in ROADS for method in "ABCD"]
+    configs = [build_config({"run": {"method": m, "duration_s": 20.0}, "road": ROADS[r]}) for r, m in keys]
+    return dict(zip(keys, run_batch(configs, nthread=2)))
 
 
 @pytest.mark.parametrize("road", list(ROADS))

@@ -7,10 +7,10 @@ import pytest
 from qcsim.equations import suspension_force
 from qcsim.model import MODEL_DIR, build_model, read_parameters, spring_preloads_m
 from qcsim.params import RigParameters
-from qcsim.plants import MujocoPlant
+from qcsim.simulators import MujocoPlant
 from qcsim.roads import SineRoad
 from qcsim.simulation import simulate
-from controllers import PassiveController
+from qcsim.controllers import PassiveController
 
 
 def _restoring_force(model, data, deflection_m, params):

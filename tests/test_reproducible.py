@@ -4,7 +4,7 @@ import numpy as np
 
 from conftest import VelocityFeedback
 from qcsim.params import RigParameters
-from qcsim.plants import MujocoPlant
+from qcsim.simulators import MujocoPlant
 from qcsim.roads import Iso8608Road, RandomRoad
 from qcsim.simulation import SensorNoise, simulate
 

@@ -147,7 +147,7 @@ def test_default_window_fits_the_run_and_an_explicit_one_is_strict(tmp_path, mon
 
 def test_a_force_mujoco_would_discard_ends_the_run_as_diverged():
     from qcsim.config import RunConfig
-    from qcsim.plants import MujocoPlant
+    from qcsim.simulators import MujocoPlant
     from qcsim.simulation import simulate
 
     class Huge:

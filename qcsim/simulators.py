@@ -13,7 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from controllers.delay import DelayLine
+from qcsim.controllers.delay import DelayLine
 from qcsim import analytic
 from qcsim.errors import QcsimInputError
 from qcsim.model import RIG_XML, build_model, read_parameters
