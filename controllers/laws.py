@@ -1,9 +1,6 @@
-"""Methods B (LQ, eq. 9), A (the paper's sliding mode, eq. 11-14, 24) and D (conventional sliding
-mode, ref. [8]), each on the predicted state x̂ = [ż1, z1, ż2, z2, ŵ] (eq. 24-27).
-
-One pipeline per tick: measure x1 → road estimate ŵ (eq. 22, or the true road) → predict x̂ d
-ahead (eq. 26/27) → control law → command, remembered for the predictor; then the observer
-advances with the force actually applied.
+"""The control laws of Methods B (LQ, eq. 9), A (the paper's sliding mode, eq. 11-14, 24) and D
+(conventional sliding mode, ref. [8]), as functions of the predicted state's quantities; every
+argument may be an array with one row per rig (controllers.pipeline evaluates them for N rigs).
 
 Method D, the law chosen for "the equivalent control adds to the non-linear switching control":
   u_D = u_E,lin − k_sw · s / (|s| + δ)     (δ = 0: the pure switching term −k_sw·sign(s)),
@@ -13,10 +10,9 @@ predicted 40 ms ahead by the linear model; added to the force directly, that del
 stiffness diverged on the 3-DOF rig within 1-2 s on both roads for every k_sw and δ tried.
 Method A only takes the magnitude |u_E| (sign from s), and keeps eq. 12 with F as printed.
 D slides on the configured design's surface. The sampled-data design's (the default) is
-non-minimum-phase: u → s has a zero at +2.27 rad/s at r = 1e-8 (the continuous design's slowest
-zero is −0.03 rad/s). Ideal sliding would let that slow mode grow; on the rig the delay and the
-bump springs keep it bounded (60 s runs on both roads do not diverge, but the body wanders up to
-18 mm on the random road), which is part of why D loses to B.
+non-minimum-phase (u → s has a zero in the right half-plane; tests/test_controllers.py computes
+it): ideal sliding would let that slow mode grow; on the rig the delay and the bump springs keep
+it bounded, which is part of why D loses to B.
 """
 
 from __future__ import annotations
@@ -25,12 +21,10 @@ import dataclasses
 
 import numpy as np
 
-from .base import Measurement
-from .batch import METHOD_CODES, BatchPipeline, PipelineArrays
-from .lq import LQDesign
-from .observer import PAPER_T, RoadObserver
-from .design_model import PlantDescription
-from .predictor import Predictor
+from .observer import PAPER_T
+
+# One code per method, passive (C) included: the pipeline's method array holds these.
+METHOD_CODES = {"A": 0, "B": 1, "C": 3, "D": 2}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,64 +40,35 @@ class ControlSettings:
     predictor: str = "exact"
 
 
-def pipeline_arrays(plant: PlantDescription, design: LQDesign, settings: ControlSettings, method: str) -> PipelineArrays:
-    """The per-rig constants of one pipeline (N = 1) for `controllers.batch`."""
-    observer = RoadObserver(plant.A, plant.b, plant.dt_s, settings.T)
-    predictor = Predictor(plant.A, plant.b, plant.dt_s, plant.delay_periods, settings.predictor)
-    g = np.asarray(design.g, dtype=float)
-    one = lambda v: np.array([v], dtype=float)
-    return PipelineArrays(
-        g=g[None], h=(plant.A.T @ g)[None], gb=one(g @ plant.b),
-        q_bump=one(-g[0] / plant.m1_kg + g[2] / plant.m2_kg), k_bump=one(plant.k_bump_N_per_m), gap=one(plant.gap_m),
-        T=observer.T[None].astype(float), decay=one(observer.decay), gain=one(observer.gain),
-        beta=np.asarray(observer.beta, dtype=float)[None], gamma=one(observer.gamma),
-        S=predictor.state_map[None], P=predictor.input_map[None],
-        limit=one(np.inf if plant.force_limit_N is None else plant.force_limit_N),
-        method=np.array([METHOD_CODES[method]]), us_star=one(settings.us_star), epsilon=one(settings.epsilon_N),
-        switch_gain=one(settings.switch_gain_N), boundary=one(settings.boundary_layer),
-        observer_on=np.array([settings.observer == "on"]))
+def sliding_variable(g, x_hat):
+    """s = gᵀx̂ (eq. 11), N; g and x̂ (..., 5)."""
+    return (g * x_hat).sum(-1)
 
 
-class _StatePipeline:
-    """One rig's pipeline: `controllers.batch.BatchPipeline` with N = 1 (the same arithmetic)."""
-
-    signal_names = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s",
-                    "xhat_z2_m", "xhat_w_m")
-    method = ""
-
-    def __init__(self, plant: PlantDescription, design: LQDesign, settings: ControlSettings = ControlSettings()):
-        if settings.observer not in ("on", "true"):
-            raise ValueError(f"observer={settings.observer!r} is invalid: on or true")
-        self.plant, self.design, self.settings = plant, design, settings
-        self.g = design.g
-        self.arrays = pipeline_arrays(plant, design, settings, self.method)
-        self._batch = BatchPipeline(self.arrays, plant.delay_periods)
-
-    def reset(self) -> None:
-        self._batch.reset()
-
-    def __call__(self, m: Measurement) -> float:
-        x1 = np.array([[m.vel_z1_m_per_s, m.z1_m, m.vel_z2_m_per_s, m.z2_m]])
-        u = self._batch.step(x1, np.array([m.w_true_m]), np.array([m.u_applied_N]))
-        return float(u[0])
-
-    def signals(self) -> tuple:
-        return tuple(float(v) for v in self._batch.signals[0])
+def equivalent_control(linear, q_bump, bump, gb):
+    """u_E = −(gᵀb)⁻¹ gᵀF(x̂) (eq. 12), with gᵀF(x̂) = (Aᵀg)ᵀx̂ + (−g1/m1 + g3/m2)·f_bump: `linear` is
+    (Aᵀg)ᵀx̂, `bump` the bump springs' force of eq. 1 at the predicted z1 − z2."""
+    return -(linear + q_bump * bump) / gb
 
 
-class LQController(_StatePipeline):
-    """Method B: u = −gᵀx̂ (eq. 9)."""
-
-    method = "B"
-
-
-class SlidingModeController(_StatePipeline):
-    """Method A: u_s = −u_s*(|u_E| + ε)·sign(s) (eq. 14 on x̂, eq. 24), s = gᵀx̂ (eq. 11)."""
-
-    method = "A"
+def lq(s):
+    """Method B: u = −gᵀx̂ = −s (eq. 9)."""
+    return -s
 
 
-class ConventionalSlidingModeController(_StatePipeline):
-    """Method D: u = u_E,lin − k_sw·s/(|s| + δ) (see the module docstring)."""
+def sliding_mode(u_E, s, us_star, epsilon_N):
+    """Method A: u_s = −u_s*(|u_E| + ε)·sign(s) (eq. 14, on x̂: eq. 24)."""
+    return -us_star * (np.abs(u_E) + epsilon_N) * np.sign(s)
 
-    method = "D"
+
+def conventional_sliding_mode(linear, gb, s, switch_gain_N, boundary_layer):
+    """Method D: u_E,lin − k_sw·s/(|s| + δ), the pure sign(s) where δ = 0 (module docstring)."""
+    switch = np.where(boundary_layer == 0, np.sign(s),
+                      s / (np.abs(s) + np.where(boundary_layer == 0, 1.0, boundary_layer)))
+    return -linear / gb - switch_gain_N * switch
+
+
+def command(method, u_A, s, u_D):
+    """Each rig's law by its METHOD_CODES entry (passive rigs get 0)."""
+    return np.where(method == METHOD_CODES["A"], u_A, np.where(method == METHOD_CODES["B"], lq(s),
+                    np.where(method == METHOD_CODES["D"], u_D, 0.0)))

@@ -14,6 +14,16 @@ import numpy as np
 PAPER_T = (0.0, 0.0, 0.007, 0.012)
 
 
+def estimate(w_star, x1, T):
+    """ŵ = ŵ* + T x1 (eq. 22), metres; x1 (..., 4), T (..., 4), w_star (...)."""
+    return w_star + (T * x1).sum(-1)
+
+
+def advance(w_star, x1, u_applied_N, decay, gain, beta, gamma):
+    """ŵ* one period on (eq. 21, exact for x1 and u held): decay·ŵ* − gain·(β x1 + γ u)."""
+    return decay * w_star - gain * ((beta * x1).sum(-1) + gamma * u_applied_N)
+
+
 class RoadObserver:
     """Eq. 21-22 on the linear model (A, b) at period dt_s; u is the force actually applied."""
 
@@ -37,8 +47,9 @@ class RoadObserver:
 
     def estimate(self, x1) -> float:
         """ŵ = ŵ* + T x1 (eq. 22), metres."""
-        return self.w_star + float(self.T @ x1)
+        return float(estimate(self.w_star, np.asarray(x1, dtype=float), self.T))
 
     def update(self, x1, u_applied_N: float) -> None:
         """Advance ŵ* over one period with x1 and u held (eq. 21, exact for held inputs)."""
-        self.w_star = self.decay * self.w_star - self.gain * (float(self.beta @ x1) + self.gamma * u_applied_N)
+        self.w_star = float(advance(self.w_star, np.asarray(x1, dtype=float), u_applied_N, self.decay, self.gain,
+                                    self.beta, self.gamma))

@@ -15,7 +15,7 @@ import dataclasses
 import numpy as np
 
 from .lq import zoh
-from .observer import RoadObserver
+from . import laws, observer as road_observer
 from .design_model import PlantDescription
 from .predictor import Predictor
 
@@ -35,19 +35,19 @@ def closed_loop_matrix(A_p, b_p, C, description: PlantDescription, g, *, T, pred
     """Transition matrix of the loop over one period (see the module docstring)."""
     n_p, l = A_p.shape[0], description.delay_periods
     Phi, Gam = zoh(A_p, b_p[:, None], description.dt_s)
-    obs = RoadObserver(description.A, description.b, description.dt_s, T)
+    obs = road_observer.RoadObserver(description.A, description.b, description.dt_s, T)
     pred = Predictor(description.A, description.b, description.dt_s, l, predictor)
     n = n_p + 1 + l
 
     def tick(z):
         x_p, w_star, pending = z[:n_p], z[n_p], z[n_p + 1:]
         x1 = C @ x_p
-        w_hat = w_star + obs.T @ x1 if observer == "on" else 0.0  # the true road is zero here
-        u = -g @ pred.predict(np.append(x1, w_hat), pending)
+        w_hat = road_observer.estimate(w_star, x1, obs.T) if observer == "on" else 0.0  # the true road is zero here
+        u = laws.lq(laws.sliding_variable(g, pred.predict(np.append(x1, w_hat), pending)))  # eq. 9 on x̂
         applied = pending[0] if l else u
         out = np.empty(n)
         out[:n_p] = Phi @ x_p + Gam[:, 0] * applied
-        out[n_p] = obs.decay * w_star - obs.gain * (obs.beta @ x1 + obs.gamma * applied)
+        out[n_p] = road_observer.advance(w_star, x1, applied, obs.decay, obs.gain, obs.beta, obs.gamma)
         out[n_p + 1:] = np.append(pending[1:], u) if l else []
         return out
 

@@ -1,6 +1,6 @@
 """Batch runs: N configured runs on the 3-DOF rig stepped together.
 
-Each control tick: the N controllers are one array computation (`controllers.batch`), then the
+Each control tick: the N controllers are one array computation (`qcsim.controllers.pipeline`), then the
 physics of all N rigs advances one control period in MuJoCo's C code (`mujoco.rollout`, threads
 `nthread`), with no Python per physics step. A batch equals N single runs (`qcsim.experiments.run`)
 bit for bit: the same models, road forces, delay line, sensor noise streams and controller
@@ -25,8 +25,9 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from qcsim.controllers.batch import BatchDelayLine, BatchPipeline, PipelineArrays
-from qcsim.controllers.laws import ControlSettings, LQController, pipeline_arrays
+from qcsim.controllers.delay import DelayLine
+from qcsim.controllers.laws import METHOD_CODES, ControlSettings
+from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
 from qcsim.controllers.lq import design_lq
 from qcsim import metrics as metrics_mod
 from qcsim.errors import QcsimInputError
@@ -35,8 +36,7 @@ from qcsim.model import build_model, read_parameters
 from qcsim.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
 from qcsim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
 
-PASSIVE = 3  # method code: u = 0
-SIGNALS = LQController.signal_names  # the pipeline's signals, named as in single runs
+PASSIVE = METHOD_CODES["C"]  # u = 0
 
 
 def _check(configs):
@@ -65,14 +65,10 @@ def _open_loop_chunk(n: int) -> int:
 
 
 def _arrays(config, params):
-    """Pipeline constants of one run; the passive method gets a valid design and u forced to 0."""
-    method = config.method if config.method != "C" else "B"
+    """Pipeline constants of one run; a passive rig gets the default settings (its law is u = 0)."""
     description = plant_description(params, config.control.design_weights)
-    arrays = pipeline_arrays(description, design_lq(description, config.control.design),
-                             config.control.settings if config.method != "C" else ControlSettings(), method)
-    if config.method == "C":
-        arrays.method = np.array([PASSIVE])
-    return arrays
+    settings = config.control.settings if config.method != "C" else ControlSettings()
+    return pipeline_arrays(description, design_lq(description, config.control.design), settings, config.method)
 
 
 def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True) -> list[RunResult]:
@@ -92,8 +88,8 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     w_ticks = np.stack([r(np.arange(ticks + 1) * dt) for r in roads])
 
     stacked = PipelineArrays.stack([_arrays(c, p) for c, p in zip(configs, params)])
-    pipeline = BatchPipeline(stacked, p0.delay_periods)
-    plant_delay = BatchDelayLine(n, p0.delay_periods, stacked.limit)
+    pipeline = Pipeline(stacked, p0.delay_periods)
+    plant_delay = DelayLine(n, p0.delay_periods, stacked.limit)
 
     obj = mujoco.mjtObj
     m0 = models[0]
@@ -155,7 +151,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
                 u = zeros
             else:
                 x1, measured_u = noise.measure(i, np.column_stack([v1, z1, v2, z2]), upcoming, alive)
-                u = np.where(stacked.method == PASSIVE, 0.0, pipeline.step(x1, w_ticks[:, i], measured_u))
+                u = pipeline.step(x1, w_ticks[:, i], measured_u)  # 0 for passive rigs (laws.command)
             for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):  # MuJoCo would discard it
                 alive[k], last[k], diverged_at[k] = False, i - 1, i * dt
                 reasons[k] = f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)"

@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 
+from qcsim.controllers.design_model import bump_force
 from qcsim.params import RigParameters
 
 
@@ -20,13 +21,8 @@ def suspension_force(deflection_m, params: RigParameters):
     Works elementwise on arrays; a Python float takes a scalar path with the same arithmetic
     (the analytic model calls it about a hundred times a control period).
     """
-    a, kb = params.a_m, params.k1_bump_N_per_m
-    if type(deflection_m) is float:
-        d = deflection_m
-        return params.k1_N_per_m * d + (kb * (d - a) if d > a else kb * (d + a) if d < -a else 0.0)
-    delta = np.asarray(deflection_m, dtype=float)
-    bump = np.where(delta > a, kb * (delta - a), np.where(delta < -a, kb * (delta + a), 0.0))
-    return params.k1_N_per_m * delta + bump
+    delta = deflection_m if type(deflection_m) is float else np.asarray(deflection_m, dtype=float)
+    return params.k1_N_per_m * delta + bump_force(delta, params.k1_bump_N_per_m, params.a_m)
 
 
 def state_matrices(params: RigParameters):

@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 from qcsim.controllers import PassiveController
-from qcsim.controllers.laws import ConventionalSlidingModeController, LQController, SlidingModeController
+from qcsim.controllers.pipeline import ConventionalSlidingModeController, LQController, SlidingModeController
 from qcsim.controllers.lq import DESIGNS, design_lq
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription

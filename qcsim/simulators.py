@@ -65,7 +65,7 @@ class MujocoPlant:
         self.params = read_parameters(self.model)
         self.road = road
         self.data = mujoco.MjData(self.model)
-        self.delay = DelayLine(self.params.delay_periods, self.params.force_limit_N)
+        self.delay = DelayLine(1, self.params.delay_periods, self.params.force_limit_N)
         obj = mujoco.mjtObj
         self._vib = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "vibrator")
         self._pneu = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "pneumatic")
@@ -90,7 +90,7 @@ class MujocoPlant:
 
     def advance(self, u_command_N: float) -> None:
         m, d = self.model, self.data
-        d.ctrl[self._pneu] = self.delay.push(u_command_N)
+        d.ctrl[self._pneu] = self.delay.push(np.array([u_command_N]))[0]
         steps = self.params.steps_per_control
         offset = self._tick % ROAD_BLOCK_PERIODS
         if offset == 0:
@@ -114,7 +114,7 @@ class MujocoPlant:
 
     def sample(self) -> np.ndarray:
         m, d, p = self.model, self.data, self.params
-        d.ctrl[self._pneu] = self.delay.upcoming()
+        d.ctrl[self._pneu] = self.delay.upcoming()[0]
         mujoco.mj_forward(m, d)  # the sensors of this state (mj_step leaves pre-step values)
         s = d.sensordata
         v1, z1, v2, z2, wp, u = (s[i] for i in self._sensor)
@@ -131,7 +131,7 @@ class ScipyPlant:
             raise QcsimInputError("dof", dof, "2 or 3")
         self.params, self.road, self.dof = params, road, dof
         self.name = f"{dof}dof" if dof == 2 else "3dof-scipy"
-        self.delay = DelayLine(params.delay_periods, params.force_limit_N)
+        self.delay = DelayLine(1, params.delay_periods, params.force_limit_N)
         self._y = np.zeros(2 * dof)
         self._tick = 0
 
@@ -144,7 +144,7 @@ class ScipyPlant:
         self.delay.reset()
 
     def advance(self, u_command_N: float) -> None:
-        applied = self.delay.push(u_command_N)
+        applied = float(self.delay.push(np.array([u_command_N]))[0])
         dt = self.params.control_period_s
         t0 = self._tick * dt
         self._y = analytic.integrate_interval(self.dof, self._y, t0, t0 + dt, self.params, self.road, applied)
@@ -153,7 +153,7 @@ class ScipyPlant:
     def sample(self) -> np.ndarray:
         p, y = self.params, self._y
         t = self._tick * p.control_period_s
-        u = self.delay.upcoming()
+        u = float(self.delay.upcoming()[0])
         w = float(self.road(t))
         acc = analytic.RHS[self.dof](t, y, p, lambda _t: w, u)[1]
         z1, v1, z2, v2 = y[:4]

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from qcsim.controllers.base import Measurement
-from qcsim.controllers.laws import ControlSettings, LQController, SlidingModeController
+from qcsim.controllers.laws import ControlSettings
+from qcsim.controllers.pipeline import LQController, SlidingModeController
 from qcsim.controllers.lq import design_lq, sampled_cost, zoh
 from qcsim.controllers.observer import PAPER_T, RoadObserver
 from qcsim.controllers.design_model import RELATIVE, relative_model
