@@ -51,7 +51,7 @@ class _NoProgress:
 def run_benchmark(*, duration_s: float = 20.0, repeats: int = 3, progress=None) -> dict:
     """The passive contenders (module docstring); `progress` (a tqdm bar) advances per timing."""
     progress = progress or _NoProgress()
-    params = RigParameters()
+    params = RigParameters.default()
     road = SineRoad(amplitude_m=2e-3, frequency_hz=4.0)
     plant = MujocoPlant(params, road)
     n_periods = round(duration_s / params.control_period_s)
@@ -221,9 +221,10 @@ def _method_a_rigs(rigs: int, duration_s: float) -> list:
     from qcsim.config import build_config
 
     rng = np.random.default_rng(0)
+    m1 = RigParameters.default().m1_kg
     return [build_config({"run": {"method": "A", "duration_s": duration_s, "transient_s": min(1.0, duration_s / 2)},
                           "road": {"kind": "random", "rms_m": 1e-3, "seed": int(seed)},
-                          "rig": {"m1_kg": float(44.3 * rng.uniform(0.8, 1.2))}})
+                          "rig": {"m1_kg": float(m1 * rng.uniform(0.8, 1.2))}})
             for seed in range(rigs)]
 
 

@@ -46,11 +46,9 @@ class ControlConfig:
 
     `weights` define J (eq. 8) for the metrics, as printed. The LQ gain is designed with the same
     q1-q4 and `design_r` for r (default the printed 1e-8; separate so that a design can be varied
-    without changing J). Assumed `design = "discrete"`, the sampled-data design at Δt: eq. 10 as
-    printed (`design = "continuous"`) puts a pole near -233 rad/s, and sampled at Δt = 0.01 s with
-    the delay that loop is unstable (spectral radius 1.53 on the 3-DOF rig, 1.54 on the reduced
-    model). The sampled-data design at r = 1e-8 gives 0.985 on the 3-DOF rig
-    with its Assumed table damping (0.985 reduced); on the undamped rig of eq. 4 it gives 1.030.
+    without changing J). Assumed `design = "discrete"`, the sampled-data design at Δt; eq. 10 as
+    printed is `design = "continuous"`. Why: the README, "Controllers" (every run's stability
+    report in metrics.json gives the spectral radii).
     """
 
     design: str = "discrete"
@@ -116,7 +114,7 @@ class RunConfig:
     duration_s: float = 20.0
     transient_s: float | None = None
     road: dict = dataclasses.field(default_factory=lambda: {"kind": "sine"})
-    rig: RigParameters = RigParameters()
+    rig: RigParameters = dataclasses.field(default_factory=RigParameters.default)
     noise: SensorNoise = SensorNoise()
     control: ControlConfig = ControlConfig()
 
@@ -249,7 +247,7 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     road = dict(merged["road"])
     road.setdefault("kind", "sine")
     require_text("road.kind", road["kind"], tuple(ROADS))
-    rig = _dataclass_from("rig", RigParameters, merged["rig"])
+    rig = RigParameters.default().replace(**_known("rig", RigParameters, merged["rig"]))
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
     control = ControlConfig.from_table(merged["controller"])
     config = RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
@@ -262,9 +260,14 @@ def warnings_for(config: RunConfig) -> list[str]:
     return road_rate_warnings(config.make_road(), config.rig)
 
 
-def _dataclass_from(table, cls, values):
+def _known(table, cls, values) -> dict:
+    """`values`, every key a field of `cls` (else a one-line error naming table.key)."""
     known = {f.name for f in dataclasses.fields(cls)}
     for key in values:
         if key not in known:
             raise QcsimInputError(f"{table}.{key}", values[key], f"{table} settings are " + ", ".join(sorted(known)))
-    return cls(**values)
+    return values
+
+
+def _dataclass_from(table, cls, values):
+    return cls(**_known(table, cls, values))

@@ -7,6 +7,7 @@ controllers' matrices come from `read_parameters(model)`, never from a second ta
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 
 import mujoco
@@ -98,6 +99,12 @@ def build_model(params: RigParameters | None = None, *,
         return apply_parameters(spec, params).compile()
     except ValueError as e:  # MuJoCo's compiler names what it could not build
         raise QcsimInputError("rig", "these parameters", f"a rig MuJoCo can compile ({e})") from None
+
+
+@functools.cache
+def default_parameters() -> RigParameters:
+    """The parameters of the rig MJCF as written (RigParameters.default())."""
+    return read_parameters(mujoco.MjModel.from_xml_path(str(RIG_XML)))
 
 
 def read_parameters(model: mujoco.MjModel) -> RigParameters:

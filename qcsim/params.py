@@ -1,8 +1,9 @@
 """Physical and timing parameters of the rig (paper, section 6), as one frozen dataclass.
 
-The MJCF (`models/quarter_car.xml`) is the one source of the physical values: `qcsim.model`
-reads them back from the compiled `MjModel` into `RigParameters`. Overrides go the other way,
-through `mujoco.MjSpec` (see `qcsim.model.build_model`).
+The MJCF (`models/quarter_car.xml`) is the one source of the values: `RigParameters.default()`
+reads them from the compiled model (`qcsim.model.read_parameters`), and a user's settings are
+overrides on it (`.replace(...)`), written back through `mujoco.MjSpec` (`qcsim.model.build_model`).
+No number of the rig is written in Python.
 """
 
 from __future__ import annotations
@@ -41,9 +42,8 @@ class RigParameters:
       k2_tire_N_per_m: tyre spring k2' (eq. 3-4).
       K_support_N_per_m: support spring K under m3 (eq. 4).
       a_m: bump-spring gap a (eq. 1).
-      c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none; Assumed
-        47.8, 3 % of critical for m3 on k2' + K. Without it the 45.7 Hz table mode has a damping
-        ratio of 0.0012 and the printed LQ gain destabilises it (models/README.md).
+      c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none; the MJCF's
+        value is Assumed, and models/README.md says why.
       gravity_m_per_s2: gravitational acceleration (carried by the spring preloads).
       timestep_s: physics timestep of the engine.
       control_period_s: sampling and control period Δt (section 5).
@@ -51,21 +51,28 @@ class RigParameters:
       force_limit_N: bound on |u| applied by the pneumatic actuator, or None for unbounded.
     """
 
-    m1_kg: float = 44.3
-    m2_kg: float = 11.41
-    m3_kg: float = 2.88
-    c_Ns_per_m: float = 100.0
-    k1_N_per_m: float = 15e3
-    k1_bump_N_per_m: float = 20e3
-    k2_tire_N_per_m: float = 120e3
-    K_support_N_per_m: float = 100e3
-    a_m: float = 1.4e-3
-    c3_table_Ns_per_m: float = 47.8
-    gravity_m_per_s2: float = 9.81
-    timestep_s: float = 5e-4
-    control_period_s: float = 0.01
-    delay_s: float = 0.04
-    force_limit_N: float | None = None
+    m1_kg: float
+    m2_kg: float
+    m3_kg: float
+    c_Ns_per_m: float
+    k1_N_per_m: float
+    k1_bump_N_per_m: float
+    k2_tire_N_per_m: float
+    K_support_N_per_m: float
+    a_m: float
+    c3_table_Ns_per_m: float
+    gravity_m_per_s2: float
+    timestep_s: float
+    control_period_s: float
+    delay_s: float
+    force_limit_N: float | None
+
+    @classmethod
+    def default(cls) -> "RigParameters":
+        """The rig of models/quarter_car.xml, the one source of its numbers (read once)."""
+        from qcsim.model import default_parameters
+
+        return default_parameters()
 
     def __post_init__(self):
         for name, (low, high, unit) in PLAUSIBLE.items():

@@ -152,7 +152,7 @@ def verdicts(results: dict, phase: dict | None) -> list[dict]:
                     "reproduced": None not in (a, b, c) and a < c and b < c, "numbers": text})
     ok, text = _ordered({m: value("random", m, "u") for m in "AB"})
     out.append({"claim": "A's u below B's on the random road", "reproduced": ok,
-                "numbers": f"u [N]: {text} (Paper 42.7 N, 43.2 N)"})
+                "numbers": f"u [N]: {text} (Paper {paper.TABLE_2_RANDOM['A']['u']:g} N, {paper.TABLE_2_RANDOM['B']['u']:g} N)"})
     if phase is None:
         out.append({"claim": "on the sine road ŵ has w's amplitude, with a slight phase shift (Fig. 4)",
                     "reproduced": False, "numbers": "Method A diverged on the sine road"})
@@ -263,31 +263,41 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
 def report_markdown(summary, tables, results) -> str:
     from qcsim.config import ControlConfig
 
-    control = ControlConfig()
+    import mujoco
+
+    from qcsim.controllers.laws import ControlSettings
+    from qcsim.model import build_model
+
+    control, rig, law = ControlConfig(), RigParameters.default(), ControlSettings()
+    integrator = mujoco.mjtIntegrator(build_model(rig).opt.integrator).name.removeprefix("mjINT_")
+    targets = {road: paper.TABLES[road]["C"]["acc_z1"] for road in ROADS}
     cal = summary["calibration"]
     lines = ["# Reproduction of Yoshimura, Kume, Kurimoto and Hino (2001), Tables 1-2 and Figures 2-7", "",
-             f"Simulated: the 3-DOF MuJoCo rig (eq. 2-4, RK4 at 0.5 ms), {summary['duration_s']:g} s per run, "
+             f"Simulated: the 3-DOF MuJoCo rig (eq. 2-4, {integrator} at {1e3 * rig.timestep_s:g} ms), "
+             f"{summary['duration_s']:g} s per run, "
              f"metrics over {summary['window_s'][0]:g}-{summary['window_s'][1]:g} s; methods A (sliding mode, "
-             "proposed), B (LQ), C (passive), D (conventional sliding mode); Δt = 0.01 s, d = 0.04 s. "
+             f"proposed), B (LQ), C (passive), D (conventional sliding mode); Δt = {rig.control_period_s:g} s, "
+             f"d = {rig.delay_s:g} s. "
              f"Wall time: {summary['seconds']:.1f} s.", "",
              "## Assumptions (every one labelled Assumed)", "",
              f"- **Road amplitudes** (not printed): the amplitude at which the passive rig has the paper's passive "
              f"body-acceleration RMS, found by Brent's method. Sine 4 Hz: {1e3 * cal['sine']['amplitude_m']:.4g} mm "
-             f"(acc RMS {cal['sine']['achieved_acc_rms']:.5g} against 1.74 m/s²). Random (flat PSD to 5 Hz, seed 0): "
+             f"(acc RMS {cal['sine']['achieved_acc_rms']:.5g} against {targets['sine']:g} m/s²). Random (flat PSD to 5 Hz, seed 0): "
              f"RMS {1e3 * cal['random']['amplitude_m']:.4g} mm (acc RMS {cal['random']['achieved_acc_rms']:.5g} "
-             "against 1.32 m/s²).",
+             f"against {targets['random']:g} m/s²).",
              f"- **LQ design variant: {control.design}** (sampled-data: the discrete-time Riccati equation on the "
              "zero-order-hold model at Δt, same weights), in relative coordinates. Eq. 10 as printed (continuous) "
-             "puts a pole near −233 rad/s; sampled at 0.01 s with the delay, that loop is unstable.",
+             f"puts a pole too fast to be sampled at {rig.control_period_s:g} s: with the delay, that loop is "
+             "unstable (the runs below, and the README's \"Controllers\").",
              f"- **LQ weight r for the design: {control.design_r:g}**, as printed; J below uses the printed weights.",
-             f"- **Table damping c3 = {RigParameters().c3_table_Ns_per_m:g} N s/m** (3 % of critical for m3 on "
-             "k2' + K). Eq. 4 has none, which leaves m3's 45.7 Hz table mode with a damping ratio of 0.0012, and "
-             "that is the mode the printed gain destabilises on the 3-DOF rig.",
-             "- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = 20 N. u_E,lin is the equivalent "
+             f"- **Table damping c3 = {rig.c3_table_Ns_per_m:g} N s/m** (3 % of critical for m3 on k2' + K). "
+             "Eq. 4 has none, which leaves m3's table mode all but undamped, and that is the mode the printed gain "
+             "destabilises on the 3-DOF rig (the models README).",
+             f"- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = {law.switch_gain_N:g} N. u_E,lin is the equivalent "
              "control of the linear design model; with eq. 12's F, D diverges.",
              "- **Table 1's passive suspension entry:** the paper prints 1.89×10⁻² m, but q1·ż1² alone already "
              "makes its J. The ratio is given against both, and 1.89×10⁻³ is Assumed.",
-             "- **Observer T, u_s*, ε:** the paper's values (0, 0, 0.007, 0.012), 1.01, 0.01. Their tuned "
+             f"- **Observer T, u_s*, ε:** the paper's values {tuple(law.T)}, {law.us_star:g}, {law.epsilon_N:g}. Their tuned "
              "counterparts are below.", "",
              "## The printed settings run as printed", "",
              "Each of the two Assumed changes undone in turn (road/method/variant):", ""]

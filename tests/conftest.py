@@ -6,7 +6,7 @@ from qcsim.params import RigParameters
 
 @pytest.fixture
 def params():
-    return RigParameters()
+    return RigParameters.default()
 
 
 class StepController:

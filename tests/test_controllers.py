@@ -17,7 +17,7 @@ from qcsim.equations import CostWeights, linear_3dof_matrices
 from qcsim.experiments import plant_description
 from qcsim.params import RigParameters
 
-PARAMS = RigParameters()
+PARAMS = RigParameters.default()
 
 
 @pytest.fixture

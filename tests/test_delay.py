@@ -14,7 +14,7 @@ from qcsim.simulation import simulate
 @pytest.mark.parametrize("timestep_s, delay_s", [(5e-4, 0.04), (1e-3, 0.04), (5e-4, 0.02), (5e-4, 0.0)])
 def test_commanded_step_reaches_the_actuator_exactly_d_later(monkeypatch, timestep_s, delay_s):
     """Record the force MuJoCo applies during every physics step; count steps from the command."""
-    params = RigParameters(timestep_s=timestep_s, delay_s=delay_s)
+    params = RigParameters.default().replace(timestep_s=timestep_s, delay_s=delay_s)
     plant = MujocoPlant(params, SineRoad(amplitude_m=1e-3))
     pneumatic = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
     applied = []
@@ -40,7 +40,7 @@ def test_commanded_step_reaches_the_actuator_exactly_d_later(monkeypatch, timest
 
 @pytest.mark.parametrize("make_plant", [lambda p, r: MujocoPlant(p, r), lambda p, r: ScipyPlant(p, r, dof=2)])
 def test_applied_force_is_the_command_l_periods_earlier(make_plant):
-    params = RigParameters(force_limit_N=100.0)
+    params = RigParameters.default().replace(force_limit_N=100.0)
     rng = np.random.default_rng(5)
     commands = rng.uniform(-150, 150, 60)
 

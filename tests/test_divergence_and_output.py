@@ -32,7 +32,7 @@ class Unstable:
 
 @pytest.mark.parametrize("make_plant", [lambda p, r: MujocoPlant(p, r), lambda p, r: ScipyPlant(p, r, dof=2)])
 def test_divergence_is_reported_with_its_time(make_plant):
-    plant = make_plant(RigParameters(), SineRoad(amplitude_m=1e-3))
+    plant = make_plant(RigParameters.default(), SineRoad(amplitude_m=1e-3))
     tr = simulate(plant, Unstable(), duration_s=5.0)
     assert tr.diverged and 0 < tr.diverged_at_s < 5.0
     assert len(tr.time_s) == round(tr.diverged_at_s / 0.01)

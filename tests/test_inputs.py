@@ -17,14 +17,14 @@ from qcsim.roads import CsvRoad, make_road
                                           ("c_Ns_per_m", -1.0), ("force_limit_N", 0.0)])
 def test_bad_physical_parameters(field, value):
     with pytest.raises(QcsimInputError, match=field):
-        RigParameters(**{field: value})
+        RigParameters.default().replace(**{field: value})
 
 
 def test_control_period_must_be_whole_steps_and_delay_whole_periods():
     with pytest.raises(QcsimInputError, match="control_period_s.*whole multiple of timestep_s"):
-        RigParameters(timestep_s=3e-4)
+        RigParameters.default().replace(timestep_s=3e-4)
     with pytest.raises(QcsimInputError, match="delay_s.*whole multiple of control_period_s"):
-        RigParameters(delay_s=0.035)
+        RigParameters.default().replace(delay_s=0.035)
 
 
 def test_unknown_road_and_setting():

@@ -24,7 +24,7 @@ def _restoring_force(model, data, deflection_m, params):
 @pytest.mark.parametrize("overrides", [{}, {"a_m": 3e-3, "k1_bump_N_per_m": 5e4, "m1_kg": 30.0}])
 def test_bump_spring_law_eq1_in_all_three_regions(overrides):
     # Tolerance 1e-9 N on forces of ~100 N: only floating-point rounding separates them.
-    params = RigParameters().replace(**overrides)
+    params = RigParameters.default().replace(**overrides)
     model = build_model(params)
     data = mujoco.MjData(model)
     a = params.a_m
@@ -53,7 +53,7 @@ def test_model_at_rest_stays_at_rest_without_warnings():
 
 def test_long_run_across_the_gap_raises_no_mujoco_warning():
     # 60 s of a 4 Hz sine large enough to engage the bump springs on every cycle.
-    plant = MujocoPlant(RigParameters(), SineRoad(amplitude_m=4e-3, frequency_hz=4.0))
+    plant = MujocoPlant(RigParameters.default(), SineRoad(amplitude_m=4e-3, frequency_hz=4.0))
     tr = simulate(plant, PassiveController(), duration_s=60.0)
     assert not tr.diverged
     assert np.max(np.abs(tr.columns["susp_m"])) > 2 * plant.params.a_m
@@ -61,7 +61,7 @@ def test_long_run_across_the_gap_raises_no_mujoco_warning():
 
 
 def test_parameters_round_trip_through_mjspec():
-    params = RigParameters(m1_kg=40.0, m2_kg=12.0, m3_kg=3.0, c_Ns_per_m=150.0, k1_N_per_m=16e3,
+    params = RigParameters.default().replace(m1_kg=40.0, m2_kg=12.0, m3_kg=3.0, c_Ns_per_m=150.0, k1_N_per_m=16e3,
                            k1_bump_N_per_m=25e3, k2_tire_N_per_m=110e3, K_support_N_per_m=90e3, a_m=2e-3,
                            c3_table_Ns_per_m=30.0,
                            timestep_s=5e-4, control_period_s=0.02, delay_s=0.06, force_limit_N=300.0)
@@ -71,13 +71,22 @@ def test_parameters_round_trip_through_mjspec():
     assert model.tendon_lengthspring[tid][0] == pytest.approx(spring_preloads_m(params)["suspension"], rel=1e-15)
 
 
+# Section 6 of the paper, typed in here as the independent answer; c3 is the models README's Assumed
+# 3 % of critical damping of m3 on k2' + K; gravity and the RK4 step are the MJCF's own choices.
+PAPER_SECTION_6 = dict(m1_kg=44.3, m2_kg=11.41, m3_kg=2.88, c_Ns_per_m=100.0, k1_N_per_m=15e3, k1_bump_N_per_m=20e3,
+                       k2_tire_N_per_m=120e3, K_support_N_per_m=100e3, a_m=1.4e-3, control_period_s=0.01, delay_s=0.04)
+
+
 def test_default_model_reads_back_the_papers_section_6_values():
-    assert read_parameters(build_model()) == RigParameters()
-    raw = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "quarter_car.xml"))
-    assert read_parameters(raw) == RigParameters()
+    rig = RigParameters.default()
+    assert {k: getattr(rig, k) for k in PAPER_SECTION_6} == PAPER_SECTION_6
+    critical = 2 * (rig.m3_kg * (rig.k2_tire_N_per_m + rig.K_support_N_per_m)) ** 0.5
+    assert rig.c3_table_Ns_per_m == pytest.approx(0.03 * critical, abs=0.05)
+    assert (rig.gravity_m_per_s2, rig.timestep_s, rig.force_limit_N) == (9.81, 5e-4, None)
+    assert read_parameters(build_model()) == rig  # the preloads recomputed, every parameter kept
 
 
 def test_scene_compiles_and_holds_the_rig():
     scene = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "scene.xml"))
-    assert read_parameters(scene) == RigParameters()
+    assert read_parameters(scene) == RigParameters.default()
     assert mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0

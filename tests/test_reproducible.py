@@ -10,7 +10,7 @@ from qcsim.simulation import SensorNoise, simulate
 
 
 def _run(seed, noise_seed):
-    plant = MujocoPlant(RigParameters(), RandomRoad(rms_m=2e-3, seed=seed))
+    plant = MujocoPlant(RigParameters.default(), RandomRoad(rms_m=2e-3, seed=seed))
     tr = simulate(plant, VelocityFeedback(), duration_s=3.0,
                   noise=SensorNoise(pos_m=1e-5, vel_m_per_s=1e-4, acc_m_per_s2=1e-2, seed=noise_seed))
     return np.column_stack(list(tr.columns.values()))

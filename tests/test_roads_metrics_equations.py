@@ -88,7 +88,7 @@ def test_Q_of_eq8_reproduces_the_weighted_sum():
 
 
 def test_A_is_the_jacobian_of_F_inside_the_gap_and_dF_is_the_bump_force():
-    p = RigParameters()
+    p = RigParameters.default()
     A, b, d = state_matrices(p)
     x0 = np.array([0.01, 2e-4, -0.02, 1e-4, 5e-5])  # |z1 − z2| < a
     eps = 1e-9
