@@ -68,7 +68,7 @@ def relative_model(plant: PlantDescription):
 def bump_force(deflection_m, k_bump_N_per_m, gap_m):
     """The bump springs' part of eq. 1, in newtons: k1'(δ − a) beyond +a, k1'(δ + a) beyond −a, zero
     inside the gap. Elementwise on arrays (one row per rig); a Python float takes a scalar path with
-    the same arithmetic. The whole of eq. 1 is k1·δ plus this (qcsim.equations.suspension_force)."""
+    the same arithmetic. The whole of eq. 1 is k1·δ plus this (qcsim.rig.equations.suspension_force)."""
     if type(deflection_m) is float:
         d, kb, a = deflection_m, k_bump_N_per_m, gap_m
         return kb * (d - a) if d > a else kb * (d + a) if d < -a else 0.0

@@ -1,7 +1,7 @@
 """The `qcsim` command line: `qcsim run`, `reproduce`, `tune`, `sweep`, `view`, `bench`.
 
 Bad input is one line on stderr naming the parameter, its value and what is allowed, exit 2.
-Every output path is checked before anything runs (qcsim.output). Exit codes: EXIT_CODES.
+Every output path is checked before anything runs (qcsim.outputs.folders). Exit codes: EXIT_CODES.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
     sweep = sub.add_parser("sweep", help="many runs from a sweep TOML (grid and Monte Carlo), in batches")
-    sweep.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (see qcsim/sweep.py)")
+    sweep.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (see qcsim/studies/sweep.py)")
     sweep.add_argument("--out", default="runs/sweep", metavar="DIR", help="output directory (default runs/sweep)")
     sweep.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
@@ -184,9 +184,9 @@ def _apply_road_flags(args, road: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    from qcsim.config import build_config, load_toml, warnings_for
-    from qcsim.experiments import RUN_FILES, record, run, write_run_files
-    from qcsim.output import check_output_dir, check_output_file, output_dir, output_file
+    from qcsim.sim.config import build_config, load_toml, warnings_for
+    from qcsim.sim.experiments import RUN_FILES, record, run, write_run_files
+    from qcsim.outputs.folders import check_output_dir, check_output_file, output_dir, output_file
 
     file_data = load_toml(args.config) if args.config else {}
     file_road = file_data.pop("road", {})
@@ -215,7 +215,7 @@ def _cmd_run(args) -> int:
             for result in results:
                 write_run_files(result, tmp if len(results) == 1 else tmp / result.config.method)
             if args.rrd or args.spawn or args.connect:
-                from qcsim.recording import Recording
+                from qcsim.outputs.recording import Recording
 
                 path = None if rrd is None else (tmp / rrd.inside if rrd.inside else rrd_tmp)
                 recording = Recording(rrd_path=path, spawn=args.spawn, connect_url=args.connect)
@@ -235,7 +235,7 @@ def _cmd_run(args) -> int:
 
 def _check_viewer_flags(args) -> None:
     """--spawn needs a display; --connect needs a viewer listening at a well-formed address."""
-    from qcsim.recording import MissingViewer, check_viewer_url, has_display
+    from qcsim.outputs.recording import MissingViewer, check_viewer_url, has_display
 
     if args.spawn and not has_display():
         raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
@@ -257,8 +257,8 @@ def _report(config, m) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from qcsim.config import RunConfig
-    from qcsim.reproduce import reproduce
+    from qcsim.sim.config import RunConfig
+    from qcsim.studies.reproduce import reproduce
 
     if args.tune_evals < 1:
         raise QcsimInputError("--tune-evals", args.tune_evals, "a whole number >= 1")
@@ -272,7 +272,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from qcsim import tune
+    from qcsim.studies import tune
 
     if args.max_evals < 1:
         raise QcsimInputError("--max-evals", args.max_evals, "a whole number >= 1")
@@ -298,7 +298,7 @@ def _cmd_tune(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from qcsim.sweep import completed_rows, load_plan, prepare_sweep, run_sweep
+    from qcsim.studies.sweep import completed_rows, load_plan, prepare_sweep, run_sweep
 
     if args.workers < 1:
         raise QcsimInputError("--workers", args.workers, "a whole number >= 1")
@@ -341,7 +341,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_view(args) -> int:
-    from qcsim.recording import view
+    from qcsim.outputs.recording import view
 
     return view(args.file)
 
@@ -361,7 +361,7 @@ def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
 
 
 def _cmd_bench(args) -> int:
-    from qcsim.bench import run_benchmark, format_benchmark
+    from qcsim.studies.bench import run_benchmark, format_benchmark
 
     from qcsim.errors import require_finite
 
@@ -378,7 +378,7 @@ def _cmd_bench(args) -> int:
     with tqdm(total=steps, desc="bench", disable=not sys.stderr.isatty(), leave=False) as bar:
         result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
         if args.batch_rigs > 0:
-            from qcsim.bench import run_closed_loop_benchmark
+            from qcsim.studies.bench import run_closed_loop_benchmark
 
             result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
                                                     batch_duration_s=args.batch_duration, nthread=args.threads,
@@ -392,7 +392,7 @@ def main(argv=None) -> int:
     for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
     import os
 
-    from qcsim.recording import MissingViewer
+    from qcsim.outputs.recording import MissingViewer
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from qcsim.params import RigParameters
+from qcsim.rig.params import RigParameters
 
 
 @pytest.fixture

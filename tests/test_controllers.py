@@ -13,9 +13,9 @@ from qcsim.controllers.observer import PAPER_T, RoadObserver
 from qcsim.controllers.design_model import RELATIVE, relative_model
 from qcsim.controllers.predictor import Predictor
 from qcsim.controllers.stability import loop_stability, reduced_plant
-from qcsim.equations import CostWeights, linear_3dof_matrices
-from qcsim.experiments import plant_description
-from qcsim.params import RigParameters
+from qcsim.rig.equations import CostWeights, linear_3dof_matrices
+from qcsim.sim.experiments import plant_description
+from qcsim.rig.params import RigParameters
 
 PARAMS = RigParameters.default()
 
@@ -72,8 +72,8 @@ def test_observer_error_decays_as_exp_minus_T3_A35_t(paper_plant):
 def test_observer_on_a_sine_road_is_the_first_order_filter(paper_plant):
     """ŵ = α/(s + α) w for a road the model explains exactly, its inputs held over Δt (a half-period
     lag e^{−jωΔt/2}, 31 mrad at 1 Hz): amplitude within 1 %, phase within 10 mrad."""
-    from qcsim.analytic import simulate_open_loop
-    from qcsim.roads import SineRoad
+    from qcsim.rig.analytic import simulate_open_loop
+    from qcsim.rig.roads import SineRoad
 
     f = 1.0
     road = SineRoad(amplitude_m=1e-3, frequency_hz=f, fade_in_s=0.0)
@@ -131,11 +131,11 @@ def test_sliding_condition_on_the_nominal_linear_plant(paper_plant):
 
 def test_method_A_bound_and_delay():
     """|u| ≤ u_s*(|u_E| + ε) every tick, and u is applied exactly d after it is computed."""
-    from qcsim.config import ControlConfig
-    from qcsim.experiments import make_controller
-    from qcsim.simulators import MujocoPlant
-    from qcsim.roads import SineRoad
-    from qcsim.simulation import simulate
+    from qcsim.sim.config import ControlConfig
+    from qcsim.sim.experiments import make_controller
+    from qcsim.rig.simulators import MujocoPlant
+    from qcsim.rig.roads import SineRoad
+    from qcsim.sim.simulation import simulate
 
     controller = make_controller("A", PARAMS, ControlConfig())
     tr = simulate(MujocoPlant(PARAMS, SineRoad(amplitude_m=2e-3)), controller, duration_s=5.0)
@@ -160,8 +160,8 @@ def test_table_damping_is_what_makes_the_printed_sampled_design_stable():
     (c3 = 0, damping ratio 0.0012) the sampled-data design's 3-DOF loop is unstable (1.030); with
     the Assumed 3 % (c3 = 47.8 N s/m, the default) the table mode no longer limits it and the
     3-DOF loop's radius is the reduced model's (0.985), which has no m3."""
-    from qcsim.config import ControlConfig
-    from qcsim.experiments import stability_report
+    from qcsim.sim.config import ControlConfig
+    from qcsim.sim.experiments import stability_report
 
     assert PARAMS.c3_table_Ns_per_m == 47.8
     damped = stability_report(PARAMS, ControlConfig())["discrete"]
@@ -179,8 +179,8 @@ def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
     stable 3-DOF loop. At 2 % table damping (31.8 N s/m) some do not (the reason for 3 %)."""
     import itertools
 
-    from qcsim.config import ControlConfig
-    from qcsim.experiments import stability_report
+    from qcsim.sim.config import ControlConfig
+    from qcsim.sim.experiments import stability_report
 
     names = ("m1_kg", "m2_kg", "k1_N_per_m", "k1_bump_N_per_m", "k2_tire_N_per_m", "K_support_N_per_m")
     factors = list(itertools.product((0.8, 1.2), repeat=len(names)))
@@ -240,8 +240,8 @@ def test_lq_controller_is_minus_g_x_hat(paper_plant):
 def test_default_design_is_the_printed_r_with_the_sampled_data_design():
     """Defaults: r = 1e-8 as printed, the sampled-data design (Assumed), stable on the reduced and
     3-DOF loops; eq. 10's continuous design at the same r is unstable on both (its pole near −233 rad/s cannot be sampled at 0.01 s)."""
-    from qcsim.config import ControlConfig
-    from qcsim.experiments import stability_report
+    from qcsim.sim.config import ControlConfig
+    from qcsim.sim.experiments import stability_report
 
     default = ControlConfig()
     assert default.design == "discrete" and default.design_r == default.weights.r == 1e-8

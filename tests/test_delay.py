@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from conftest import StepController
-from qcsim.params import RigParameters
-from qcsim.simulators import MujocoPlant, ScipyPlant
-from qcsim.roads import SineRoad
-from qcsim.simulation import simulate
+from qcsim.rig.params import RigParameters
+from qcsim.rig.simulators import MujocoPlant, ScipyPlant
+from qcsim.rig.roads import SineRoad
+from qcsim.sim.simulation import simulate
 
 
 @pytest.mark.parametrize("timestep_s, delay_s", [(5e-4, 0.04), (1e-3, 0.04), (5e-4, 0.02), (5e-4, 0.0)])

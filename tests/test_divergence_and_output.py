@@ -5,14 +5,14 @@ import json
 
 import pytest
 
-from qcsim.config import RunConfig
-from qcsim.experiments import RunResult, write_run
-from qcsim.metrics import compute_metrics
-from qcsim.output import check_output_dir, output_dir
-from qcsim.params import RigParameters
-from qcsim.simulators import MujocoPlant, ScipyPlant
-from qcsim.roads import SineRoad
-from qcsim.simulation import simulate
+from qcsim.sim.config import RunConfig
+from qcsim.sim.experiments import RunResult, write_run
+from qcsim.sim.metrics import compute_metrics
+from qcsim.outputs.folders import check_output_dir, output_dir
+from qcsim.rig.params import RigParameters
+from qcsim.rig.simulators import MujocoPlant, ScipyPlant
+from qcsim.rig.roads import SineRoad
+from qcsim.sim.simulation import simulate
 
 
 class Unstable:

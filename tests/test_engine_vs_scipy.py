@@ -15,10 +15,10 @@ import pytest
 
 from conftest import SequenceController
 from qcsim.controllers import PassiveController
-from qcsim.metrics import compute_metrics
-from qcsim.simulators import MujocoPlant, ScipyPlant
-from qcsim.roads import RandomRoad, SineRoad
-from qcsim.simulation import simulate
+from qcsim.sim.metrics import compute_metrics
+from qcsim.rig.simulators import MujocoPlant, ScipyPlant
+from qcsim.rig.roads import RandomRoad, SineRoad
+from qcsim.sim.simulation import simulate
 
 RMS_REL_TOL = 1e-3
 TRAJ_REL_TOL = 5e-3
@@ -99,8 +99,8 @@ FREQUENCIES_HZ = [0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0]
 
 def test_linear_regime_frequency_response_matches_transfer_function(params):
     # 0.5 % on amplitude, 0.005 rad on phase; the held road costs (ωh)²/24 ≈ 2e-4 at 20 Hz.
-    from qcsim.batch import run_batch
-    from qcsim.config import build_config
+    from qcsim.sim.batch import run_batch
+    from qcsim.sim.config import build_config
 
     amplitude = 0.1e-3
     # Every frequency one rig of one batch: the same engine as a single run, bit for bit (test_batch).
@@ -136,11 +136,11 @@ def test_reduced_2dof_model_against_3dof_rig(params):
 
 
 def test_interval_road_stands_in_for_the_road_to_rounding():
-    """The analytic model's per-interval Chebyshev stand-in (qcsim.analytic.interval_road) agrees with
+    """The analytic model's per-interval Chebyshev stand-in (qcsim.rig.analytic.interval_road) agrees with
     the road to 1e-12 of its peak on every smooth road up to the controller's Nyquist frequency, and
     is the road itself wherever the road is not smooth (a fade's end inside, a bump, a CSV road)."""
-    from qcsim.analytic import interval_road
-    from qcsim.roads import BumpRoad, Iso8608Road
+    from qcsim.rig.analytic import interval_road
+    from qcsim.rig.roads import BumpRoad, Iso8608Road
 
     smooth = [RandomRoad(rms_m=2e-3, seed=3), SineRoad(amplitude_m=3e-3), SineRoad(frequency_hz=49.0, fade_in_s=0.0),
               Iso8608Road(road_class="C", speed_m_per_s=10.0)]

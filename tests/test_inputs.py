@@ -7,8 +7,8 @@ import pytest
 
 from conftest import run_cli
 from qcsim.errors import QcsimInputError
-from qcsim.params import RigParameters
-from qcsim.roads import CsvRoad, make_road
+from qcsim.rig.params import RigParameters
+from qcsim.rig.roads import CsvRoad, make_road
 
 
 @pytest.mark.parametrize("field, value", [("m1_kg", 0.0), ("m2_kg", -1.0), ("m3_kg", math.nan),

@@ -9,9 +9,9 @@ sine A 1.41, B 0.726, C 1.53, D 1.13; random A 0.622, B 0.216, C 1.50, D 0.558.
 import numpy as np
 import pytest
 
-from qcsim.config import build_config
-from qcsim.batch import run_batch
-from qcsim.experiments import run
+from qcsim.sim.config import build_config
+from qcsim.sim.batch import run_batch
+from qcsim.sim.experiments import run
 
 ROADS = {"sine": {"kind": "sine", "amplitude_m": 2e-3}, "random": {"kind": "random", "rms_m": 1e-3}}
 

@@ -4,12 +4,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from qcsim.equations import suspension_force
-from qcsim.model import MODEL_DIR, build_model, read_parameters, spring_preloads_m
-from qcsim.params import RigParameters
-from qcsim.simulators import MujocoPlant
-from qcsim.roads import SineRoad
-from qcsim.simulation import simulate
+from qcsim.rig.equations import suspension_force
+from qcsim.rig.model import MODEL_DIR, build_model, read_parameters, spring_preloads_m
+from qcsim.rig.params import RigParameters
+from qcsim.rig.simulators import MujocoPlant
+from qcsim.rig.roads import SineRoad
+from qcsim.sim.simulation import simulate
 from qcsim.controllers import PassiveController
 
 

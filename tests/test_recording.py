@@ -13,9 +13,9 @@ from rerun.chunk import RrdReader
 
 from conftest import run_cli
 
-from qcsim.config import build_config
-from qcsim.experiments import record, run
-from qcsim.recording import DISPLACEMENT_SCALE, METHOD_SPACING_M, SERIES, Recording
+from qcsim.sim.config import build_config
+from qcsim.sim.experiments import record, run
+from qcsim.outputs.recording import DISPLACEMENT_SCALE, METHOD_SPACING_M, SERIES, Recording
 
 RIG_PARTS = ("car_body", "wheel", "vibrator_table", "suspension_spring", "tire_spring", "support_spring",
              "bump_springs", "pneumatic_force", "road")

@@ -8,11 +8,11 @@ import sys
 
 import pytest
 
-from qcsim import paper
-from qcsim.calibrate import calibrate_amplitude
-from qcsim.config import build_config
-from qcsim.experiments import run
-from qcsim.tune import tune_sliding
+from qcsim.studies import paper
+from qcsim.studies.calibrate import calibrate_amplitude
+from qcsim.sim.config import build_config
+from qcsim.sim.experiments import run
+from qcsim.studies.tune import tune_sliding
 
 EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "table2_random.md", "table2_random.csv",
                   "table2_random.json", "fig2_sine_acceleration.png", "fig3_sine_spectral_density.png",
@@ -33,7 +33,7 @@ def reproduction(tmp_path_factory):
 def test_every_file_is_written(reproduction):
     assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES
     # Provenance: each run's settings, which `qcsim run --config` accepts.
-    from qcsim.config import build_config, load_toml
+    from qcsim.sim.config import build_config, load_toml
 
     settings = sorted(p.name for p in (reproduction / "settings").iterdir())
     assert settings == sorted(f"{road}_{m}.toml" for road in ("sine", "random") for m in "ABCD")
@@ -115,7 +115,7 @@ def test_verdicts_survive_a_diverged_run():
     """A diverged run makes every claim it takes part in 'not reproduced', and nothing crashes."""
     import dataclasses
 
-    from qcsim.reproduce import verdicts
+    from qcsim.studies.reproduce import verdicts
 
     base = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}}))
     diverged = dataclasses.replace(base, metrics={**base.metrics, "diverged": True, "J": None,
@@ -131,7 +131,7 @@ def test_verdict_rules_on_known_values():
     needs A at least 20 % lower (1.0 against 1.1 is not)."""
     import dataclasses
 
-    from qcsim.reproduce import verdicts
+    from qcsim.studies.reproduce import verdicts
 
     base = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}}))
     with_value = lambda v: dataclasses.replace(base, metrics={**base.metrics, "J": v,

@@ -3,10 +3,10 @@
 import numpy as np
 
 from conftest import VelocityFeedback
-from qcsim.params import RigParameters
-from qcsim.simulators import MujocoPlant
-from qcsim.roads import Iso8608Road, RandomRoad
-from qcsim.simulation import SensorNoise, simulate
+from qcsim.rig.params import RigParameters
+from qcsim.rig.simulators import MujocoPlant
+from qcsim.rig.roads import Iso8608Road, RandomRoad
+from qcsim.sim.simulation import SensorNoise, simulate
 
 
 def _run(seed, noise_seed):

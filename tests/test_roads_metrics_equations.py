@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from qcsim.equations import (CostWeights, linearisation_error, nonlinear_drift, performance_index,
+from qcsim.rig.equations import (CostWeights, linearisation_error, nonlinear_drift, performance_index,
                              state_matrices, suspension_force)
-from qcsim.metrics import acceleration_psd, compute_metrics, rms
-from qcsim.params import RigParameters
-from qcsim.roads import BumpRoad, CsvRoad, Iso8608Road, RandomRoad, SineRoad
-from qcsim.simulation import Trajectory
+from qcsim.sim.metrics import acceleration_psd, compute_metrics, rms
+from qcsim.rig.params import RigParameters
+from qcsim.rig.roads import BumpRoad, CsvRoad, Iso8608Road, RandomRoad, SineRoad
+from qcsim.sim.simulation import Trajectory
 
 
 def test_random_road_rms_and_flat_band_limited_spectrum():
@@ -107,7 +107,7 @@ def test_A_is_the_jacobian_of_F_inside_the_gap_and_dF_is_the_bump_force():
 
 def test_random_road_fft_path_equals_the_direct_sum():
     """On a uniform grid the random road is one inverse FFT; it must equal Σ a_k cos(...) to rounding."""
-    from qcsim.roads import _fade
+    from qcsim.rig.roads import _fade
 
     road = RandomRoad(rms_m=1e-3, seed=5)
     for t in ((np.arange(40000) + 0.5) * 5e-4, np.arange(0.0, 450.0, 0.01)):  # midpoints; past two periods

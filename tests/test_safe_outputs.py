@@ -10,10 +10,10 @@ import os
 import numpy as np
 import pytest
 
-import qcsim.experiments as experiments
-import qcsim.output as output
+import qcsim.sim.experiments as experiments
+import qcsim.outputs.folders as output
 from qcsim.cli import main
-from qcsim.output import MANIFEST, read_manifest
+from qcsim.outputs.folders import MANIFEST, read_manifest
 
 SHORT = ["--duration", "1"]
 
@@ -146,9 +146,9 @@ def test_default_window_fits_the_run_and_an_explicit_one_is_strict(tmp_path, mon
 
 
 def test_a_force_mujoco_would_discard_ends_the_run_as_diverged():
-    from qcsim.config import RunConfig
-    from qcsim.simulators import MujocoPlant
-    from qcsim.simulation import simulate
+    from qcsim.sim.config import RunConfig
+    from qcsim.rig.simulators import MujocoPlant
+    from qcsim.sim.simulation import simulate
 
     class Huge:
         signal_names = ()
@@ -180,7 +180,7 @@ def test_a_force_mujoco_would_discard_ends_the_run_as_diverged():
 def test_view_reports_a_failing_viewer(tmp_path, monkeypatch, capsys):
     import subprocess
 
-    import qcsim.recording as recording
+    import qcsim.outputs.recording as recording
 
     monkeypatch.chdir(tmp_path)
     assert _run(capsys, "run", *SHORT, "--out", "out", "--rrd", "out/r.rrd")[0] == 0

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from qcsim.errors import QcsimInputError
-from qcsim.sweep import load_plan, run_sweep
+from qcsim.studies.sweep import load_plan, run_sweep
 
 SWEEP = """
 [base]
@@ -61,7 +61,7 @@ def test_local_processes_and_dask_give_the_same_table(tmp_path):
 
 
 def test_resume_skips_completed_rows(tmp_path, monkeypatch):
-    import qcsim.sweep as sweep_mod
+    import qcsim.studies.sweep as sweep_mod
 
     import shutil
 
@@ -123,7 +123,7 @@ class _Inline:
 
 
 def test_a_failed_batch_is_named_and_the_rest_kept(tmp_path, monkeypatch):
-    import qcsim.sweep as sweep_mod
+    import qcsim.studies.sweep as sweep_mod
 
     plan = load_plan(_file(tmp_path))
     real = sweep_mod._run_rows

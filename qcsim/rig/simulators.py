@@ -14,10 +14,10 @@ import mujoco
 import numpy as np
 
 from qcsim.controllers.delay import DelayLine
-from qcsim import analytic
+from qcsim.rig import analytic
 from qcsim.errors import QcsimInputError
-from qcsim.model import RIG_XML, build_model, read_parameters
-from qcsim.params import RigParameters
+from qcsim.rig.model import RIG_XML, build_model, read_parameters
+from qcsim.rig.params import RigParameters
 
 # MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the working folder: a
 # file qcsim did not ask for, in the user's folder. qcsim keeps the text instead; every warning
@@ -124,7 +124,7 @@ class MujocoPlant:
 
 
 class ScipyPlant:
-    """The analytic rig (scipy, `qcsim.analytic`): 2-DOF reduced (eq. 2, 5) or 3-DOF (eq. 2-4)."""
+    """The analytic rig (scipy, `qcsim.rig.analytic`): 2-DOF reduced (eq. 2, 5) or 3-DOF (eq. 2-4)."""
 
     def __init__(self, params: RigParameters, road, *, dof: int = 2):
         if dof not in (2, 3):
@@ -136,7 +136,7 @@ class ScipyPlant:
         self._tick = 0
 
     def engine_warning(self) -> str | None:
-        return None  # scipy raises instead (qcsim.analytic.integrate_interval)
+        return None  # scipy raises instead (qcsim.rig.analytic.integrate_interval)
 
     def reset(self, n_periods: int) -> None:
         self._y = np.zeros(2 * self.dof)

@@ -13,12 +13,12 @@ import pathlib
 import mujoco
 
 from qcsim.errors import QcsimInputError
-from qcsim.params import RigParameters
+from qcsim.rig.params import RigParameters
 
 # A wheel install carries the MJCF inside the package (pyproject maps models/ to qcsim/models);
 # a source checkout or an editable install finds the repository's models/ beside qcsim/.
-_HERE = pathlib.Path(__file__).resolve().parent
-MODEL_DIR = _HERE / "models" if (_HERE / "models" / "quarter_car.xml").is_file() else _HERE.parent / "models"
+_PACKAGE = pathlib.Path(__file__).resolve().parent.parent
+MODEL_DIR = _PACKAGE / "models" if (_PACKAGE / "models" / "quarter_car.xml").is_file() else _PACKAGE.parent / "models"
 RIG_XML = MODEL_DIR / "quarter_car.xml"
 
 # Named elements the rest of qcsim relies on.

@@ -3,12 +3,12 @@ and (run_closed_loop_benchmark) Method A single and batch runs against raw rollo
 
 Contenders, timed in one process, interleaved, best of `repeats` each (machines are shared and
 noisy; the minimum is the least disturbed measurement):
-  * closed_loop: a passive (Method C) run through `qcsim.simulation.simulate` on the MuJoCo rig;
+  * closed_loop: a passive (Method C) run through `qcsim.sim.simulation.simulate` on the MuJoCo rig;
   * rollout: raw `mujoco.rollout` of the same model, same steps, same vibrator forces, one thread
     (the engine's floor: no Python in the loop);
-  * scipy_3dof: the same run on the analytic 3-DOF model (`qcsim.analytic`, DOP853);
+  * scipy_3dof: the same run on the analytic 3-DOF model (`qcsim.rig.analytic`, DOP853);
   * closed_loop_recorded: the closed loop plus its Rerun recording saved to a temporary .rrd
-    (`qcsim.recording`: the rig, every series, PSD, metrics, blueprint).
+    (`qcsim.outputs.recording`: the rig, every series, PSD, metrics, blueprint).
 Ratios are throughputs relative to the closed loop (> 1: faster than the closed loop).
 """
 
@@ -25,13 +25,13 @@ import numpy as np
 from mujoco import rollout
 
 from qcsim.controllers import PassiveController
-from qcsim.metrics import acceleration_psd, compute_metrics
-from qcsim.model import rig_geometry
-from qcsim.recording import Recording, record_runs
-from qcsim.params import RigParameters
-from qcsim.simulators import MujocoPlant, ScipyPlant
-from qcsim.roads import SineRoad
-from qcsim.simulation import simulate
+from qcsim.sim.metrics import acceleration_psd, compute_metrics
+from qcsim.rig.model import rig_geometry
+from qcsim.outputs.recording import Recording, record_runs
+from qcsim.rig.params import RigParameters
+from qcsim.rig.simulators import MujocoPlant, ScipyPlant
+from qcsim.rig.roads import SineRoad
+from qcsim.sim.simulation import simulate
 
 
 def _best(fn, repeats):
@@ -163,10 +163,10 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
     the controllers, observer, predictor and bookkeeping cost nothing beside the engine.
     """
-    from qcsim.batch import run_batch
-    from qcsim.config import build_config
-    from qcsim.experiments import run
-    from qcsim.model import build_model
+    from qcsim.sim.batch import run_batch
+    from qcsim.sim.config import build_config
+    from qcsim.sim.experiments import run
+    from qcsim.rig.model import build_model
 
     progress = progress or _NoProgress()
     single = build_config({"run": {"method": "A", "duration_s": single_duration_s,
@@ -218,7 +218,7 @@ SMALL_BATCH_DURATION_S = 5.0  # with 200 rigs (the default), the size of a sweep
 
 def _method_a_rigs(rigs: int, duration_s: float) -> list:
     """Method A rigs on seeded random roads, each with its own m1 within ±20 %."""
-    from qcsim.config import build_config
+    from qcsim.sim.config import build_config
 
     rng = np.random.default_rng(0)
     m1 = RigParameters.default().m1_kg
@@ -230,7 +230,7 @@ def _method_a_rigs(rigs: int, duration_s: float) -> list:
 
 def _batch_floor(configs, duration_s: float, nthread: int) -> float:
     """Raw rollout of the same rigs, steps, road forces and threads."""
-    from qcsim.model import build_model
+    from qcsim.rig.model import build_model
 
     models = [build_model(c.rig) for c in configs]
     p = configs[0].rig

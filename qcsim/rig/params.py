@@ -1,8 +1,8 @@
 """Physical and timing parameters of the rig (paper, section 6), as one frozen dataclass.
 
 The MJCF (`models/quarter_car.xml`) is the one source of the values: `RigParameters.default()`
-reads them from the compiled model (`qcsim.model.read_parameters`), and a user's settings are
-overrides on it (`.replace(...)`), written back through `mujoco.MjSpec` (`qcsim.model.build_model`).
+reads them from the compiled model (`qcsim.rig.model.read_parameters`), and a user's settings are
+overrides on it (`.replace(...)`), written back through `mujoco.MjSpec` (`qcsim.rig.model.build_model`).
 No number of the rig is written in Python.
 """
 
@@ -70,7 +70,7 @@ class RigParameters:
     @classmethod
     def default(cls) -> "RigParameters":
         """The rig of models/quarter_car.xml, the one source of its numbers (read once)."""
-        from qcsim.model import default_parameters
+        from qcsim.rig.model import default_parameters
 
         return default_parameters()
 

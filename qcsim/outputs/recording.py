@@ -22,7 +22,7 @@ Entity paths (M is the method, A, B, C or D; several methods share one recording
 Each method's rig stands METHOD_SPACING_M further along x, so the rigs stand side by side in the 3D
 view. Displacements are drawn DISPLACEMENT_SCALE times larger than life (millimetres on a
 one-metre rig would not be seen); the series hold the true values.
-The geometry comes from the MJCF (`qcsim.model.rig_geometry`). The blueprint (`blueprint()`) lays the views out like the paper's figures: body acceleration
+The geometry comes from the MJCF (`qcsim.rig.model.rig_geometry`). The blueprint (`blueprint()`) lays the views out like the paper's figures: body acceleration
 (Fig. 2/5), its spectral density (Fig. 3/6), road against estimate (Fig. 4/7), and the 3D rig.
 """
 
@@ -67,7 +67,7 @@ class Recording:
     """A RecordingStream to a file, a spawned viewer and/or a running viewer's URL.
 
     `rrd_path` is written as given: the callers hand it a temporary path and move it into place
-    when the outputs it belongs with are complete (qcsim.output).
+    when the outputs it belongs with are complete (qcsim.outputs.folders).
     """
 
     def __init__(self, *, rrd_path=None, spawn=False, connect_url=None, application_id="qcsim"):

@@ -25,6 +25,6 @@ TABLE_2_RANDOM = {
 TABLE_1_C_SUSP_ASSUMED = 1.89e-3
 
 # The paper's two roads (section 6): a 4 Hz sine and a random road of 5 Hz bandwidth. Their
-# amplitudes are not printed (qcsim.calibrate finds them). The random road's seed is Assumed.
+# amplitudes are not printed (qcsim.studies.calibrate finds them). The random road's seed is Assumed.
 ROADS = {"sine": {"kind": "sine", "frequency_hz": 4.0}, "random": {"kind": "random", "bandwidth_hz": 5.0, "seed": 0}}
 TABLES = {"sine": TABLE_1_SINE, "random": TABLE_2_RANDOM}

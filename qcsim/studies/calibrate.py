@@ -15,8 +15,8 @@ import threading
 
 from scipy.optimize import brentq
 
-from qcsim.config import RunConfig
-from qcsim.experiments import run
+from qcsim.sim.config import RunConfig
+from qcsim.sim.experiments import run
 
 AMPLITUDE_FIELD = {"sine": "amplitude_m", "random": "rms_m"}
 
@@ -33,7 +33,7 @@ class Calibration:
 def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float = 1e-4, evaluate=None) -> Calibration:
     """Amplitude (sine amplitude or random RMS, m) at which Method C reaches `target_acc_rms`.
 
-    evaluate: config -> metrics dict (default: one `qcsim.experiments.run`); `calibrate_amplitudes`
+    evaluate: config -> metrics dict (default: one `qcsim.sim.experiments.run`); `calibrate_amplitudes`
     passes one that batches several calibrations' runs together.
     """
     evaluate = evaluate or (lambda c: run(c).metrics)
@@ -69,7 +69,7 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
 
 def calibrate_amplitudes(jobs, *, nthread: int = 2, rtol: float = 1e-4) -> list[Calibration]:
     """Several calibrations [(config, target), ...] in lockstep: each runs `calibrate_amplitude` in a
-    thread of its own, and the runs they ask for at the same time go into one batch (qcsim.batch,
+    thread of its own, and the runs they ask for at the same time go into one batch (qcsim.sim.batch,
     `nthread` MuJoCo threads). Every calibration takes the same steps, and the batch gives the same
     bits as single runs, so the amplitudes are those of calibrating one road at a time."""
     lockstep = Lockstep(len(jobs), nthread)
@@ -122,7 +122,7 @@ class Lockstep:
     def _run_if_all_wait(self) -> None:
         if not self.pending or len(self.pending) < self.active:
             return
-        from qcsim.batch import run_batch
+        from qcsim.sim.batch import run_batch
 
         keys = list(self.pending)
         configs = [self.pending.pop(k) for k in keys]

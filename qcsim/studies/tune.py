@@ -4,7 +4,7 @@
   observer: T = (T1, T2, T3, T4) of eq. 20-22, minimising the RMS estimation error w − ŵ with
             Method A in the loop; the paper found (0, 0, 0.007, 0.012).
 Both use scipy's differential evolution, vectorised: each generation's candidates run together as
-one batch (qcsim.batch). The first population is the paper's values plus a Latin hypercube over
+one batch (qcsim.sim.batch). The first population is the paper's values plus a Latin hypercube over
 the bounds (seeded, so a tuning is reproducible), POPULATION candidates (fewer on a budget of fewer
 runs, at least 5); the budget `max_evals` counts runs, whole generations only. No gradients: the
 objective is a whole closed-loop run, and a bumpy one. A run that diverges scores PENALTY.
@@ -21,9 +21,9 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from scipy.stats import qmc
 
-from qcsim.config import RunConfig
+from qcsim.sim.config import RunConfig
 from qcsim.errors import QcsimInputError
-from qcsim.metrics import rms, window_mask
+from qcsim.sim.metrics import rms, window_mask
 
 PENALTY = 1e3
 # Each candidate runs this long, its objective over [TRANSIENT_S, DURATION_S] (`qcsim tune` and
@@ -89,12 +89,12 @@ def _optimise(target, names, start, bounds, score_batch, max_evals, objective, p
 
 def tuning_config(road_name: str, *, amplitude_m: float | None = None, duration_s: float = DURATION_S,
                   transient_s: float = TRANSIENT_S) -> RunConfig:
-    """Method A on one of the paper's roads (qcsim.paper.ROADS), at `amplitude_m` (sine amplitude or
-    random-road RMS), or else at the calibrated one (qcsim.calibrate: the passive rig has the
+    """Method A on one of the paper's roads (qcsim.studies.paper.ROADS), at `amplitude_m` (sine amplitude or
+    random-road RMS), or else at the calibrated one (qcsim.studies.calibrate: the passive rig has the
     paper's passive body-acceleration RMS over the same run)."""
-    from qcsim import paper
-    from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
-    from qcsim.config import build_config
+    from qcsim.studies import paper
+    from qcsim.studies.calibrate import AMPLITUDE_FIELD, calibrate_amplitude
+    from qcsim.sim.config import build_config
 
     road = dict(paper.ROADS[road_name])
     run_table = {"method": "A", "duration_s": duration_s, "transient_s": transient_s}
@@ -111,7 +111,7 @@ def _with_settings(config: RunConfig, **changes) -> RunConfig:
 
 
 def _run_all(configs, nthread):
-    from qcsim.batch import run_batch
+    from qcsim.sim.batch import run_batch
 
     return run_batch(configs, nthread=nthread)
 

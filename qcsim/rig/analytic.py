@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from qcsim.equations import suspension_force
-from qcsim.params import RigParameters
+from qcsim.rig.equations import suspension_force
+from qcsim.rig.params import RigParameters
 
 # DOP853 at these tolerances is ~1e-10 relative on this rig: far below MuJoCo's O(h²) error.
 RTOL, ATOL = 1e-10, 1e-13

@@ -7,13 +7,13 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
     plant = "3dof"
     duration_s = 20.0
     transient_s = 5.0          # the metrics window is [transient_s, duration_s]
-    [road]                     # kind and that road's fields (qcsim.roads)
+    [road]                     # kind and that road's fields (qcsim.rig.roads)
     kind = "sine"
     amplitude_m = 0.001
     frequency_hz = 4.0
-    [rig]                      # RigParameters fields (qcsim.params)
+    [rig]                      # RigParameters fields (qcsim.rig.params)
     m1_kg = 44.3
-    [noise]                    # SensorNoise fields (qcsim.simulation)
+    [noise]                    # SensorNoise fields (qcsim.sim.simulation)
     pos_m = 1e-5
     [controller]               # design, q1-q4, r (CostWeights) and ControlSettings fields
     design = "discrete"        # sampled-data at Δt (default), or "continuous" (eq. 10 as printed)
@@ -30,11 +30,11 @@ import tomllib
 from qcsim.controllers.laws import ControlSettings
 from qcsim.controllers.lq import DESIGNS
 from qcsim.controllers.predictor import PREDICTORS
-from qcsim.equations import CostWeights
+from qcsim.rig.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite, require_text
-from qcsim.params import RigParameters
-from qcsim.roads import ROADS, make_road
-from qcsim.simulation import SensorNoise
+from qcsim.rig.params import RigParameters
+from qcsim.rig.roads import ROADS, make_road
+from qcsim.sim.simulation import SensorNoise
 
 METHODS = ("A", "B", "C", "D")
 PLANTS = ("3dof", "2dof")

@@ -2,7 +2,7 @@
 
 Each control tick: the N controllers are one array computation (`qcsim.controllers.pipeline`), then the
 physics of all N rigs advances one control period in MuJoCo's C code (`mujoco.rollout`, threads
-`nthread`), with no Python per physics step. A batch equals N single runs (`qcsim.experiments.run`)
+`nthread`), with no Python per physics step. A batch equals N single runs (`qcsim.sim.experiments.run`)
 bit for bit: the same models, road forces, delay line, sensor noise streams and controller
 arithmetic (tested).
 
@@ -29,12 +29,12 @@ from qcsim.controllers.delay import DelayLine
 from qcsim.controllers.laws import METHOD_CODES, ControlSettings
 from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
 from qcsim.controllers.lq import design_lq
-from qcsim import metrics as metrics_mod
+from qcsim.sim import metrics as metrics_mod
 from qcsim.errors import QcsimInputError
-from qcsim.experiments import RunResult, plant_description, stability_report
-from qcsim.model import build_model, read_parameters
-from qcsim.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
-from qcsim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
+from qcsim.sim.experiments import RunResult, plant_description, stability_report
+from qcsim.rig.model import build_model, read_parameters
+from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
+from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
 
 PASSIVE = METHOD_CODES["C"]  # u = 0
 
@@ -72,7 +72,7 @@ def _arrays(config, params):
 
 
 def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True) -> list[RunResult]:
-    """Run every config together; returns what `qcsim.experiments.run` returns for each.
+    """Run every config together; returns what `qcsim.sim.experiments.run` returns for each.
 
     stability: also compute each rig's LQ stability report (a few ms per rig; `run` always does).
     record: keep every sampled signal (trajectories, PSD); False keeps only the metrics' sums.

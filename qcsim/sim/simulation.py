@@ -15,7 +15,7 @@ import numpy as np
 
 from qcsim.controllers.base import Measurement
 from qcsim.errors import QcsimInputError, require_finite, require_seed
-from qcsim.simulators import COL, PLANT_COLUMNS
+from qcsim.rig.simulators import COL, PLANT_COLUMNS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
 # travel is a few centimetres, so a metre is far outside anything physical.

@@ -14,14 +14,14 @@ rig.m1_kg, controller.us_star, ...; the tables as in `qcsim run --config`):
     "road.seed" = { integers = [0, 1000000] }
     "rig.m1_kg" = { uniform = [0.8, 1.2], relative = true }     # ±20 % of the base value
     [sweep]
-    batch_size = 100                        # rigs stepped together (memory: see qcsim.batch)
+    batch_size = 100                        # rigs stepped together (memory: see qcsim.sim.batch)
     nthread = 1                             # MuJoCo threads per batch
 
 Rows = grid points × samples. Each batch's rows are appended to results.csv as soon as it is done
 (flushed), so Ctrl-C or a failed batch keeps everything completed; `--resume` skips the rows
 already there. Failed rows are listed in failures.csv with the error.
 
-The output folder (qcsim.output) is new, empty, or a sweep's own: its manifest holds the
+The output folder (qcsim.outputs.folders) is new, empty, or a sweep's own: its manifest holds the
 fingerprint of the expanded plan (every row's settings), and `--resume` refuses a folder whose
 plan differs. A row of results.csv that does not parse (a line cut short by a kill) is dropped and
 run again. sweep.toml is the sweep file as given, so `qcsim sweep --config sweep.toml` reruns it.
@@ -42,10 +42,10 @@ import sys
 
 import numpy as np
 
-from qcsim.config import build_config, parse_toml
+from qcsim.sim.config import build_config, parse_toml
 from qcsim.errors import QcsimInputError
-from qcsim.metrics import RMS_COLUMNS
-from qcsim.output import MANIFEST, OutputDir, check_output_dir, manifest_document, write_json_atomic
+from qcsim.sim.metrics import RMS_COLUMNS
+from qcsim.outputs.folders import MANIFEST, OutputDir, check_output_dir, manifest_document, write_json_atomic
 
 TABLES = ("run", "road", "rig", "controller", "noise")
 RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[f"rms_{k}" for k in RMS_COLUMNS], "J")
@@ -173,7 +173,7 @@ def _draw(setting, spec, n, rng, base_value):
 
 def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
     """Worker: one batch of rows → their result dicts (module-level: picklable for processes and Dask)."""
-    from qcsim.batch import run_batch
+    from qcsim.sim.batch import run_batch
 
     configs = [_config_for(base, settings) for _, settings in rows]
     out = []

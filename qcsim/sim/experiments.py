@@ -12,13 +12,13 @@ from qcsim.controllers.pipeline import ConventionalSlidingModeController, LQCont
 from qcsim.controllers.lq import DESIGNS, design_lq
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription
-from qcsim.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
-from qcsim import metrics as metrics_mod
-from qcsim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
+from qcsim.rig.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
+from qcsim.sim import metrics as metrics_mod
+from qcsim.sim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
 from qcsim.errors import QcsimInputError
-from qcsim.output import check_output_dir, output_dir, write_columns_csv, write_json
-from qcsim.simulators import make_plant
-from qcsim.simulation import simulate
+from qcsim.outputs.folders import check_output_dir, output_dir, write_columns_csv, write_json
+from qcsim.rig.simulators import make_plant
+from qcsim.sim.simulation import simulate
 
 
 LAWS = {"A": SlidingModeController, "B": LQController, "D": ConventionalSlidingModeController}
@@ -129,16 +129,16 @@ def write_run_files(result: RunResult, folder) -> None:
 
 
 def write_run(result: RunResult, out_dir) -> None:
-    """Write RUN_FILES into `out_dir` (new, empty, or qcsim's own: qcsim.output), atomically."""
+    """Write RUN_FILES into `out_dir` (new, empty, or qcsim's own: qcsim.outputs.folders), atomically."""
     with output_dir(check_output_dir(out_dir, names=RUN_FILES)) as tmp:
         write_run_files(result, tmp)
 
 
 def record(groups: dict[str, list[RunResult]], recording) -> None:
-    """Log runs side by side into an open `qcsim.recording.Recording`: {prefix: [results]}, one
+    """Log runs side by side into an open `qcsim.outputs.recording.Recording`: {prefix: [results]}, one
     blueprint tab per prefix ("" for a single group)."""
-    from qcsim import recording as rec_mod
-    from qcsim.model import build_model, rig_geometry
+    from qcsim.outputs import recording as rec_mod
+    from qcsim.rig.model import build_model, rig_geometry
 
     first = next(iter(groups.values()))[0]
     geometry = rig_geometry(build_model(first.params))

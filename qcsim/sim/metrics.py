@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import welch
 
-from qcsim.equations import CostWeights, performance_index
+from qcsim.rig.equations import CostWeights, performance_index
 
 RMS_COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m",
                "susp": "susp_m", "tire": "tire_m", "u": "u_applied_N"}

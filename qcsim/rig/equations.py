@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from qcsim.controllers.design_model import bump_force
-from qcsim.params import RigParameters
+from qcsim.rig.params import RigParameters
 
 
 def suspension_force(deflection_m, params: RigParameters):

@@ -1,11 +1,11 @@
 """`qcsim reproduce`: the paper's Tables 1-2 and Figures 2-7 beside the paper's own, and a report.
 
 What it runs, on the 3-DOF MuJoCo rig with the default settings (README, "Controllers"):
-  1. Calibrates each road's amplitude (qcsim.calibrate: passive acc RMS = the paper's, Assumed).
+  1. Calibrates each road's amplitude (qcsim.studies.calibrate: passive acc RMS = the paper's, Assumed).
   2. Methods A, B, C, D on the 4 Hz sine and on the 5 Hz random road (seed 0).
   3. The printed LQ setting (r = 1e-8, both designs) for A and B: stable or diverged, and when.
   4. `qcsim tune` on the sine road: u_s*, ε and T beside the paper's.
-The runs go in batches (qcsim.batch, bit for bit the single runs): both roads' calibrations in
+The runs go in batches (qcsim.sim.batch, bit for bit the single runs): both roads' calibrations in
 lockstep, then every method and printed variant in one batch, then each tuning generation.
 Writes into DIR (atomically): table1_sine.{md,csv,json}, table2_random.{md,csv,json},
 fig2-fig7 PNGs, reproduce.rrd (every run, a blueprint tab per road), summary.json, report.md.
@@ -22,16 +22,17 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from qcsim import figures, paper
-from qcsim.batch import run_batch
-from qcsim.calibrate import AMPLITUDE_FIELD, calibrate_amplitudes
-from qcsim.config import build_config, settings_tables, to_toml
-from qcsim.experiments import record
-from qcsim.metrics import window_mask
-from qcsim.output import check_output_dir, output_dir, write_json
-from qcsim.params import RigParameters
-from qcsim.recording import Recording
-from qcsim.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
+from qcsim.outputs import figures
+from qcsim.studies import paper
+from qcsim.sim.batch import run_batch
+from qcsim.studies.calibrate import AMPLITUDE_FIELD, calibrate_amplitudes
+from qcsim.sim.config import build_config, settings_tables, to_toml
+from qcsim.sim.experiments import record
+from qcsim.sim.metrics import window_mask
+from qcsim.outputs.folders import check_output_dir, output_dir, write_json
+from qcsim.rig.params import RigParameters
+from qcsim.outputs.recording import Recording
+from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
 
 METHODS = ("A", "B", "C", "D")
 ROADS = {
@@ -180,7 +181,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
               command_line=None) -> dict:
     """Run everything and write DIR; returns the summary written to summary.json.
 
-    DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.output).
+    DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
     """
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
@@ -261,12 +262,12 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
 
 
 def report_markdown(summary, tables, results) -> str:
-    from qcsim.config import ControlConfig
+    from qcsim.sim.config import ControlConfig
 
     import mujoco
 
     from qcsim.controllers.laws import ControlSettings
-    from qcsim.model import build_model
+    from qcsim.rig.model import build_model
 
     control, rig, law = ControlConfig(), RigParameters.default(), ControlSettings()
     integrator = mujoco.mjtIntegrator(build_model(rig).opt.integrator).name.removeprefix("mjINT_")

@@ -1,0 +1,1 @@
+"""What runs leave behind: safe output folders and files, figures, Rerun recordings."""
