@@ -28,11 +28,10 @@ from mujoco import rollout as mj_rollout
 from qcsim.controllers.delay import DelayLine
 from qcsim.controllers.laws import METHOD_CODES, ControlSettings
 from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
-from qcsim.controllers.lq import design_lq
 from qcsim.sim import metrics as metrics_mod
 from qcsim.errors import QcsimInputError
-from qcsim.sim.experiments import RunResult, plant_description, stability_report
-from qcsim.rig.model import build_model, read_parameters
+from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
+from qcsim.rig.model import build_model, read_parameters, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, vibrator_forces
 from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
 
@@ -65,10 +64,12 @@ def _open_loop_chunk(n: int) -> int:
 
 
 def _arrays(config, params):
-    """Pipeline constants of one run; a passive rig gets the default settings (its law is u = 0)."""
+    """Pipeline constants and LQ design of one run; a passive rig gets the default settings (its law
+    is u = 0)."""
     description = plant_description(params, config.control.design_weights)
     settings = config.control.settings if config.method != "C" else ControlSettings()
-    return pipeline_arrays(description, design_lq(description, config.control.design), settings, config.method)
+    design = solve_design(description, config.control.design)
+    return pipeline_arrays(description, design, settings, config.method), design
 
 
 def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True) -> list[RunResult]:
@@ -87,7 +88,8 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     roads = [c.make_road() for c in configs]
     w_ticks = np.stack([r(np.arange(ticks + 1) * dt) for r in roads])
 
-    stacked = PipelineArrays.stack([_arrays(c, p) for c, p in zip(configs, params)])
+    arrays, designs = zip(*[_arrays(c, p) for c, p in zip(configs, params)])
+    stacked = PipelineArrays.stack(list(arrays))
     pipeline = Pipeline(stacked, p0.delay_periods)
     plant_delay = DelayLine(n, p0.delay_periods, stacked.limit)
 
@@ -185,12 +187,17 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     if not record:
         sums.add(ticks, rows[:, 0], alive)
 
+    def report(k):
+        if not stability or configs[k].method == "C":
+            return None
+        return stability_report(params[k], configs[k].control, designs={configs[k].control.design: designs[k]})
+
     results = []
     for k, config in enumerate(configs):
         if not record:
             trajectory = Trajectory({}, diverged_at[k] is not None, diverged_at[k], "3dof", reasons[k])
-            report = stability_report(params[k], config.control) if stability and config.method != "C" else None
-            results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report))
+            results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report(k),
+                                     rig_geometry(models[k])))
             continue
         keep = slice(0, last[k] + 1)
         columns = {"time_s": np.arange(last[k] + 1) * dt}
@@ -201,8 +208,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
         trajectory = Trajectory(columns, diverged_at[k] is not None, diverged_at[k], "3dof", reasons[k])
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
-        report = stability_report(params[k], config.control) if stability and config.method != "C" else None
-        results.append(RunResult(config, params[k], trajectory, metrics, psd, report))
+        results.append(RunResult(config, params[k], trajectory, metrics, psd, report(k), rig_geometry(models[k])))
     return results
 
 

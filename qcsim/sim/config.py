@@ -24,6 +24,7 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 import tomllib
 
@@ -141,6 +142,11 @@ class RunConfig:
             raise QcsimInputError("road", self.road, "a table of road settings")
 
     def make_road(self):
+        """The road of these settings, built once per config (a CSV road is read once)."""
+        return self._road
+
+    @functools.cached_property
+    def _road(self):
         settings = dict(self.road)
         kind = settings.pop("kind", "sine")
         return make_road(kind, **settings)

@@ -17,6 +17,7 @@ from qcsim.sim import metrics as metrics_mod
 from qcsim.sim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
 from qcsim.errors import QcsimInputError
 from qcsim.outputs.folders import check_output_dir, output_dir, write_columns_csv, write_json
+from qcsim.rig.model import rig_geometry
 from qcsim.rig.simulators import make_plant
 from qcsim.sim.simulation import simulate
 
@@ -35,12 +36,13 @@ def plant_description(params, weights: CostWeights) -> PlantDescription:
                             k_bump_N_per_m=params.k1_bump_N_per_m, gap_m=params.a_m)
 
 
-def make_controller(method: str, params, control: ControlConfig):
-    """The controller of a paper method (A, B, C, D) with its LQ design."""
+def make_controller(method: str, params, control: ControlConfig, design=None):
+    """The controller of a paper method (A, B, C, D) with its LQ design (solved here unless given)."""
     if method == "C":
         return PassiveController()
     description = plant_description(params, control.design_weights)
-    return LAWS[method](description, solve_design(description, control.design), control.settings)
+    design = design or solve_design(description, control.design)
+    return LAWS[method](description, design, control.settings)
 
 
 def solve_design(description: PlantDescription, variant: str):
@@ -56,15 +58,17 @@ def solve_design(description: PlantDescription, variant: str):
     return design
 
 
-def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof")) -> dict:
+def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof"),
+                     designs=None) -> dict:
     """Closed-loop spectral radius of the sampled, delayed LQ loop (with the configured observer
     and predictor) on the reduced model and on the 3-DOF linearisation (`loops`), for both designs
-    (`variants`; a study that needs one asks for that one only)."""
+    (`variants`; a study that needs one asks for that one only). `designs`: {variant: LQDesign}
+    already solved for these parameters (each is solved once)."""
     description = plant_description(params, control.design_weights)
     st = control.settings
     report = {"design_r": control.design_r, "observer": st.observer, "predictor": st.predictor}
     for variant in variants:
-        design = solve_design(description, variant)
+        design = (designs or {}).get(variant) or solve_design(description, variant)
         entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),
                  "riccati_residual": design.residual}
         plants = {"reduced": lambda: reduced_plant(description), "3dof": lambda: linear_3dof_matrices(params)}
@@ -87,6 +91,7 @@ class RunResult:
     metrics: dict
     psd: tuple
     stability: dict | None = None
+    geometry: object = None  # qcsim.rig.model.RigGeometry of the compiled rig, for drawing it
 
     def metrics_document(self) -> dict:
         """The `metrics.json` document (its fields: README, "Outputs"), SI units."""
@@ -105,14 +110,18 @@ class RunResult:
 
 def run(config: RunConfig) -> RunResult:
     """Simulate one configured run and compute its metrics (nothing written)."""
-    road = config.make_road()
-    plant = make_plant(config.plant, config.rig, road)
-    controller = make_controller(config.method, plant.params, config.control)
+    plant = make_plant(config.plant, config.rig, config.make_road())
+    design = None
+    if config.method != "C":  # one design, for the controller and its stability report
+        design = solve_design(plant_description(plant.params, config.control.design_weights), config.control.design)
+    controller = make_controller(config.method, plant.params, config.control, design)
     trajectory = simulate(plant, controller, duration_s=config.duration_s, noise=config.noise)
     result_metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
     psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
-    stability = None if config.method == "C" else stability_report(plant.params, config.control)
-    return RunResult(config, plant.params, trajectory, result_metrics, psd, stability)
+    stability = None if design is None else stability_report(plant.params, config.control,
+                                                             designs={config.control.design: design})
+    geometry = rig_geometry(plant.model) if hasattr(plant, "model") else None
+    return RunResult(config, plant.params, trajectory, result_metrics, psd, stability, geometry)
 
 
 def write_run_files(result: RunResult, folder) -> None:
@@ -138,10 +147,10 @@ def record(groups: dict[str, list[RunResult]], recording) -> None:
     """Log runs side by side into an open `qcsim.outputs.recording.Recording`: {prefix: [results]}, one
     blueprint tab per prefix ("" for a single group)."""
     from qcsim.outputs import recording as rec_mod
-    from qcsim.rig.model import build_model, rig_geometry
+    from qcsim.rig.model import build_model
 
     first = next(iter(groups.values()))[0]
-    geometry = rig_geometry(build_model(first.params))
+    geometry = first.geometry or rig_geometry(build_model(first.params))
     for prefix, results in groups.items():
         runs = [(r.config.method, r.trajectory, r.metrics, r.psd) for r in results]
         rec_mod.record_runs(recording.stream, runs, geometry, prefix=prefix, send_blueprint=False)
