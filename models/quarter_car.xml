@@ -74,7 +74,7 @@
       <joint joint="z1" coef="1"/>
       <joint joint="z2" coef="-1"/>
     </fixed>
-    <!-- k2' tyre spring on z2 - w'; L0 = (m1 + m2) g / k2'. -->
+    <!-- k2' tire spring on z2 - w'; L0 = (m1 + m2) g / k2'. -->
     <fixed name="tire" class="spring" stiffness="120000" springlength="0.004554293">
       <joint joint="z2" coef="1"/>
       <joint joint="w_prime" coef="-1"/>

@@ -86,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
     sweep = sub.add_parser("sweep", help="many runs from a sweep TOML (grid and Monte Carlo), in batches")
-    sweep.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (see qcsim/studies/sweep.py)")
+    sweep.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (format: qcsim/studies/sweep/plan.py)")
     sweep.add_argument("--out", default="runs/sweep", metavar="DIR", help="output directory (default runs/sweep)")
     sweep.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
@@ -114,6 +114,11 @@ def _add_viewer_flags(parser) -> None:
     parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer and stream to it")
     parser.add_argument("--connect", metavar="URL", help="stream to a running Rerun viewer, "
                         "e.g. rerun+http://127.0.0.1:9876/proxy")
+
+
+def _require_count(flag: str, value: int, low: int = 1) -> None:
+    if value < low:
+        raise QcsimInputError(flag, value, f"a whole number >= {low}")
 
 
 def _methods(text) -> list[str]:
@@ -260,8 +265,7 @@ def _cmd_reproduce(args) -> int:
     from qcsim.sim.config import RunConfig
     from qcsim.studies.reproduce import reproduce
 
-    if args.tune_evals < 1:
-        raise QcsimInputError("--tune-evals", args.tune_evals, "a whole number >= 1")
+    _require_count("--tune-evals", args.tune_evals)
     RunConfig(duration_s=args.duration, transient_s=args.transient)  # validates both, before any run
     summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals,
                         command_line=args.argv)
@@ -274,8 +278,7 @@ def _cmd_reproduce(args) -> int:
 def _cmd_tune(args) -> int:
     from qcsim.studies import tune
 
-    if args.max_evals < 1:
-        raise QcsimInputError("--max-evals", args.max_evals, "a whole number >= 1")
+    _require_count("--max-evals", args.max_evals)
     config = tune.tuning_config(args.road, amplitude_m=args.amplitude,
                                 duration_s=tune.DURATION_S if args.duration is None else args.duration,
                                 transient_s=tune.TRANSIENT_S if args.transient is None else args.transient)
@@ -300,8 +303,7 @@ def _cmd_tune(args) -> int:
 def _cmd_sweep(args) -> int:
     from qcsim.studies.sweep import completed_rows, load_plan, prepare_sweep, run_sweep
 
-    if args.workers < 1:
-        raise QcsimInputError("--workers", args.workers, "a whole number >= 1")
+    _require_count("--workers", args.workers)
     plan = load_plan(args.config)  # every row checked before any run starts
     target = prepare_sweep(plan, args.out, resume=args.resume)  # the folder too
     executor = client = None
@@ -370,8 +372,7 @@ def _cmd_bench(args) -> int:
                    lambda v: 0 < v <= 3600)
     for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-rigs", args.batch_rigs, 0),
                              ("--threads", args.threads, 1), ("--small-batch-rigs", args.small_batch_rigs, 0)):
-        if value < low:
-            raise QcsimInputError(flag, value, f"a whole number >= {low}")
+        _require_count(flag, value, low)
     from tqdm import tqdm
 
     steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 3 if args.batch_rigs > 0 else 0)

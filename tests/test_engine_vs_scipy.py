@@ -1,7 +1,7 @@
 """MuJoCo's 3-DOF rig against the analytic equations (2)-(4) in scipy, and the reduced model (2), (5).
 
 Tolerances: MuJoCo steps RK4 at h = 0.5 ms with the road force held over each step at its
-midpoint, a second-order scheme, so its error scales as (ωh)². The stiffest case is the tyre
+midpoint, a second-order scheme, so its error scales as (ωh)². The stiffest case is the tire
 deflection under a force switching every 10 ms on the undamped table of eq. 4 (c3 = 0), which
 rings the m3 mode (≈ 44 Hz,
 ωh ≈ 0.14): there we measured 7e-5 on the RMS and 4e-4 of the peak on the trajectory (at 1 ms:

@@ -92,14 +92,20 @@ def test_report_names_every_assumption_and_verdict(reproduction):
                                                 for d in ("continuous", "undamped_table")}
 
 
-@pytest.mark.parametrize("kind, target", [("sine", 1.74), ("random", 1.32)])
-def test_calibrated_passive_run_hits_its_target(kind, target):
-    config = build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0}, "road": {"kind": kind}})
-    cal = calibrate_amplitude(config, target)
-    field = "amplitude_m" if kind == "sine" else "rms_m"
-    check = run(build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0},
-                              "road": {"kind": kind, field: cal.amplitude_m}}))  # an independent run
-    assert check.metrics["rms"]["acc_z1"] == pytest.approx(target, rel=5e-3)
+def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
+    """calibrate_amplitudes batches both roads' Brent steps together: the same amplitudes, bit for bit,
+    as calibrating one road at a time; and an independent run at that amplitude hits the target."""
+    from qcsim.studies.calibrate import calibrate_amplitudes
+
+    jobs = [(build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0}, "road": {"kind": kind}}), target)
+            for kind, target in (("sine", 1.74), ("random", 1.32))]
+    together = calibrate_amplitudes(jobs, nthread=2)
+    for (config, target), cal in zip(jobs, together):
+        assert cal == calibrate_amplitude(config, target)
+        field = "amplitude_m" if config.road["kind"] == "sine" else "rms_m"
+        check = run(build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0},
+                                  "road": {"kind": config.road["kind"], field: cal.amplitude_m}}))
+        assert check.metrics["rms"]["acc_z1"] == pytest.approx(target, rel=5e-3)
 
 
 def test_tune_on_a_tiny_budget_improves_J():

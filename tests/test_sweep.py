@@ -61,7 +61,7 @@ def test_local_processes_and_dask_give_the_same_table(tmp_path):
 
 
 def test_resume_skips_completed_rows(tmp_path, monkeypatch):
-    import qcsim.studies.sweep as sweep_mod
+    import qcsim.studies.sweep.execute as sweep_mod
 
     import shutil
 
@@ -123,7 +123,7 @@ class _Inline:
 
 
 def test_a_failed_batch_is_named_and_the_rest_kept(tmp_path, monkeypatch):
-    import qcsim.studies.sweep as sweep_mod
+    import qcsim.studies.sweep.execute as sweep_mod
 
     plan = load_plan(_file(tmp_path))
     real = sweep_mod._run_rows
@@ -145,7 +145,7 @@ def test_a_failed_batch_is_named_and_the_rest_kept(tmp_path, monkeypatch):
     (SWEEP.replace('"run.method" = ["A", "C"]', '"run.method" = []'), "grid.run.method"),
     (SWEEP.replace("uniform = [0.8, 1.2]", "uniform = [1.2, 0.8]"), "random.rig.m1_kg"),
     (SWEEP.replace('"run.method" = ["A", "C"]', '"run.method" = ["A", "Z"]'), "method"),
-    (SWEEP.replace('"road.seed"', '"tyre.seed"'), "setting"),
+    (SWEEP.replace('"road.seed"', '"tire.seed"'), "setting"),
     (SWEEP.replace("samples = 3", "samples = 0"), "random.samples"),
     (SWEEP + '\n[extra]\nx = 1\n', "sweep.extra"),
 ])

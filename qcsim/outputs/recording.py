@@ -45,7 +45,7 @@ SERIES = {  # trajectory column -> (series entity, name with unit)
     "vel_z1_m_per_s": ("vel_z1", "body velocity ż1 [m/s]"),
     "z1_m": ("z1", "body displacement z1 [m]"),
     "susp_m": ("susp", "suspension z1 − z2 [m]"),
-    "tire_m": ("tire", "tyre deflection z2 − w [m]"),
+    "tire_m": ("tire", "tire deflection z2 − w [m]"),
     "u_command_N": ("u_command", "u commanded [N]"),
     "u_applied_N": ("u_applied", "u applied [N]"),
     "road_w_m": ("road_w", "road w [m]"),

@@ -113,8 +113,13 @@ class CostWeights:
         ], dtype=float)
 
 
-def performance_index(vel_z1, susp, vel_z2, tire, u, weights: CostWeights):
-    """J of eq. 8 as the sample mean of q1ż1² + q2(z1 − z2)² + q3ż2² + q4(z2 − w)² + r u²."""
+def cost_integrand(vel_z1, susp, vel_z2, tire, u, weights: CostWeights):
+    """The integrand of J, eq. 8: q1ż1² + q2(z1 − z2)² + q3ż2² + q4(z2 − w)² + r u² (elementwise)."""
     w = weights
-    return float(np.mean(w.q1 * np.square(vel_z1) + w.q2 * np.square(susp) + w.q3 * np.square(vel_z2)
-                         + w.q4 * np.square(tire) + w.r * np.square(u)))
+    return (w.q1 * np.square(vel_z1) + w.q2 * np.square(susp) + w.q3 * np.square(vel_z2)
+            + w.q4 * np.square(tire) + w.r * np.square(u))
+
+
+def performance_index(vel_z1, susp, vel_z2, tire, u, weights: CostWeights):
+    """J of eq. 8 as the sample mean of its integrand (cost_integrand) over the samples given."""
+    return float(np.mean(cost_integrand(vel_z1, susp, vel_z2, tire, u, weights)))

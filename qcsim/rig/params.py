@@ -39,7 +39,7 @@ class RigParameters:
       c_Ns_per_m: suspension damping c (eq. 2).
       k1_N_per_m: suspension spring k1 (eq. 1).
       k1_bump_N_per_m: bump springs k1', active beyond the gap (eq. 1).
-      k2_tire_N_per_m: tyre spring k2' (eq. 3-4).
+      k2_tire_N_per_m: tire spring k2' (eq. 3-4).
       K_support_N_per_m: support spring K under m3 (eq. 4).
       a_m: bump-spring gap a (eq. 1).
       c3_table_Ns_per_m: damping of the vibrator table m3 to ground. Eq. 4 has none; the MJCF's
@@ -100,7 +100,7 @@ class RigParameters:
 
     @property
     def k2_N_per_m(self) -> float:
-        """Equivalent tyre stiffness k2 = k2'K / (k2' + K) (section 2, before eq. 5)."""
+        """Equivalent tire stiffness k2 = k2'K / (k2' + K) (section 2, before eq. 5)."""
         return self.k2_tire_N_per_m * self.K_support_N_per_m / (self.k2_tire_N_per_m + self.K_support_N_per_m)
 
     @property
@@ -115,7 +115,7 @@ class RigParameters:
 
     @property
     def tire_deflection_ratio(self) -> float:
-        """k2'/k2: the equivalent tyre deflection is z2 − w = (k2'/k2)(z2 − w') (section 2)."""
+        """k2'/k2: the equivalent tire deflection is z2 − w = (k2'/k2)(z2 − w') (section 2)."""
         return self.k2_tire_N_per_m / self.k2_N_per_m
 
     def replace(self, **changes) -> "RigParameters":

@@ -4,7 +4,7 @@ A plant advances one control period Δt at a time with a commanded force u, appl
 pneumatic delay d = l·Δt through a `DelayLine` (zero-order hold), and reports its signals at the
 sampling instants. Signals (`PLANT_COLUMNS`, SI units in the names):
   acc_z1 (S1, gravity removed), vel_z1, z1, vel_z2, z2, road w, suspension displacement z1 − z2,
-  tyre deflection z2 − w of eq. 5 (on the 3-DOF rig (k2'/k2)(z2 − w'), section 2),
+  tire deflection z2 − w of eq. 5 (on the 3-DOF rig (k2'/k2)(z2 − w'), section 2),
   u applied (after the delay, from t_i on), and w' (the vibrator table; on 2-DOF it equals w).
 """
 
@@ -166,11 +166,11 @@ class ScipyPlant:
 
 
 def make_plant(kind: str, params: RigParameters, road):
-    """`3dof`: MuJoCo rig; `2dof`: reduced analytic model; `3dof-scipy`: analytic 3-DOF."""
+    """The plant a run names (`run.plant`): `3dof`, the MuJoCo rig; `2dof`, the reduced analytic
+    model of eq. 2 and 5. (The analytic 3-DOF model, ScipyPlant(dof=3), is the tests' and the
+    benchmark's independent answer, not a plant to run on.)"""
     if kind == "3dof":
         return MujocoPlant(params, road)
     if kind == "2dof":
         return ScipyPlant(params, road, dof=2)
-    if kind == "3dof-scipy":
-        return ScipyPlant(params, road, dof=3)
-    raise QcsimInputError("plant", kind, "one of 3dof, 2dof, 3dof-scipy")
+    raise QcsimInputError("run.plant", kind, "one of 3dof, 2dof")

@@ -38,18 +38,17 @@ from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N, Trajectory
 PASSIVE = METHOD_CODES["C"]  # u = 0
 
 
-def _check(configs):
+def check_batchable(configs, *, name: str = "configs") -> None:
+    """What can run as one batch (the one check, for run_batch and for sweep plans): at least one
+    run, all on the 3-DOF rig, with one duration, timestep, control period and delay."""
     if not configs:
-        raise QcsimInputError("configs", [], "at least one run")
-    first = configs[0]
+        raise QcsimInputError(name, [], "at least one run")
+    timing = lambda c: (c.duration_s, c.rig.timestep_s, c.rig.control_period_s, c.rig.delay_periods)
     for c in configs:
         if c.plant != "3dof":
-            raise QcsimInputError("plant", c.plant, "3dof for batch runs")
-        same = (c.duration_s == first.duration_s and c.rig.timestep_s == first.rig.timestep_s
-                and c.rig.control_period_s == first.rig.control_period_s
-                and c.rig.delay_periods == first.rig.delay_periods)
-        if not same:
-            raise QcsimInputError("configs", "mixed timing",
+            raise QcsimInputError("run.plant", c.plant, "3dof for batches and sweeps (they run in batches)")
+        if timing(c) != timing(configs[0]):
+            raise QcsimInputError(name, "mixed timing",
                                   "one duration, timestep, control period and delay for the whole batch")
 
 
@@ -78,7 +77,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     stability: also compute each rig's LQ stability report (a few ms per rig; `run` always does).
     record: keep every sampled signal (trajectories, PSD); False keeps only the metrics' sums.
     """
-    _check(configs)
+    check_batchable(configs)
     n = len(configs)
     models = [build_model(c.rig) for c in configs]
     params = [read_parameters(m) for m in models]
@@ -113,7 +112,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     rows = np.zeros((n, kept, len(PLANT_COLUMNS)))
     u_cmd = np.zeros((n, kept))
     extra = np.zeros((n, kept, len(SIGNALS)))
-    sums = _Sums(configs, dt) if not record else None
+    sums = metrics_mod.RunningSums(configs, dt, PLANT_COLUMNS) if not record else None
     alive = np.ones(n, dtype=bool)
     last = np.full(n, ticks)
     diverged_at = [None] * n
@@ -239,38 +238,3 @@ class _Noise:
         noisy = np.column_stack([np.zeros(len(x1)), x1, u_applied])
         noisy[rigs] = noisy[rigs] + self.sigma[live] * self.draws[live, offset]
         return noisy[:, 1:5], noisy[:, 5]
-
-
-class _Sums:
-    """Running sums of squares over each rig's metrics window (record=False)."""
-
-    COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m", "susp": "susp_m",
-               "tire": "tire_m", "u": "u_applied_N", "vel_z2": "vel_z2_m_per_s"}
-
-    def __init__(self, configs, dt):
-        self.configs, self.dt = configs, dt
-        self.index = [PLANT_COLUMNS.index(c) for c in self.COLUMNS.values()]
-        self.t0 = np.array([c.window_s[0] for c in configs])
-        self.t1 = np.array([c.window_s[1] for c in configs])
-        self.sq = np.zeros((len(configs), len(self.COLUMNS)))
-        self.count = np.zeros(len(configs))
-
-    def add(self, tick, row, alive):
-        t = tick * self.dt
-        take = alive & (t >= self.t0 - 1e-9) & (t <= self.t1 + 1e-9)
-        self.sq[take] += np.square(row[take][:, self.index])
-        self.count[take] += 1
-
-    def metrics(self, k, trajectory) -> dict:
-        config = self.configs[k]
-        out = {"window_s": [float(config.window_s[0]), float(config.window_s[1])], "diverged": trajectory.diverged,
-               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
-        if trajectory.diverged:
-            out.update(rms={key: None for key in metrics_mod.RMS_COLUMNS}, J=None)
-            return out
-        mean = dict(zip(self.COLUMNS, self.sq[k] / self.count[k]))
-        out["rms"] = {key: float(np.sqrt(mean[key])) for key in metrics_mod.RMS_COLUMNS}
-        w = config.control.weights
-        out["J"] = float(w.q1 * mean["vel_z1"] + w.q2 * mean["susp"] + w.q3 * mean["vel_z2"] + w.q4 * mean["tire"]
-                         + w.r * mean["u"])
-        return out

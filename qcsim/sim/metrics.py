@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import welch
 
-from qcsim.rig.equations import CostWeights, performance_index
+from qcsim.rig.equations import CostWeights, cost_integrand, performance_index
 
 RMS_COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m",
                "susp": "susp_m", "tire": "tire_m", "u": "u_applied_N"}
@@ -51,3 +51,45 @@ def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
     fs = 1.0 / (t[1] - t[0])
     nperseg = min(len(x), int(round(segment_s * fs)))
     return welch(x, fs=fs, nperseg=nperseg, detrend="constant", scaling="density")
+
+
+class RunningSums:
+    """The metrics of N runs from running sums over each run's window, tick by tick, when the
+    samples are not kept (metrics-only batches, sweeps): sums of squares for the RMS rows, and of
+    eq. 8's integrand (cost_integrand, the one J) for J. Equal to compute_metrics to rounding.
+
+    columns: the names of a sampled row's entries (they must include RMS_COLUMNS and vel_z2_m_per_s).
+    """
+
+    def __init__(self, configs, dt_s: float, columns):
+        self.configs, self.dt = configs, dt_s
+        self.rms_index = [list(columns).index(c) for c in RMS_COLUMNS.values()]
+        self.j_index = [list(columns).index(c) for c in
+                        ("vel_z1_m_per_s", "susp_m", "vel_z2_m_per_s", "tire_m", "u_applied_N")]
+        self.t0 = np.array([c.window_s[0] for c in configs])
+        self.t1 = np.array([c.window_s[1] for c in configs])
+        # eq. 8's weights of every run as arrays, so the integrand is one array expression per tick
+        self.weights = CostWeights(**{name: np.array([getattr(c.control.weights, name) for c in configs])
+                                      for name in ("q1", "q2", "q3", "q4", "r")})
+        self.sq = np.zeros((len(configs), len(RMS_COLUMNS)))
+        self.j = np.zeros(len(configs))
+        self.count = np.zeros(len(configs))
+
+    def add(self, tick: int, rows, alive) -> None:
+        """rows (N, columns) sampled at t = tick·Δt; alive (N,) bool."""
+        t = tick * self.dt
+        take = alive & (t >= self.t0 - 1e-9) & (t <= self.t1 + 1e-9)
+        self.sq[take] += np.square(rows[take][:, self.rms_index])
+        self.j[take] += cost_integrand(*rows[:, self.j_index].T, self.weights)[take]
+        self.count[take] += 1
+
+    def metrics(self, k: int, trajectory) -> dict:
+        config = self.configs[k]
+        out = {"window_s": [float(config.window_s[0]), float(config.window_s[1])], "diverged": trajectory.diverged,
+               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
+        if trajectory.diverged:
+            out.update(rms={key: None for key in RMS_COLUMNS}, J=None)
+            return out
+        out["rms"] = {key: float(np.sqrt(v)) for key, v in zip(RMS_COLUMNS, self.sq[k] / self.count[k])}
+        out["J"] = float(self.j[k] / self.count[k])
+        return out

@@ -7,7 +7,7 @@ Method C has no u (passive). Method D is discussed in the text, without numbers.
 ROWS = ("acc_z1", "vel_z1", "z1", "susp", "tire", "u", "J")
 ROW_LABELS = {"acc_z1": "z̈1 body acceleration [m/s²]", "vel_z1": "ż1 body velocity [m/s]",
               "z1": "z1 body displacement [m]", "susp": "z1 − z2 suspension [m]",
-              "tire": "z2 − w tyre deflection [m]", "u": "u active force [N]", "J": "J (eq. 8)"}
+              "tire": "z2 − w tire deflection [m]", "u": "u active force [N]", "J": "J (eq. 8)"}
 
 TABLE_1_SINE = {
     "A": {"acc_z1": 4.76e-1, "vel_z1": 1.35e-2, "z1": 8.78e-4, "susp": 9.61e-4, "tire": 2.77e-4, "u": 43.1, "J": 3.47e-4},

@@ -1,0 +1,119 @@
+"""`qcsim reproduce`: the paper's Tables 1-2 and Figures 2-7 beside the paper's own, and a report.
+
+What it runs, on the 3-DOF MuJoCo rig with the default settings (README, "Controllers"):
+  1. Calibrates each road's amplitude (qcsim.studies.calibrate: passive acc RMS = the paper's, Assumed).
+  2. Methods A, B, C, D on the 4 Hz sine and on the 5 Hz random road (seed 0).
+  3. The printed LQ setting (r = 1e-8, both designs) for A and B: stable or diverged, and when.
+  4. `qcsim tune` on the sine road: u_s*, ε and T beside the paper's.
+The runs go in batches (qcsim.sim.batch, bit for bit the single runs): both roads' calibrations in
+lockstep, then every method and printed variant in one batch, then each tuning generation.
+Writes into DIR (atomically): table1_sine.{md,csv,json}, table2_random.{md,csv,json},
+fig2-fig7 PNGs, reproduce.rrd (every run, a blueprint tab per road), summary.json, report.md.
+Every number is labelled Paper, Sim or Assumed."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+from tqdm import tqdm
+
+from qcsim.outputs import figures
+from qcsim.outputs.folders import check_output_dir, output_dir, write_json
+from qcsim.outputs.recording import Recording
+from qcsim.sim.batch import run_batch
+from qcsim.sim.config import METHODS, build_config, settings_tables, to_toml
+from qcsim.sim.experiments import record
+from qcsim.studies.calibrate import AMPLITUDE_FIELD, calibrate_amplitudes
+from qcsim.studies.reproduce.claims import observer_phase, verdicts
+from qcsim.studies.reproduce.report import report_markdown
+from qcsim.studies.reproduce.spec import NTHREAD, OUTPUT_NAMES, PRINTED_VARIANTS, ROADS
+from qcsim.studies.reproduce.tables import table_rows, write_tables
+from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
+
+def _progress(total, desc):
+    return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
+
+def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
+              command_line=None) -> dict:
+    """Run everything and write DIR; returns the summary written to summary.json.
+
+    DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
+    settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
+    """
+    target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
+    t_start = time.perf_counter()
+    run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
+    with _progress(4 + 2 * tune_evals, "reproduce") as bar:
+        # 1. Both roads' amplitudes, their Brent steps batched together.
+        jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
+                 spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
+        calibrations = dict(zip(ROADS, calibrate_amplitudes(jobs, nthread=NTHREAD)))
+        bar.update(2)
+        road_settings = {name: {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: calibrations[name].amplitude_m}
+                         for name, spec in ROADS.items()}
+        # 2. Every method and every printed-settings variant on both roads: one batch.
+        keys, configs = [], []
+        for road_name, road in road_settings.items():
+            for method in METHODS:
+                keys.append((road_name, method, None))
+                configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road}))
+            for method in "AB":
+                for variant, overrides in PRINTED_VARIANTS.items():
+                    keys.append((road_name, method, variant))
+                    configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
+        results, printed = {name: {} for name in ROADS}, {}
+        for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD)):
+            if variant is None:
+                results[road_name][method] = result
+            else:
+                printed[road_name, method, variant] = result.metrics
+        bar.update(2)
+        # 3. The paper's experimental tuning, in simulation, on the sine road.
+        tune_base = build_config({"run": {"method": "A", "duration_s": TUNE_DURATION_S, "transient_s": TUNE_TRANSIENT_S},
+                                  "road": road_settings["sine"]})
+        tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD),
+                 "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD)}
+
+    window = (transient_s, duration_s)
+    sine_a = results["sine"]["A"]
+    phase = None if sine_a.metrics["diverged"] else observer_phase(sine_a, 4.0, window)
+    claims = verdicts(results, phase)
+    with output_dir(target, extra={"command_line": command_line}) as tmp:
+        tables = {}
+        (tmp / "settings").mkdir()
+        for road_name, runs in results.items():
+            for method, result in runs.items():
+                (tmp / "settings" / f"{road_name}_{method}.toml").write_text(to_toml(
+                    settings_tables(result.config), f"Method {method} on the {road_name} road of `qcsim reproduce`: "
+                    "`qcsim run --config` on this file reruns it exactly."))
+        for road_name, spec in ROADS.items():
+            rows = table_rows(road_name, results[road_name])
+            tables[road_name] = rows
+            write_tables(tmp, road_name, rows, road_settings[road_name])
+            runs = {m: results[road_name][m] for m in "ABC"}
+            f_time, f_psd, f_road = spec["fig_files"]
+            span = (duration_s - 2.0, duration_s) if road_name == "sine" else (duration_s - 5.0, duration_s)
+            figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span)
+            figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
+            figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
+                                  span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
+
+        recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
+        try:
+            record({f"{road}/": [results[road][m] for m in METHODS] for road in ROADS}, recording)
+        finally:
+            recording.close()
+        seconds = time.perf_counter() - t_start
+        summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
+                   "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
+                   "printed_settings": {f"{road}/{method}/{variant}": {"diverged": m["diverged"],
+                                                                      "diverged_at_s": m["diverged_at_s"],
+                                                                      "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"]}
+                                        for (road, method, variant), m in printed.items()},
+                   "observer_phase_sine": phase, "verdicts": claims,
+                   "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": [TUNE_TRANSIENT_S, TUNE_DURATION_S]}
+        write_json(tmp / "summary.json", summary)
+        (tmp / "report.md").write_text(report_markdown(summary, tables, results))
+    return summary

@@ -1,0 +1,154 @@
+"""Running a sweep's plan: batches on local processes or Dask, rows streamed to results.csv, the
+folder's manifest and fingerprint, resume, failures, Ctrl-C (the file format: qcsim.studies.sweep.plan)."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import os
+import pathlib
+import sys
+
+from qcsim.errors import QcsimInputError
+from qcsim.outputs.folders import MANIFEST, OutputDir, check_output_dir, manifest_document, write_json_atomic
+from qcsim.sim.metrics import RMS_COLUMNS
+from qcsim.studies.sweep.plan import SweepPlan, _config_for
+from qcsim.studies.sweep.summary import _write_parquet, plot_distributions, summarise, valid_rows
+
+RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[f"rms_{k}" for k in RMS_COLUMNS], "J")
+
+OUTPUT_NAMES = ("results.csv", "failures.csv", "results.parquet", "summary.json", "distribution.png", "sweep.toml")
+
+def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
+    """Worker: one batch of rows → their result dicts (module-level: picklable for processes and Dask)."""
+    from qcsim.sim.batch import run_batch
+
+    configs = [_config_for(base, settings) for _, settings in rows]
+    out = []
+    for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False)):
+        m = result.metrics
+        out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
+                    "diverged_reason": m["diverged_reason"],
+                    **{f"rms_{k}": v for k, v in m["rms"].items()}, "J": m["J"]})
+    return out
+
+def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> set[int]:
+    return {int(r["row"]) for r in valid_rows(results_csv, plan)[1]}
+
+def prepare_sweep(plan: SweepPlan, out_dir, *, resume: bool = False) -> OutputDir:
+    """Check the sweep's folder before any run: new, empty, or this sweep's own (module docstring)."""
+    if isinstance(out_dir, OutputDir):
+        return out_dir
+    target = check_output_dir(out_dir, command="sweep", names=OUTPUT_NAMES)
+    manifest = target.manifest
+    if manifest is None:
+        return target
+    if manifest.get("command") != "sweep":
+        raise QcsimInputError("--out", str(target.path), f"a sweep's folder (this one was written by "
+                                                         f"`qcsim {manifest.get('command')}`); nothing was changed")
+    if "results.csv" in target.previous and not resume:
+        raise QcsimInputError("--out", str(target.path), "a folder without a sweep's results, or --resume to "
+                                                         "continue it; nothing was changed")
+    if resume and manifest.get("plan_fingerprint") != plan.fingerprint:
+        raise QcsimInputError("--resume", str(target.path), "the same sweep plan as the folder's (the sweep file "
+                                                            "changed: other rows, settings or draws); nothing "
+                                                            "was changed")
+    return target
+
+def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = None, resume: bool = False,
+              progress: bool = True, command_line=None) -> dict:
+    """Run the plan's rows in batches; results stream into out_dir/results.csv. Returns the summary.
+
+    out_dir: a path (checked by `prepare_sweep`) or the OutputDir it returned.
+    """
+    from tqdm import tqdm
+
+    target = prepare_sweep(plan, out_dir, resume=resume)
+    out = target.path
+    results_csv, failures_csv = out / "results.csv", out / "failures.csv"
+    fields = ["row", *plan.setting_paths, *RESULT_FIELDS]
+    extra = {"command_line": command_line, "plan_fingerprint": plan.fingerprint}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / MANIFEST, manifest_document(target, {*target.previous, "results.csv", "sweep.toml"},
+                                                        complete=False, extra=extra))
+    _write_text_atomic(out / "sweep.toml", plan.text)
+    header, kept = valid_rows(results_csv, plan)
+    if header != fields:
+        kept = []
+    if not results_csv.exists() or header != fields or len(kept) != _data_lines(results_csv):
+        _rewrite_csv(results_csv, fields, kept)  # drop rows cut short, keep the complete ones
+    done = {int(r["row"]) for r in kept}
+    todo = [r for r in plan.rows if r[0] not in done]
+    batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
+    own = executor is None
+    if own:
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=_ignore_sigint)
+    failures = []
+    bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
+    interrupted = False
+    try:
+        with results_csv.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
+            for future in concurrent.futures.as_completed(futures):
+                batch = futures[future]
+                try:
+                    rows = future.result()
+                except Exception as e:  # a failed batch: name its rows, keep going
+                    failures += [(row_id, f"{type(e).__name__}: {e}") for row_id, _ in batch]
+                    bar.update(len(batch))
+                    continue
+                for row in rows:
+                    writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in fields})
+                f.flush()
+                os.fsync(f.fileno())
+                bar.update(len(rows))
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        bar.close()
+        if own:
+            if interrupted:  # stop now: running batches are lost either way, completed rows are on disk
+                for process in list((getattr(executor, "_processes", None) or {}).values()):
+                    process.terminate()
+            executor.shutdown(wait=not interrupted, cancel_futures=True)
+    if failures:
+        tmp = out / ".failures.csv.tmp"
+        with tmp.open("w", newline="") as f:
+            csv.writer(f).writerows([("row", "error"), *failures])
+        os.replace(tmp, failures_csv)
+    elif "failures.csv" in target.previous:
+        failures_csv.unlink(missing_ok=True)  # qcsim's own, from an earlier try: every row has now completed
+    summary = summarise(results_csv)
+    summary["failed_rows"] = [row for row, _ in failures]
+    write_json_atomic(out / "summary.json", summary)
+    _write_parquet(results_csv, out / "results.parquet")
+    plot_distributions(results_csv, out / "distribution.png")
+    files = ["results.csv", "sweep.toml", "summary.json", "results.parquet", "distribution.png"]
+    files += ["failures.csv"] if failures else []
+    write_json_atomic(out / MANIFEST, manifest_document(target, files, complete=True, extra=extra))
+    return summary
+
+def _ignore_sigint() -> None:
+    """Worker processes leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+def _data_lines(path: pathlib.Path) -> int:
+    with path.open(newline="") as f:
+        return max(0, sum(1 for _ in csv.reader(f)) - 1)
+
+def _rewrite_csv(path: pathlib.Path, fields, rows) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+def _write_text_atomic(path: pathlib.Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)

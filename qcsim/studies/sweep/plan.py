@@ -1,0 +1,150 @@
+"""Sweeps and Monte Carlo: many runs from one TOML file, in batches, on local processes or Dask.
+
+File layout (every setting path is TABLE.FIELD of a run config: run.method, road.seed,
+rig.m1_kg, controller.us_star, ...; the tables as in `qcsim run --config`):
+
+    [base]                                  # the run every row starts from
+    run = { duration_s = 10.0, transient_s = 2.0 }
+    road = { kind = "random", rms_m = 0.001 }
+    [grid]                                  # every combination of these values
+    "run.method" = ["A", "B", "C", "D"]
+    [random]                                # Monte Carlo: `samples` draws, the same for every grid point
+    samples = 200
+    seed = 0
+    "road.seed" = { integers = [0, 1000000] }
+    "rig.m1_kg" = { uniform = [0.8, 1.2], relative = true }     # ±20 % of the base value
+    [sweep]
+    batch_size = 100                        # rigs stepped together (memory: see qcsim.sim.batch)
+    nthread = 1                             # MuJoCo threads per batch
+
+Rows = grid points × samples. Each batch's rows are appended to results.csv as soon as it is done
+(flushed), so Ctrl-C or a failed batch keeps everything completed; `--resume` skips the rows
+already there. Failed rows are listed in failures.csv with the error.
+
+The output folder (qcsim.outputs.folders) is new, empty, or a sweep's own: its manifest holds the
+fingerprint of the expanded plan (every row's settings), and `--resume` refuses a folder whose
+plan differs. A row of results.csv that does not parse (a line cut short by a kill) is dropped and
+run again. sweep.toml is the sweep file as given, so `qcsim sweep --config sweep.toml` reruns it."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import pathlib
+
+import numpy as np
+
+from qcsim.errors import QcsimInputError
+from qcsim.sim.config import build_config, parse_toml
+
+TABLES = ("run", "road", "rig", "controller", "noise")
+
+@dataclasses.dataclass(frozen=True)
+class SweepPlan:
+    base: dict
+    rows: list          # [(row_id, {path: value})]
+    setting_paths: tuple
+    batch_size: int
+    nthread: int
+    text: str = ""      # the sweep file as given
+
+    @property
+    def fingerprint(self) -> str:
+        """SHA-256 of the expanded plan: the base run and every row's settings (the batching aside)."""
+        doc = json.dumps({"base": self.base, "rows": self.rows}, sort_keys=True, default=repr)
+        return hashlib.sha256(doc.encode()).hexdigest()
+
+def _split(path: str):
+    table, _, field = path.partition(".")
+    if table not in TABLES or not field:
+        raise QcsimInputError("setting", path, "TABLE.FIELD with TABLE one of " + ", ".join(TABLES))
+    return table, field
+
+def _config_for(base: dict, settings: dict):
+    tables = {t: dict(base.get(t, {})) for t in TABLES}
+    for path, value in settings.items():
+        table, field = _split(path)
+        tables[table][field] = value
+    return build_config(tables)
+
+def load_plan(path) -> SweepPlan:
+    """Parse and validate a sweep file completely (every row's config is built) before any run."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise QcsimInputError("config", str(path), "an existing sweep TOML file")
+    data = parse_toml(path, "config")
+    for key in data:
+        if key not in ("base", "grid", "random", "sweep"):
+            raise QcsimInputError(f"sweep.{key}", data[key], "tables [base], [grid], [random], [sweep]")
+    base = data.get("base", {})
+    grid = data.get("grid", {})
+    for name, table in (("base", base), ("grid", grid), ("random", data.get("random", {})),
+                        ("sweep", data.get("sweep", {}))):
+        if not isinstance(table, dict):
+            raise QcsimInputError(f"sweep.{name}", table, f"a table [{name}]")
+    for table, values in base.items():
+        if table not in TABLES or not isinstance(values, dict):
+            raise QcsimInputError(f"base.{table}", values, "tables " + ", ".join(TABLES))
+    for setting, values in grid.items():
+        _split(setting)
+        if not isinstance(values, list) or not values:
+            raise QcsimInputError(f"grid.{setting}", values, "a non-empty list of values")
+    random_table = dict(data.get("random", {}))
+    samples = random_table.pop("samples", 1 if not random_table or random_table.keys() <= {"seed"} else None)
+    seed = random_table.pop("seed", 0)
+    if samples is None or isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise QcsimInputError("random.samples", samples, "a whole number >= 1")
+    rng = np.random.default_rng(seed)
+    base_config = _config_for(base, {})
+    draws = {}
+    for setting, spec in random_table.items():
+        draws[setting] = _draw(setting, spec, samples, rng, _base_value(base_config, *_split(setting)))
+    sweep = data.get("sweep", {})
+    batch_size, nthread = sweep.get("batch_size", 100), sweep.get("nthread", 1)
+    for name, value in (("sweep.batch_size", batch_size), ("sweep.nthread", nthread)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < (1 if "batch" in name else 0):
+            raise QcsimInputError(name, value, "a whole number >= 1" if "batch" in name else "a whole number >= 0")
+    paths = tuple(grid) + tuple(draws)
+    rows = []
+    for point in itertools.product(*grid.values()) if grid else [()]:
+        for i in range(samples):
+            settings = dict(zip(grid, point))
+            settings.update({k: v[i] for k, v in draws.items()})
+            rows.append((len(rows), settings))
+    from qcsim.sim.batch import check_batchable
+
+    check_batchable([_config_for(base, settings) for _, settings in rows], name="sweep")  # every row valid and batchable
+    return SweepPlan(base, rows, paths, batch_size, nthread, path.read_text())
+
+def _base_value(config, table, field):
+    """The base run's value of a setting (given in [base] or a default), for relative draws."""
+    if table == "road":
+        return getattr(config.make_road(), field, None)
+    if table == "controller":
+        control = config.control
+        for holder in (control, control.weights, control.settings):
+            if hasattr(holder, field):
+                return getattr(holder, field)
+        return None
+    holder = config if table == "run" else getattr(config, table)
+    return getattr(holder, field if table != "run" else field, None)
+
+def _draw(setting, spec, n, rng, base_value):
+    if not isinstance(spec, dict) or len([k for k in spec if k != "relative"]) != 1:
+        raise QcsimInputError(f"random.{setting}", spec, "{ uniform = [low, high] } or { integers = [low, high] }")
+    kind = next(k for k in spec if k != "relative")
+    bounds = spec[kind]
+    if (kind not in ("uniform", "integers") or not isinstance(bounds, list) or len(bounds) != 2
+            or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds) or not bounds[0] < bounds[1]):
+        raise QcsimInputError(f"random.{setting}", spec, "uniform or integers with [low, high], low < high, finite")
+    if kind == "integers":
+        return [int(v) for v in rng.integers(int(bounds[0]), int(bounds[1]), n)]
+    values = rng.uniform(bounds[0], bounds[1], n)
+    if spec.get("relative"):
+        if not isinstance(base_value, (int, float)) or isinstance(base_value, bool):
+            raise QcsimInputError(f"random.{setting}", spec, "relative = true needs a numeric base value")
+        values = values * base_value
+    return [float(v) for v in values]
