@@ -149,11 +149,11 @@ def check_output_file(text, *, flag: str = "--rrd", out: OutputDir | None = None
     """Check a recording path before anything runs. `reserved` are names the command writes into
     `out` itself (a recording may not take one of them)."""
     path = _absolute(text, flag)
-    if suffix and path.suffix != suffix:
-        raise QcsimInputError(flag, str(text), f"a file name ending in {suffix}")
     _check_parents(path, flag)
     if path.is_dir():
         raise QcsimInputError(flag, str(path), "a file (this is a folder)")
+    if suffix and path.suffix != suffix:
+        raise QcsimInputError(flag, str(text), f"a file name ending in {suffix}")
     inside = None
     if out is not None and out.path in path.parents:
         inside = path.relative_to(out.path).as_posix()

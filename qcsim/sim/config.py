@@ -257,7 +257,10 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
     control = ControlConfig.from_table(merged["controller"])
     config = RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
-    road_rate_warnings(config.make_road(), config.rig)  # validate the road now, before any run starts
+    road = config.make_road()  # built and checked now, before any run starts
+    road_rate_warnings(road, config.rig)
+    if config.duration_s > road.end_s + 1e-12:
+        raise QcsimInputError("run.duration_s", config.duration_s, f"at most the road file's length, {road.end_s} s")
     return config
 
 
