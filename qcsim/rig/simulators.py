@@ -23,10 +23,12 @@ from qcsim.rig.params import RigParameters
 # file qcsim did not ask for, in the user's folder. qcsim keeps the text instead; every warning
 # still fails its run (MujocoPlant.engine_warning reads the model data's warning counters).
 ENGINE_MESSAGES: list[str] = []
+_WARNINGS = [0]  # warnings MuJoCo has raised in this process (it calls the handler on a type's first)
 
 
 def _keep_warning(text: str) -> None:
     ENGINE_MESSAGES[:] = [*ENGINE_MESSAGES[-9:], text]
+    _WARNINGS[0] += 1
 
 
 mujoco.set_mju_user_warning(_keep_warning)
@@ -66,6 +68,7 @@ class MujocoPlant:
         self.road = road
         self.data = mujoco.MjData(self.model)
         self.delay = DelayLine(1, self.params.delay_periods, self.params.force_limit_N)
+        self._warnings_at_reset = -1  # until reset(): engine_warning() reads the data's counters
         obj = mujoco.mjtObj
         self._vib = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "vibrator")
         self._pneu = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "pneumatic")
@@ -82,6 +85,7 @@ class MujocoPlant:
         """Back to rest at t = 0, for a run of `n_periods` control periods (forces come per block)."""
         p = self.params
         mujoco.mj_resetData(self.model, self.data)
+        self._warnings_at_reset = _WARNINGS[0]
         self.delay.reset()
         self._n_periods = n_periods
         self._forces = np.zeros(0)
@@ -105,6 +109,8 @@ class MujocoPlant:
     def engine_warning(self) -> str | None:
         """The first MuJoCo warning raised so far in this run, or None. Any warning fails the run:
         MuJoCo answers a bad state by resetting it and a bad control by discarding it, silently."""
+        if _WARNINGS[0] == self._warnings_at_reset:
+            return None  # the common case, checked every tick: no warning anywhere since the reset
         w = self.data.warning
         for k in range(int(mujoco.mjtWarning.mjNWARNING)):
             if w[k].number > 0:
