@@ -22,6 +22,7 @@ class DelayLine:
         self.periods = periods
         limit = np.inf if limit is None else limit
         self.limit = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
+        self.unbounded = bool(np.all(np.isinf(self.limit)))
         self.queue = np.zeros((n, periods))
         self.applied = np.zeros(n)
 
@@ -30,6 +31,8 @@ class DelayLine:
         self.applied[:] = 0.0
 
     def _clip(self, u):
+        if self.unbounded:  # np.clip to ±inf changes no value (not NaN, not −0.0): skip it on the hot path
+            return u.copy()
         return np.clip(u, -self.limit, self.limit) if u.ndim == 1 else np.clip(u, -self.limit[:, None], self.limit[:, None])
 
     def push(self, u_command):

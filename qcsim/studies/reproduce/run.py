@@ -71,7 +71,9 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                 printed[road_name, method, variant] = result.metrics
         bar.update(2)
         # 3. The paper's experimental tuning, in simulation, on the sine road.
-        tune_base = build_config({"run": {"method": "A", "duration_s": TUNE_DURATION_S, "transient_s": TUNE_TRANSIENT_S},
+        # Candidates as long as `qcsim tune`'s, or as the reproduction's runs if those are shorter.
+        tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
+        tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
                                   "road": road_settings["sine"]})
         tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD),
                  "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD)}
@@ -113,7 +115,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                                                                       "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"]}
                                         for (road, method, variant), m in printed.items()},
                    "observer_phase_sine": phase, "verdicts": claims,
-                   "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": [TUNE_TRANSIENT_S, TUNE_DURATION_S]}
+                   "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": list(tune_window)}
         write_json(tmp / "summary.json", summary)
         (tmp / "report.md").write_text(report_markdown(summary, tables, results))
     return summary
