@@ -97,13 +97,13 @@ def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
     as calibrating one road at a time; and an independent run at that amplitude hits the target."""
     from qcsim.studies.calibrate import calibrate_amplitudes
 
-    jobs = [(build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0}, "road": {"kind": kind}}), target)
+    jobs = [(build_config({"run": {"method": "C", "duration_s": 4.0, "transient_s": 1.0}, "road": {"kind": kind}}), target)
             for kind, target in (("sine", 1.74), ("random", 1.32))]
     together = calibrate_amplitudes(jobs, nthread=2)
     for (config, target), cal in zip(jobs, together):
         assert cal == calibrate_amplitude(config, target)
         field = "amplitude_m" if config.road["kind"] == "sine" else "rms_m"
-        check = run(build_config({"run": {"method": "C", "duration_s": 6.0, "transient_s": 2.0},
+        check = run(build_config({"run": {"method": "C", "duration_s": 4.0, "transient_s": 1.0},
                                   "road": {"kind": config.road["kind"], field: cal.amplitude_m}}))
         assert check.metrics["rms"]["acc_z1"] == pytest.approx(target, rel=5e-3)
 
