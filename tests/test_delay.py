@@ -12,20 +12,22 @@ from qcsim.sim.simulation import simulate
 
 
 @pytest.mark.parametrize("timestep_s, delay_s", [(5e-4, 0.04), (1e-3, 0.04), (5e-4, 0.02), (5e-4, 0.0)])
-def test_commanded_step_reaches_the_actuator_exactly_d_later(monkeypatch, timestep_s, delay_s):
-    """Record the force MuJoCo applies during every physics step; count steps from the command."""
+def test_commanded_step_reaches_the_actuator_exactly_d_later(timestep_s, delay_s):
+    """Record the force MuJoCo applies during every physics step (the actuator-force sensor of each
+    step the rollout returns); count steps from the command."""
     params = RigParameters.default().replace(timestep_s=timestep_s, delay_s=delay_s)
     plant = MujocoPlant(params, SineRoad(amplitude_m=1e-3))
-    pneumatic = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
+    sensor = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_SENSOR, "pneumatic_force")
+    adr = plant.model.sensor_adr[sensor]
     applied = []
-    real_step = mujoco.mj_step
+    real_advance = plant.advance
 
-    def recording_step(m, d):
-        mujoco.mj_forward(m, d)  # pure: computes the actuator force this step will apply
-        applied.append(d.actuator_force[pneumatic])
-        real_step(m, d)
+    def recording_advance(u):
+        acc = real_advance(u)
+        applied.extend(plant._out_sensor[0, :plant.steps, adr])  # the steps of this control period
+        return acc
 
-    monkeypatch.setattr(mujoco, "mj_step", recording_step)
+    plant.advance = recording_advance
     command_tick = 7
     simulate(plant, StepController(command_tick, 123.0), duration_s=0.2)
     applied = np.array(applied)

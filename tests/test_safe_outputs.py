@@ -168,13 +168,12 @@ def test_a_force_mujoco_would_discard_ends_the_run_as_diverged():
     # And MuJoCo's own warnings are read back, never passed over: a control it discards.
     plant = MujocoPlant(config.rig, config.make_road())
     plant.reset(10)
-    plant.advance(0.0)
-    assert plant.engine_warning() is None
-    plant.data.ctrl[:] = 0
-    plant.delay.push(1e12)
+    plant.advance(np.zeros(1))
+    assert plant.failures() == [None]
     for _ in range(plant.params.delay_periods + 1):
-        plant.advance(1e12)
-    assert "mjWARN_BADCTRL" in plant.engine_warning()
+        plant.advance(np.array([1e12]))
+    assert "mjWARN_BADCTRL" in plant.failures()[0]
+    plant.close()
 
 
 def test_view_reports_a_failing_viewer(tmp_path, monkeypatch, capsys):

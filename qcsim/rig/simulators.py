@@ -1,6 +1,7 @@
-"""Plants the control loop can drive: the 3-DOF rig in MuJoCo, and the analytic models in scipy.
+"""Plants the control loop can drive: N ≥ 1 rigs of the 3-DOF MJCF in MuJoCo (`MujocoRigs`; one
+rig: `MujocoPlant`), and the analytic models in scipy (`ScipyPlant`).
 
-A plant advances one control period Δt at a time with a commanded force u, applies it after the
+A plant advances one control period Δt at a time with commanded forces u (one per rig), applies them after the
 pneumatic delay d = l·Δt through a `DelayLine` (zero-order hold), and reports its signals at the
 sampling instants. Signals (`PLANT_COLUMNS`, SI units in the names):
   acc_z1 (S1, gravity removed), vel_z1, z1, vel_z2, z2, road w, suspension displacement z1 − z2,
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from mujoco import rollout as mj_rollout
 
 from qcsim.controllers.delay import DelayLine
 from qcsim.rig import analytic
@@ -21,7 +23,7 @@ from qcsim.rig.params import RigParameters
 
 # MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the working folder: a
 # file qcsim did not ask for, in the user's folder. qcsim keeps the text instead; every warning
-# still fails its run (MujocoPlant.engine_warning reads the model data's warning counters).
+# still fails its run (MujocoRigs.failures reads the data's warning counters, or their effects).
 ENGINE_MESSAGES: list[str] = []
 _WARNINGS = [0]  # warnings MuJoCo has raised in this process (it calls the handler on a type's first)
 
@@ -51,64 +53,99 @@ PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", 
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
 
 
-class MujocoPlant:
-    """The 3-DOF rig of `models/quarter_car.xml`, stepped by MuJoCo.
+class MujocoRigs:
+    """N ≥ 1 rigs of `models/quarter_car.xml`, stepped together by `mujoco.rollout` in C (threads
+    `nthread`): the one MuJoCo engine, for one run (N = 1) and for batches alike.
 
-    The vibrator force f_e = K·w is set every physics step from the road at the step's midpoint
-    (second-order accurate for a force held over the step). The pneumatic actuator's ctrl holds
-    the delayed force over each control period.
+    The vibrator force f_e = K·w is set for every physics step from the road at the step's midpoint
+    (second-order accurate for a force held over the step); the pneumatic force is held over each
+    control period through one DelayLine (eq. 23). With no controller in the loop (`open_loop`:
+    every command is 0) MuJoCo steps `chunk` control periods per call.
+
+    The loop's interface (qcsim.sim.simulation.run_loop), shared with ScipyPlant:
+      reset(n_periods); sample(acceleration) -> (N, len(PLANT_COLUMNS)) rows at this tick, the
+      body acceleration computed only if asked (else 0, and `advance` returns it); failures() ->
+      a reason or None per rig; advance(u (N,)) -> the acceleration of the tick just sampled (the
+      rollout's sensors at its first step); finish() -> the acceleration at the last tick.
     """
 
-    dof = 3
     name = "3dof"
 
-    def __init__(self, params: RigParameters, road, *, xml_path=RIG_XML):
-        self.model = build_model(params, xml_path=xml_path)
-        self.params = read_parameters(self.model)
-        self.road = road
-        self.data = mujoco.MjData(self.model)
-        self.delay = DelayLine(1, self.params.delay_periods, self.params.force_limit_N)
-        self._warnings_at_reset = -1  # until reset(): engine_warning() reads the data's counters
+    def __init__(self, params, roads, *, nthread: int = 0, open_loop: bool = False, models=None):
+        self.models = list(models) if models is not None else [build_model(p) for p in params]
+        self.params_list = [read_parameters(m) for m in self.models]
+        self.roads = list(roads)
+        self.n = len(self.models)
+        p0 = self.params_list[0]
+        self.steps, self.dt, self.h = p0.steps_per_control, p0.control_period_s, p0.timestep_s
+        self.nthread = nthread
+        m0 = self.models[0]
         obj = mujoco.mjtObj
-        self._vib = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "vibrator")
-        self._pneu = mujoco.mj_name2id(self.model, obj.mjOBJ_ACTUATOR, "pneumatic")
-        adr = lambda s: int(self.model.sensor_adr[mujoco.mj_name2id(self.model, obj.mjOBJ_SENSOR, s)])
-        self._acc = adr("S1_body_accelerometer") + 2  # z component
-        self._sensor = [adr(s) for s in ("S2_body_velocity", "S4_body_position", "S3_wheel_velocity",
-                                         "S5_wheel_position", "S6_table_position", "pneumatic_force")]
-        self._forces = np.zeros(0)
-        self._road_at_ticks = np.zeros(1)
-        self._n_periods = 0
-        self._tick = 0
+        self._vib = mujoco.mj_name2id(m0, obj.mjOBJ_ACTUATOR, "vibrator")
+        self._pneu = mujoco.mj_name2id(m0, obj.mjOBJ_ACTUATOR, "pneumatic")
+        self._acc = int(m0.sensor_adr[mujoco.mj_name2id(m0, obj.mjOBJ_SENSOR, "S1_body_accelerometer")]) + 2
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._nstate = mujoco.mj_stateSize(m0, self._spec)
+        self.datas = [mujoco.MjData(m0) for _ in range(max(nthread, 1))]
+        self.data = self.datas[0]  # for N = 1 with nthread 0: the rig's own data (its warning counters)
+        self.delay = DelayLine(self.n, p0.delay_periods, [np.inf if p.force_limit_N is None else p.force_limit_N
+                                                          for p in self.params_list])
+        self._gravity = np.array([p.gravity_m_per_s2 for p in self.params_list])
+        self._ratio = np.array([p.tire_deflection_ratio for p in self.params_list])
+        self.chunk = _open_loop_chunk(self.n) if open_loop else 1
+        self._control = np.zeros((self.n, self.chunk * self.steps, m0.nu))
+        self._out_state = np.empty((self.n, self.chunk * self.steps, self._nstate))
+        self._out_sensor = np.empty((self.n, self.chunk * self.steps, m0.nsensordata))
+        self._roller = None
+
+    @property
+    def model(self):
+        return self.models[0]
+
+    @property
+    def params(self):
+        return self.params_list[0]
 
     def reset(self, n_periods: int) -> None:
-        """Back to rest at t = 0, for a run of `n_periods` control periods (forces come per block)."""
-        p = self.params
-        mujoco.mj_resetData(self.model, self.data)
+        """Back to rest at t = 0, for a run of `n_periods` control periods (road forces come per block)."""
+        self.ticks, self.tick = n_periods, 0
+        self.state = np.empty((self.n, self._nstate))
+        for k, m in enumerate(self.models):
+            mujoco.mj_resetData(m, self.data)
+            mujoco.mj_getState(m, self.data, self.state[k], self._spec)
         self._warnings_at_reset = _WARNINGS[0]
+        self.w_ticks = np.stack([r(np.arange(n_periods + 1) * self.dt) for r in self.roads])
+        self._forces = np.empty((self.n, min(ROAD_BLOCK_PERIODS, max(n_periods, 1)) * self.steps))
         self.delay.reset()
-        self._n_periods = n_periods
-        self._forces = np.zeros(0)
-        self._road_at_ticks = self.road(np.arange(n_periods + 1) * p.control_period_s)
-        self._tick = 0
+        self.close()
+        self._roller = mj_rollout.Rollout(nthread=self.nthread)
 
-    def advance(self, u_command_N: float) -> None:
-        m, d = self.model, self.data
-        d.ctrl[self._pneu] = self.delay.push(np.array([u_command_N]))[0]
-        steps = self.params.steps_per_control
-        offset = self._tick % ROAD_BLOCK_PERIODS
-        if offset == 0:
-            n = min(ROAD_BLOCK_PERIODS, self._n_periods - self._tick)
-            self._forces = vibrator_forces(self.road, self.params, self._tick, n)
-        ctrl, vib, step = d.ctrl, self._vib, mujoco.mj_step
-        for f in self._forces[offset * steps:(offset + 1) * steps]:
-            ctrl[vib] = f
-            step(m, d)
-        self._tick += 1
+    def close(self) -> None:
+        if self._roller is not None:
+            self._roller.close()
+            self._roller = None
 
-    def engine_warning(self) -> str | None:
-        """The first MuJoCo warning raised so far in this run, or None. Any warning fails the run:
-        MuJoCo answers a bad state by resetting it and a bad control by discarding it, silently."""
+    def sample(self, acceleration: bool = False) -> np.ndarray:
+        i, s = self.tick, self.state
+        z1, z2, wp, v1, v2 = s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5]
+        rows = np.column_stack([np.zeros(self.n), v1, z1, v2, z2, self.w_ticks[:, i], z1 - z2,
+                                self._ratio * (z2 - wp), self.delay.upcoming(), wp])
+        if acceleration:
+            rows[:, 0] = self._forward_acceleration()
+        return rows
+
+    def failures(self) -> list:
+        """Per rig: why this tick's state ends its run (a reset by MuJoCo, a MuJoCo warning), or None.
+        (Values that are not finite, or too large, the loop itself checks.)"""
+        t = self.tick * self.steps * self.h
+        in_time = np.abs(self.state[:, 0] - t) < 1e-9 * max(1.0, t) + 1e-12
+        out = [None if ok else "MuJoCo reset the state after a warning (bad acceleration, position or velocity)"
+               for ok in in_time]
+        if self.n == 1 and self.nthread == 0:  # the rig's own data: every warning counter is its own
+            out[0] = self._warning() or out[0]
+        return out
+
+    def _warning(self) -> str | None:
         if _WARNINGS[0] == self._warnings_at_reset:
             return None  # the common case, checked every tick: no warning anywhere since the reset
         w = self.data.warning
@@ -118,65 +155,111 @@ class MujocoPlant:
                 return f"MuJoCo warning {mujoco.mjtWarning(k).name} (info {w[k].lastinfo}){text}"
         return None
 
-    def sample(self) -> np.ndarray:
-        m, d, p = self.model, self.data, self.params
-        d.ctrl[self._pneu] = self.delay.upcoming()[0]
-        mujoco.mj_forward(m, d)  # the sensors of this state (mj_step leaves pre-step values)
-        s = d.sensordata
-        v1, z1, v2, z2, wp, u = (s[i] for i in self._sensor)
-        w = float(self._road_at_ticks[self._tick])
-        return np.array([s[self._acc] - p.gravity_m_per_s2, v1, z1, v2, z2, w, z1 - z2,
-                         p.tire_deflection_ratio * (z2 - wp), u, wp])
+    def advance(self, u_command_N) -> np.ndarray:
+        i, steps = self.tick, self.steps
+        applied = self.delay.push(np.asarray(u_command_N, dtype=float))
+        offset = i % ROAD_BLOCK_PERIODS
+        if offset == 0:  # the next road block, the same bits for one rig or many, into one buffer
+            block = min(ROAD_BLOCK_PERIODS, self.ticks - i)
+            for k, (road, p) in enumerate(zip(self.roads, self.params_list)):
+                self._forces[k, :block * steps] = vibrator_forces(road, p, i, block)
+        j = i % self.chunk  # this tick's place in the chunk of periods stepped by one rollout call
+        if j == 0:
+            span = min(self.chunk, self.ticks - i)
+            self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
+            self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
+            self._roller.rollout(self.models, self.datas, self.state, self._control[:, :span * steps],
+                                 nstep=span * steps, state=self._out_state[:, :span * steps],
+                                 sensordata=self._out_sensor[:, :span * steps], skip_checks=True)
+        acc = self._out_sensor[:, j * steps, self._acc] - self._gravity
+        self.state = self._out_state[:, (j + 1) * steps - 1].copy()
+        self.tick += 1
+        return acc
+
+    def finish(self) -> np.ndarray:
+        """The acceleration at the last tick (no step follows it); releases the rollout threads."""
+        self.close()
+        return self._forward_acceleration()
+
+    def _forward_acceleration(self) -> np.ndarray:
+        """S1 at this tick's state, one forward pass per rig (the same bits as the rollout's first step)."""
+        d, out = self.data, np.empty(self.n)
+        upcoming = self.delay.upcoming()
+        for k, m in enumerate(self.models):
+            mujoco.mj_setState(m, d, self.state[k], self._spec)
+            d.ctrl[self._pneu] = upcoming[k]
+            mujoco.mj_forward(m, d)
+            out[k] = d.sensordata[self._acc] - self._gravity[k]
+        return out
+
+
+class MujocoPlant(MujocoRigs):
+    """One rig (N = 1) of MujocoRigs, in this process's thread."""
+
+    def __init__(self, params: RigParameters, road, *, xml_path=RIG_XML):
+        super().__init__([params], [road], models=[build_model(params, xml_path=xml_path)])
+
+
+def _open_loop_chunk(n: int) -> int:
+    """Control periods per rollout call for open-loop rigs: a divisor of ROAD_BLOCK_PERIODS (so a
+    chunk never straddles a road block), at most 100, with its outputs (about 2.5 kB a period and
+    rig) held to about 16 MB."""
+    for chunk in (100, 50, 25, 20, 10, 5, 4, 2, 1):
+        if ROAD_BLOCK_PERIODS % chunk == 0 and n * chunk <= 6400:
+            return chunk
+    return 1
 
 
 class ScipyPlant:
-    """The analytic rig (scipy, `qcsim.rig.analytic`): 2-DOF reduced (eq. 2, 5) or 3-DOF (eq. 2-4)."""
+    """The analytic rig (scipy, `qcsim.rig.analytic`), one rig: 2-DOF reduced (eq. 2, 5) or 3-DOF
+    (eq. 2-4), with MujocoRigs's interface for the loop."""
+
+    n = 1
 
     def __init__(self, params: RigParameters, road, *, dof: int = 2):
         if dof not in (2, 3):
             raise QcsimInputError("dof", dof, "2 or 3")
         self.params, self.road, self.dof = params, road, dof
+        self.params_list = [params]
+        self.dt = params.control_period_s
         self.name = f"{dof}dof" if dof == 2 else "3dof-scipy"
         self.delay = DelayLine(1, params.delay_periods, params.force_limit_N)
         self._y = np.zeros(2 * dof)
-        self._tick = 0
-
-    def engine_warning(self) -> str | None:
-        return None  # scipy raises instead (qcsim.rig.analytic.integrate_interval)
+        self.tick = 0
+        self._acc = np.zeros(1)
 
     def reset(self, n_periods: int) -> None:
         self._y = np.zeros(2 * self.dof)
-        self._tick = 0
+        self.tick = 0
         self.delay.reset()
 
-    def advance(self, u_command_N: float) -> None:
-        applied = float(self.delay.push(np.array([u_command_N]))[0])
-        dt = self.params.control_period_s
-        t0 = self._tick * dt
-        self._y = analytic.integrate_interval(self.dof, self._y, t0, t0 + dt, self.params, self.road, applied)
-        self._tick += 1
+    def failures(self) -> list:
+        return [None]  # scipy raises instead (qcsim.rig.analytic.integrate_interval)
 
-    def sample(self) -> np.ndarray:
+    def advance(self, u_command_N) -> np.ndarray:
+        applied = float(self.delay.push(np.asarray(u_command_N, dtype=float))[0])
+        t0 = self.tick * self.dt
+        self._y = analytic.integrate_interval(self.dof, self._y, t0, t0 + self.dt, self.params, self.road, applied)
+        self.tick += 1
+        return self._acc
+
+    def finish(self) -> np.ndarray:
+        return self._acc
+
+    def close(self) -> None:
+        pass
+
+    def sample(self, acceleration: bool = True) -> np.ndarray:
         p, y = self.params, self._y
-        t = self._tick * p.control_period_s
+        t = self.tick * self.dt
         u = float(self.delay.upcoming()[0])
         w = float(self.road(t))
         acc = analytic.RHS[self.dof](t, y, p, lambda _t: w, u)[1]
+        self._acc = np.array([acc])
         z1, v1, z2, v2 = y[:4]
         if self.dof == 3:
             wp = y[4]
             tire = p.tire_deflection_ratio * (z2 - wp)
         else:
             wp, tire = w, z2 - w
-        return np.array([acc, v1, z1, v2, z2, w, z1 - z2, tire, u, wp])
-
-
-def make_plant(kind: str, params: RigParameters, road):
-    """The plant a run names (`run.plant`): `3dof`, the MuJoCo rig; `2dof`, the reduced analytic
-    model of eq. 2 and 5. (The analytic 3-DOF model, ScipyPlant(dof=3), is the tests' and the
-    benchmark's independent answer, not a plant to run on.)"""
-    if kind == "3dof":
-        return MujocoPlant(params, road)
-    if kind == "2dof":
-        return ScipyPlant(params, road, dof=2)
-    raise QcsimInputError("run.plant", kind, "one of 3dof, 2dof")
+        return np.array([[acc, v1, z1, v2, z2, w, z1 - z2, tire, u, wp]])

@@ -13,13 +13,10 @@ from qcsim.controllers.lq import DESIGNS, design_lq
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription
 from qcsim.rig.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
-from qcsim.sim import metrics as metrics_mod
 from qcsim.sim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
 from qcsim.errors import QcsimInputError
 from qcsim.outputs.folders import check_output_dir, output_dir, write_columns_csv, write_json
 from qcsim.rig.model import rig_geometry
-from qcsim.rig.simulators import make_plant
-from qcsim.sim.simulation import simulate
 
 
 LAWS = {"A": SlidingModeController, "B": LQController, "D": ConventionalSlidingModeController}
@@ -109,19 +106,14 @@ class RunResult:
 
 
 def run(config: RunConfig) -> RunResult:
-    """Simulate one configured run and compute its metrics (nothing written)."""
-    plant = make_plant(config.plant, config.rig, config.make_road())
-    design = None
-    if config.method != "C":  # one design, for the controller and its stability report
-        design = solve_design(plant_description(plant.params, config.control.design_weights), config.control.design)
-    controller = make_controller(config.method, plant.params, config.control, design)
-    trajectory = simulate(plant, controller, duration_s=config.duration_s, noise=config.noise)
-    result_metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
-    psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
-    stability = None if design is None else stability_report(plant.params, config.control,
-                                                             designs={config.control.design: design})
-    geometry = rig_geometry(plant.model) if hasattr(plant, "model") else None
-    return RunResult(config, plant.params, trajectory, result_metrics, psd, stability, geometry)
+    """Simulate one configured run and compute its metrics (nothing written): the one engine and
+    loop of batches, with one rig (qcsim.sim.batch)."""
+    from qcsim.rig.simulators import ScipyPlant
+    from qcsim.sim.batch import run_batch, run_configs
+
+    if config.plant == "3dof":
+        return run_batch([config], stability=True)[0]
+    return run_configs([config], ScipyPlant(config.rig, config.make_road(), dof=2), stability=True)[0]
 
 
 def write_run_files(result: RunResult, folder) -> None:

@@ -1,9 +1,12 @@
-"""The closed loop: sample the sensors every Δt, call the controller, advance the plant.
+"""The closed loop, one for a single run and for a batch: every Δt sample the N rigs, call the
+controller, advance the plant (`run_loop`), as in dm_control's `rl/control.py`.
 
-One loop, as in dm_control's `rl/control.py`: sample → controller → plant.advance(Δt).
-The controller sees a `Measurement` (optionally with seeded sensor noise); the recorder keeps
-the true plant signals, the commanded force and the controller's own signals.
-A run that blows up stops at once and is reported as diverged with the time it happened.
+The plant is `MujocoRigs` (N ≥ 1 rigs, `mujoco.rollout`) or `ScipyPlant` (one analytic rig); the
+controller is the built-in pipeline (qcsim.sim.batch.PipelineControllers) or controller objects of
+the `controllers.base` interface (`PerRigControllers`, each seeing its rig's `Measurement`). Sensor
+noise is seeded per rig. The recorder keeps the true plant signals, the commanded force and the
+controller's own signals. A run that blows up stops at once and is reported as diverged with the
+time it happened and why; the others go on.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 
 from qcsim.controllers.base import Measurement
 from qcsim.errors import QcsimInputError, require_finite, require_seed
-from qcsim.rig.simulators import COL, PLANT_COLUMNS
+from qcsim.rig.simulators import COL, PLANT_COLUMNS, ROAD_BLOCK_PERIODS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
 # travel is a few centimetres, so a metre is far outside anything physical.
@@ -75,8 +78,127 @@ _MEASURED = [COL[c] for c in ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_
                               "u_applied_N")]
 
 
+class Noise:
+    """Each noisy rig's sensor noise, from its own generator (`SensorNoise.seed`): six standard normals
+    a tick (acc, vel_z1, z1, vel_z2, z2, u_applied; `SensorNoise.sigma`), drawn in blocks of `block`
+    ticks, which is the same stream as one draw a tick. A rig stops drawing when its run ends."""
+
+    def __init__(self, noises, block: int):
+        self.rigs = np.array([k for k, s in enumerate(noises) if s.active], dtype=int)
+        self.rngs = [np.random.default_rng(noises[k].seed) for k in self.rigs]
+        self.sigma = np.array([noises[k].sigma() for k in self.rigs]).reshape(-1, 6)
+        self.block = block
+        self.draws = np.empty((len(self.rigs), block, 6))
+
+    def measure(self, tick: int, measured, alive):
+        """measured (N, 6) true values -> what the controllers see."""
+        if not len(self.rigs):
+            return measured
+        offset = tick % self.block
+        if offset == 0:
+            for j, rng in enumerate(self.rngs):
+                self.draws[j] = rng.standard_normal((self.block, 6))
+        live = alive[self.rigs]
+        rigs = self.rigs[live]
+        noisy = measured.copy()
+        noisy[rigs] = noisy[rigs] + self.sigma[live] * self.draws[live, offset]
+        return noisy
+
+
+class PerRigControllers:
+    """Controller objects of the `controllers.base` interface, one per rig, behind the loop's
+    interface: each sees a Measurement of its own rig (S1-S5 and the applied force)."""
+
+    needs_acceleration = True
+
+    def __init__(self, controllers):
+        self.controllers = list(controllers)
+        self.signal_names = tuple(self.controllers[0].signal_names)
+        self.signals = np.zeros((len(self.controllers), len(self.signal_names)))
+
+    def reset(self) -> None:
+        for c in self.controllers:
+            c.reset()
+
+    def command(self, t_s: float, measured, w_true, alive):
+        u = np.zeros(len(self.controllers))
+        for k in np.flatnonzero(alive):
+            u[k] = float(self.controllers[k](Measurement(t_s, *measured[k], w_true[k])))
+            self.signals[k] = self.controllers[k].signals()
+        return u
+
+
+def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
+    """The closed loop, for one rig or N: sample → controller → plant.advance(Δt), every Δt.
+
+    plant: MujocoRigs or ScipyPlant; controller: an object with reset(), command(t, measured (N, 6),
+    w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
+    built-in pipeline, or PerRigControllers). A rig whose run diverges stops there (its time and
+    reason kept) and gets u = 0 from then on; the loop ends when every rig has. sums: a
+    metrics.RunningSums to feed instead of keeping the samples.
+    Returns rows (N, kept, PLANT_COLUMNS), u_cmd (N, kept), extra (N, kept, k), last (N,) index of
+    each rig's last sample, diverged_at and reasons (lists of N).
+    """
+    n, dt = plant.n, plant.dt
+    kept = ticks + 1 if sums is None else 1
+    rows = np.zeros((n, kept, len(PLANT_COLUMNS)))
+    u_cmd = np.zeros((n, kept))
+    extra = np.zeros((n, kept, len(controller.signal_names)))
+    alive = np.ones(n, dtype=bool)
+    last = np.full(n, ticks)
+    diverged_at, reasons = [None] * n, [None] * n
+
+    def end(k, i, reason):
+        alive[k], last[k], diverged_at[k], reasons[k] = False, i - 1, i * dt, reason
+
+    plant.reset(ticks)
+    controller.reset()
+    try:
+        for i in range(ticks + 1):
+            r = i if sums is None else 0  # the row this tick is written to
+            if sums is not None and i > 0:  # the previous tick, complete with its acceleration
+                sums.add(i - 1, rows[:, 0], alive)
+            sample = plant.sample(controller.needs_acceleration)
+            engine = plant.failures()
+            finite = np.isfinite(sample).all(axis=1)
+            bounded = np.abs(sample[:, _DISPLACEMENTS]).max(axis=1) <= DIVERGENCE_LIMIT_M
+            for k in np.flatnonzero(alive & ~(finite & bounded & np.array([e is None for e in engine]))):
+                end(k, i, divergence_reason(sample[k], engine[k]))
+            if not alive.any():
+                break
+            rows[:, r] = sample
+            measured = noise.measure(i, sample[:, _MEASURED], alive)
+            u = controller.command(i * dt, measured, sample[:, COL["road_w_m"]], alive)
+            for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):  # MuJoCo would discard it
+                end(k, i, f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)")
+            u_cmd[:, r] = u
+            extra[:, r] = controller.signals
+            if i == ticks or not alive.any():
+                break
+            rows[:, r, 0] = plant.advance(np.where(alive, u, 0.0))
+        if alive.any():
+            rows[:, kept - 1, 0] = plant.finish()
+            if sums is not None:
+                sums.add(ticks, rows[:, 0], alive)
+    finally:
+        plant.close()
+    return {"rows": rows, "u_cmd": u_cmd, "extra": extra, "last": last, "diverged_at": diverged_at,
+            "reasons": reasons}
+
+
+def trajectory_of(out: dict, k: int, dt: float, signal_names, plant_name: str) -> Trajectory:
+    """Rig k's Trajectory from run_loop's output (its samples up to its last)."""
+    keep = slice(0, out["last"][k] + 1)
+    columns = {"time_s": np.arange(out["last"][k] + 1) * dt}
+    columns.update({name: out["rows"][k, keep, j].copy() for j, name in enumerate(PLANT_COLUMNS)})
+    columns["u_command_N"] = out["u_cmd"][k, keep].copy()
+    columns.update({name: out["extra"][k, keep, j].copy() for j, name in enumerate(signal_names)})
+    return Trajectory(columns, out["diverged_at"][k] is not None, out["diverged_at"][k], plant_name,
+                      out["reasons"][k])
+
+
 def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None = None) -> Trajectory:
-    """Run `controller` on `plant` for `duration_s`, from rest.
+    """Run one `controllers.base` controller on a one-rig plant for `duration_s`, from rest.
 
     Returns the trajectory at t = iΔt, i = 0..n (n = duration/Δt): plant signals, `u_command_N`
     (computed at t_i, applied from t_i + d), and the controller's signals.
@@ -87,47 +209,13 @@ def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None 
     n = round(duration_s / dt)
     if n < 1 or abs(n * dt - duration_s) > 1e-9 * duration_s:
         raise QcsimInputError("duration", duration_s, f"a whole multiple > 0 of the control period {dt} s")
-    end = getattr(plant.road, "end_s", math.inf)
+    road = plant.roads[0] if hasattr(plant, "roads") else plant.road
+    end = getattr(road, "end_s", math.inf)
     if duration_s > end + 1e-12:
         raise QcsimInputError("duration", duration_s, f"at most the road file's length, {end} s")
-    noise = noise or SensorNoise()
-    rng = np.random.default_rng(noise.seed)
-    sigma = noise.sigma()
-
-    plant.reset(n)
-    controller.reset()
-    names = tuple(controller.signal_names)
-    rows = np.zeros((n + 1, len(PLANT_COLUMNS)))
-    u_cmd = np.zeros(n + 1)
-    extra = np.zeros((n + 1, len(names)))
-    diverged_at = reason = None
-    last = n
-    for i in range(n + 1):
-        sample = plant.sample()
-        t = i * dt
-        reason = divergence_reason(sample, plant.engine_warning())
-        if reason is not None:
-            diverged_at, last = t, i - 1
-            break
-        rows[i] = sample
-        measured = sample[_MEASURED]
-        if noise.active:
-            measured = measured + sigma * rng.standard_normal(len(sigma))
-        u = float(controller(Measurement(t, *measured, sample[COL["road_w_m"]])))
-        if not math.isfinite(u) or abs(u) > MAX_FORCE_N:
-            diverged_at, last, reason = t, i - 1, f"the controller commanded u = {u:g} N (not finite, or beyond 1e10 N)"
-            break
-        u_cmd[i] = u
-        extra[i] = controller.signals()
-        if i < n:
-            plant.advance(u)
-
-    keep = slice(0, last + 1)
-    columns = {"time_s": np.arange(last + 1) * dt}
-    columns.update({name: rows[keep, j] for j, name in enumerate(PLANT_COLUMNS)})
-    columns["u_command_N"] = u_cmd[keep]
-    columns.update({name: extra[keep, j] for j, name in enumerate(names)})
-    return Trajectory(columns, diverged_at is not None, diverged_at, plant.name, reason)
+    adapter = PerRigControllers([controller])
+    out = run_loop(plant, adapter, ticks=n, noise=Noise([noise or SensorNoise()], min(ROAD_BLOCK_PERIODS, n + 1)))
+    return trajectory_of(out, 0, dt, adapter.signal_names, plant.name)
 
 
 def divergence_reason(sample, engine_warning: str | None = None) -> str | None:
