@@ -5,7 +5,9 @@ A controller is any object with:
   * `__call__(measurement) -> float`: one call per control period Δt, returning the force u to
     command, in newtons (+u on the car body m1, −u on the wheel m2, eq. 2-3);
   * `signal_names`: names (with units) of internal signals it exposes, and `signals()`: their
-    values after the last call, recorded beside the plant signals (for instance s, u_E, ŵ).
+    values after the last call, recorded beside the plant signals (for instance s, u_E, ŵ);
+  * optionally `uses_acceleration = False`: it never reads the accelerometer (S1), so the engine
+    need not compute it before each call (the Measurement then carries 0.0 there).
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ class PassiveController:
     """Commands no force: the rig's springs and damper alone (paper, Method C)."""
 
     signal_names: tuple[str, ...] = ()
+    uses_acceleration = False
 
     def reset(self) -> None:
         pass

@@ -109,10 +109,9 @@ class PerRigControllers:
     """Controller objects of the `controllers.base` interface, one per rig, behind the loop's
     interface: each sees a Measurement of its own rig (S1-S5 and the applied force)."""
 
-    needs_acceleration = True
-
     def __init__(self, controllers):
         self.controllers = list(controllers)
+        self.needs_acceleration = any(getattr(c, "uses_acceleration", True) for c in self.controllers)
         self.signal_names = tuple(self.controllers[0].signal_names)
         self.signals = np.zeros((len(self.controllers), len(self.signal_names)))
 
