@@ -56,8 +56,11 @@ class OutputDir:
     path: pathlib.Path
     flag: str
     command: str
-    previous: tuple = ()
     manifest: dict | None = None
+
+    @property
+    def previous(self) -> tuple:
+        return tuple(self.manifest["files"]) if self.manifest else ()
 
 
 def _absolute(text, flag) -> pathlib.Path:
@@ -120,7 +123,7 @@ def check_output_dir(text, *, flag: str = "--out", command: str = "run", names=(
         if name not in ours and (path / name).exists():
             raise QcsimInputError(flag, str(path), f"a folder where qcsim can write {name} (it exists and "
                                                    "is not qcsim's); nothing was changed")
-    return OutputDir(path, flag, command, previous, manifest)
+    return OutputDir(path, flag, command, manifest)
 
 
 @dataclasses.dataclass(frozen=True)

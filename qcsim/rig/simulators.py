@@ -220,7 +220,7 @@ class ScipyPlant:
         if dof not in (2, 3):
             raise QcsimInputError("dof", dof, "2 or 3")
         self.params, self.road, self.dof = params, road, dof
-        self.params_list = [params]
+        self.params_list, self.roads = [params], [road]
         self.dt = params.control_period_s
         self.name = f"{dof}dof" if dof == 2 else "3dof-scipy"
         self.delay = DelayLine(1, params.delay_periods, params.force_limit_N)

@@ -162,7 +162,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             finite = np.isfinite(sample).all(axis=1)
             bounded = np.abs(sample[:, _DISPLACEMENTS]).max(axis=1) <= DIVERGENCE_LIMIT_M
             for k in np.flatnonzero(alive & ~(finite & bounded & np.array([e is None for e in engine]))):
-                end(k, i, divergence_reason(sample[k], engine[k]))
+                end(k, i, engine[k] or ("a signal became NaN or infinite" if not finite[k]
+                                        else f"a displacement beyond {DIVERGENCE_LIMIT_M} m"))
             if not alive.any():
                 break
             rows[:, r] = sample
@@ -208,22 +209,9 @@ def simulate(plant, controller, *, duration_s: float, noise: SensorNoise | None 
     n = round(duration_s / dt)
     if n < 1 or abs(n * dt - duration_s) > 1e-9 * duration_s:
         raise QcsimInputError("duration", duration_s, f"a whole multiple > 0 of the control period {dt} s")
-    road = plant.roads[0] if hasattr(plant, "roads") else plant.road
-    end = getattr(road, "end_s", math.inf)
+    end = getattr(plant.roads[0], "end_s", math.inf)
     if duration_s > end + 1e-12:
         raise QcsimInputError("duration", duration_s, f"at most the road file's length, {end} s")
     adapter = PerRigControllers([controller])
     out = run_loop(plant, adapter, ticks=n, noise=Noise([noise or SensorNoise()], min(ROAD_BLOCK_PERIODS, n + 1)))
     return trajectory_of(out, 0, dt, adapter.signal_names, plant.name)
-
-
-def divergence_reason(sample, engine_warning: str | None = None) -> str | None:
-    """Why a sampled row (PLANT_COLUMNS) ends the run, or None: a MuJoCo warning, a non-finite
-    signal, or a displacement beyond DIVERGENCE_LIMIT_M."""
-    if engine_warning is not None:
-        return engine_warning
-    if not np.all(np.isfinite(sample)):
-        return "a signal became NaN or infinite"
-    if np.max(np.abs(sample[_DISPLACEMENTS])) > DIVERGENCE_LIMIT_M:
-        return f"a displacement beyond {DIVERGENCE_LIMIT_M} m"
-    return None
