@@ -1,6 +1,7 @@
 """The control laws of Methods B (LQ, eq. 9), A (the paper's sliding mode, eq. 11-14, 24) and D
 (conventional sliding mode, ref. [8]), as functions of the predicted state's quantities; every
-argument may be an array with one row per rig (controllers.pipeline evaluates them for N rigs).
+argument may be an array with one row per rig (controllers.pipeline evaluates them for N rigs) or,
+for one rig, Python floats (vectors as lists), with the same bits (controllers.rowwise).
 
 Method D, the law chosen for "the equivalent control adds to the non-linear switching control":
   u_D = u_E,lin − k_sw · s / (|s| + δ)     (δ = 0: the pure switching term −k_sw·sign(s)),
@@ -22,6 +23,7 @@ import dataclasses
 import numpy as np
 
 from .observer import PAPER_T
+from .rowwise import dot, sign
 
 # One code per method, passive (C) included: the pipeline's method array holds these.
 METHOD_CODES = {"A": 0, "B": 1, "C": 3, "D": 2}
@@ -42,7 +44,7 @@ class ControlSettings:
 
 def sliding_variable(g, x_hat):
     """s = gᵀx̂ (eq. 11), N; g and x̂ (..., 5)."""
-    return (g * x_hat).sum(-1)
+    return dot(g, x_hat)
 
 
 def equivalent_control(linear, q_bump, bump, gb):
@@ -58,17 +60,33 @@ def lq(s):
 
 def sliding_mode(u_E, s, us_star, epsilon_N):
     """Method A: u_s = −u_s*(|u_E| + ε)·sign(s) (eq. 14, on x̂: eq. 24)."""
-    return -us_star * (np.abs(u_E) + epsilon_N) * np.sign(s)
+    return -us_star * (abs(u_E) + epsilon_N) * sign(s)
 
 
 def conventional_sliding_mode(linear, gb, s, switch_gain_N, boundary_layer):
     """Method D: u_E,lin − k_sw·s/(|s| + δ), the pure sign(s) where δ = 0 (module docstring)."""
-    switch = np.where(boundary_layer == 0, np.sign(s),
-                      s / (np.abs(s) + np.where(boundary_layer == 0, 1.0, boundary_layer)))
+    if type(s) is float:
+        switch = sign(s) if boundary_layer == 0 else s / (abs(s) + boundary_layer)
+    else:
+        switch = np.where(boundary_layer == 0, np.sign(s),
+                          s / (np.abs(s) + np.where(boundary_layer == 0, 1.0, boundary_layer)))
     return -linear / gb - switch_gain_N * switch
 
 
 def command(method, u_A, s, u_D):
-    """Each rig's law by its METHOD_CODES entry (passive rigs get 0)."""
+    """Each rig's law by its METHOD_CODES entry (passive rigs get 0); every law is evaluated."""
     return np.where(method == METHOD_CODES["A"], u_A, np.where(method == METHOD_CODES["B"], lq(s),
                     np.where(method == METHOD_CODES["D"], u_D, 0.0)))
+
+
+def command_of_one(method: int, u_E, s, linear, gb, settings_row):
+    """One rig's law (Python floats), evaluating only that law: `command` for N = 1.
+    settings_row: (us_star, epsilon_N, switch_gain_N, boundary_layer)."""
+    us_star, epsilon, switch_gain, boundary = settings_row
+    if method == METHOD_CODES["A"]:
+        return sliding_mode(u_E, s, us_star, epsilon)
+    if method == METHOD_CODES["B"]:
+        return lq(s)
+    if method == METHOD_CODES["D"]:
+        return conventional_sliding_mode(linear, gb, s, switch_gain, boundary)
+    return 0.0

@@ -11,17 +11,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from .rowwise import dot
+
 PAPER_T = (0.0, 0.0, 0.007, 0.012)
 
 
 def estimate(w_star, x1, T):
-    """ŵ = ŵ* + T x1 (eq. 22), metres; x1 (..., 4), T (..., 4), w_star (...)."""
-    return w_star + (T * x1).sum(-1)
+    """ŵ = ŵ* + T x1 (eq. 22), metres; x1 (..., 4), T (..., 4), w_star (...), or one rig's floats."""
+    return w_star + dot(T, x1)
 
 
 def advance(w_star, x1, u_applied_N, decay, gain, beta, gamma):
     """ŵ* one period on (eq. 21, exact for x1 and u held): decay·ŵ* − gain·(β x1 + γ u)."""
-    return decay * w_star - gain * ((beta * x1).sum(-1) + gamma * u_applied_N)
+    return decay * w_star - gain * (dot(beta, x1) + gamma * u_applied_N)
 
 
 class RoadObserver:

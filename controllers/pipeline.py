@@ -6,6 +6,8 @@ u_E (eq. 12) → the law of each rig's method (controllers.laws) → u; then the
 (eq. 21) with the force actually applied, and u enters the mirrored delay line (eq. 23).
 Every reduction is an elementwise product summed along the last axis, so each rig's result is
 the same floating-point computation whatever N is: a batch of N equals N single runs bit for bit.
+One rig runs the same functions on Python floats (controllers.rowwise), with the same bits and a
+tenth of the cost of numpy calls on arrays of one row.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from .delay import DelayLine
 from .design_model import PlantDescription, bump_force
 from .lq import LQDesign
 from .predictor import Predictor
+from .rowwise import SEQUENTIAL_TERMS, dot
 
 # The pipeline's own signals, recorded beside the plant's (SI units in the names).
 SIGNALS = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s", "xhat_z2_m",
@@ -88,19 +91,59 @@ class Pipeline:
         self.delay = DelayLine(self.n, periods, arrays.limit)
         self.w_star = np.zeros(self.n)
         self.signals = np.zeros((self.n, len(SIGNALS)))
+        # One rig as floats when its sums stay exact (controllers.rowwise): rows of the constants as lists.
+        self._one = self.n == 1 and max(5, periods) <= SEQUENTIAL_TERMS
+        if self._one:
+            c, row = arrays, lambda a: a[0].tolist()
+            self._k = dict(g=row(c.g), h=row(c.h), T=row(c.T), beta=row(c.beta), S=row(c.S), P=row(c.P),
+                           **{name: float(getattr(c, name)[0]) for name in
+                              ("gb", "q_bump", "k_bump", "gap", "decay", "gain", "gamma", "limit")},
+                           method=int(c.method[0]), observer_on=bool(c.observer_on[0]),
+                           law=(float(c.us_star[0]), float(c.epsilon[0]), float(c.switch_gain[0]),
+                                float(c.boundary[0])))
 
     def reset(self) -> None:
         self.delay.reset()
         self.w_star[:] = 0.0
         self.signals[:] = 0.0
+        self._queue = [0.0] * self.delay.periods  # the one rig's delay line, oldest first
+        self._w_star_one = 0.0
 
     def step(self, x1, w_true, u_applied):
         """x1 (N, 4) = [ż1, z1, ż2, z2]; w_true, u_applied (N,). Returns the commands u (N,).
 
         A rig whose run has diverged may feed non-finite values: its rows compute on them without
         warnings (the caller never uses them), and every other row is unaffected."""
+        if self._one:
+            return self._step_one(x1[0].tolist(), float(w_true[0]), float(u_applied[0]))
         with np.errstate(all="ignore"):
             return self._step(x1, w_true, u_applied)
+
+    def _step_one(self, x1, w_true, u_applied):
+        """`_step` for one rig, on Python floats (the same functions, the same bits)."""
+        k, limit = self._k, self._k["limit"]
+        w_hat = observer.estimate(self._w_star_one, x1, k["T"]) if k["observer_on"] else w_true
+        x = x1 + [w_hat]
+        pending = [min(max(v, -limit), limit) for v in self._queue]  # np.clip, as DelayLine.pending
+        x_hat = []
+        for S_i, P_i in zip(k["S"], k["P"]):  # dot(S_i, x) + dot(P_i, pending), inlined: the hot path
+            a = b = 0.0
+            for m, v in zip(S_i, x):
+                a += m * v
+            for m, v in zip(P_i, pending):
+                b += m * v
+            x_hat.append(a + b)
+        s = laws.sliding_variable(k["g"], x_hat)
+        linear = dot(k["h"], x_hat)
+        u_E = laws.equivalent_control(linear, k["q_bump"], bump_force(x_hat[1] - x_hat[3], k["k_bump"], k["gap"]),
+                                      k["gb"])
+        u = laws.command_of_one(k["method"], u_E, s, linear, k["gb"], k["law"])
+        if self._queue:
+            self._queue = self._queue[1:] + [u]
+        self._w_star_one = observer.advance(self._w_star_one, x1, u_applied, k["decay"], k["gain"], k["beta"],
+                                            k["gamma"])
+        self.signals[0] = (w_hat, s, u_E, *x_hat)
+        return np.array((u,))
 
     def _step(self, x1, w_true, u_applied):
         c = self.c

@@ -13,7 +13,11 @@
   <compiler angle="radian" autolimits="true"/>
 
   <!-- RK4 at 0.5 ms: see models/README.md (timestep study). Control period 10 ms = 20 steps. -->
-  <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81"/>
+  <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81">
+    <!-- No contacts and no constraints on this rig: skipping those stages changes no bit and
+         saves a fifth of each step (models/README.md). -->
+    <flag contact="disable" constraint="disable"/>
+  </option>
 
   <custom>
     <!-- Sampling and control period Δt (section 6); the control layer reads it from here. -->

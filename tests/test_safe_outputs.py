@@ -169,7 +169,7 @@ def test_a_force_mujoco_would_discard_ends_the_run_as_diverged():
     plant = MujocoPlant(config.rig, config.make_road())
     plant.reset(10)
     plant.advance(np.zeros(1))
-    assert plant.failures() == [None]
+    assert plant.failures() is None
     for _ in range(plant.params.delay_periods + 1):
         plant.advance(np.array([1e12]))
     assert "mjWARN_BADCTRL" in plant.failures()[0]

@@ -51,6 +51,9 @@ def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: i
 PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "road_w_m",
                  "susp_m", "tire_m", "u_applied_N", "w_prime_m")
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
+# MuJoCo's full-physics state is [time, z1, z2, w', ż1, ż2, w'̇, ...] (the joints' qpos then qvel).
+_FROM_STATE = [COL[c] for c in ("z1_m", "z2_m", "w_prime_m", "vel_z1_m_per_s", "vel_z2_m_per_s")]
+_STATE_OF = [1, 2, 3, 4, 5]
 
 
 class MujocoRigs:
@@ -65,7 +68,7 @@ class MujocoRigs:
     The loop's interface (qcsim.sim.simulation.run_loop), shared with ScipyPlant:
       reset(n_periods); sample(acceleration) -> (N, len(PLANT_COLUMNS)) rows at this tick, the
       body acceleration computed only if asked (else 0, and `advance` returns it); failures() ->
-      a reason or None per rig; advance(u (N,)) -> the acceleration of the tick just sampled (the
+      None when every rig is well, else a reason or None per rig; advance(u (N,)) -> the acceleration of the tick just sampled (the
       rollout's sensors at its first step); finish() -> the acceleration at the last tick.
     """
 
@@ -126,24 +129,28 @@ class MujocoRigs:
             self._roller = None
 
     def sample(self, acceleration: bool = False) -> np.ndarray:
-        i, s = self.tick, self.state
-        z1, z2, wp, v1, v2 = s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5]
-        rows = np.column_stack([np.zeros(self.n), v1, z1, v2, z2, self.w_ticks[:, i], z1 - z2,
-                                self._ratio * (z2 - wp), self.delay.upcoming(), wp])
-        if acceleration:
-            rows[:, 0] = self._forward_acceleration()
+        s, rows = self.state, np.empty((self.n, len(PLANT_COLUMNS)))
+        rows[:, _FROM_STATE] = s[:, _STATE_OF]
+        rows[:, COL["acc_z1_m_per_s2"]] = self._forward_acceleration() if acceleration else 0.0
+        rows[:, COL["road_w_m"]] = self.w_ticks[:, self.tick]
+        rows[:, COL["susp_m"]] = s[:, 1] - s[:, 2]
+        rows[:, COL["tire_m"]] = self._ratio * (s[:, 2] - s[:, 3])
+        rows[:, COL["u_applied_N"]] = self.delay.upcoming()
         return rows
 
-    def failures(self) -> list:
-        """Per rig: why this tick's state ends its run (a reset by MuJoCo, a MuJoCo warning), or None.
-        (Values that are not finite, or too large, the loop itself checks.)"""
+    def failures(self) -> list | None:
+        """None if every rig is well at this tick, else per rig why its state ends its run (a reset
+        by MuJoCo, a MuJoCo warning) or None. (Values that are not finite, or too large, the loop
+        itself checks.)"""
+        if self.n == 1 and self.nthread == 0:  # the rig's own data: its counters see every warning
+            warning = self._warning()
+            return None if warning is None else [warning]
         t = self.tick * self.steps * self.h
-        in_time = np.abs(self.state[:, 0] - t) < 1e-9 * max(1.0, t) + 1e-12
-        out = [None if ok else "MuJoCo reset the state after a warning (bad acceleration, position or velocity)"
-               for ok in in_time]
-        if self.n == 1 and self.nthread == 0:  # the rig's own data: every warning counter is its own
-            out[0] = self._warning() or out[0]
-        return out
+        late = np.abs(self.state[:, 0] - t) >= 1e-9 * max(1.0, t) + 1e-12
+        if not late.any():
+            return None
+        return ["MuJoCo reset the state after a warning (bad acceleration, position or velocity)" if bad else None
+                for bad in late]
 
     def _warning(self) -> str | None:
         if _WARNINGS[0] == self._warnings_at_reset:
@@ -168,9 +175,13 @@ class MujocoRigs:
             span = min(self.chunk, self.ticks - i)
             self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
             self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
-            self._roller.rollout(self.models, self.datas, self.state, self._control[:, :span * steps],
-                                 nstep=span * steps, state=self._out_state[:, :span * steps],
-                                 sensordata=self._out_sensor[:, :span * steps], skip_checks=True)
+            if span == self.chunk:
+                control, out_state, out_sensor = self._control, self._out_state, self._out_sensor
+            else:
+                n = span * steps
+                control, out_state, out_sensor = self._control[:, :n], self._out_state[:, :n], self._out_sensor[:, :n]
+            self._roller.rollout(self.models, self.datas, self.state, control, nstep=span * steps,
+                                 state=out_state, sensordata=out_sensor, skip_checks=True)
         acc = self._out_sensor[:, j * steps, self._acc] - self._gravity
         self.state = self._out_state[:, (j + 1) * steps - 1].copy()
         self.tick += 1
@@ -233,8 +244,8 @@ class ScipyPlant:
         self.tick = 0
         self.delay.reset()
 
-    def failures(self) -> list:
-        return [None]  # scipy raises instead (qcsim.rig.analytic.integrate_interval)
+    def failures(self) -> None:
+        return None  # scipy raises instead (qcsim.rig.analytic.integrate_interval)
 
     def advance(self, u_command_N) -> np.ndarray:
         applied = float(self.delay.push(np.asarray(u_command_N, dtype=float))[0])

@@ -74,6 +74,10 @@ class Trajectory:
 
 
 _DISPLACEMENTS = [COL["z1_m"], COL["z2_m"], COL["w_prime_m"]]
+_ROAD = COL["road_w_m"]
+# |signal| <= these bounds in one comparison: displacements within the limit, everything finite.
+_BOUNDS = np.full(len(PLANT_COLUMNS), np.finfo(float).max)
+_BOUNDS[_DISPLACEMENTS] = DIVERGENCE_LIMIT_M
 _MEASURED = [COL[c] for c in ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m",
                               "u_applied_N")]
 
@@ -150,8 +154,15 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     def end(k, i, reason):
         alive[k], last[k], diverged_at[k], reasons[k] = False, i - 1, i * dt, reason
 
+    def end_sick(i, sample, healthy, engine):
+        finite = np.isfinite(sample).all(axis=1)
+        for k in np.flatnonzero(alive & ~(healthy & np.array([e is None for e in engine]))):
+            end(k, i, engine[k] or ("a signal became NaN or infinite" if not finite[k]
+                                    else f"a displacement beyond {DIVERGENCE_LIMIT_M} m"))
+
     plant.reset(ticks)
     controller.reset()
+    everyone = True  # every rig still running: the common case takes no per-rig step
     try:
         for i in range(ticks + 1):
             r = i if sums is None else 0  # the row this tick is written to
@@ -159,23 +170,24 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
                 sums.add(i - 1, rows[:, 0], alive)
             sample = plant.sample(controller.needs_acceleration)
             engine = plant.failures()
-            finite = np.isfinite(sample).all(axis=1)
-            bounded = np.abs(sample[:, _DISPLACEMENTS]).max(axis=1) <= DIVERGENCE_LIMIT_M
-            for k in np.flatnonzero(alive & ~(finite & bounded & np.array([e is None for e in engine]))):
-                end(k, i, engine[k] or ("a signal became NaN or infinite" if not finite[k]
-                                        else f"a displacement beyond {DIVERGENCE_LIMIT_M} m"))
-            if not alive.any():
-                break
+            healthy = (np.abs(sample) <= _BOUNDS).all(axis=1)  # finite, and displacements within the limit
+            if engine is not None or not healthy.all():
+                end_sick(i, sample, healthy, engine or [None] * n)
+                everyone = bool(alive.all())
+                if not alive.any():
+                    break
             rows[:, r] = sample
             measured = noise.measure(i, sample[:, _MEASURED], alive)
-            u = controller.command(i * dt, measured, sample[:, COL["road_w_m"]], alive)
-            for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):  # MuJoCo would discard it
-                end(k, i, f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)")
+            u = controller.command(i * dt, measured, sample[:, _ROAD], alive)
+            if not (np.abs(u) <= MAX_FORCE_N).all():  # MuJoCo would discard it
+                for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):
+                    end(k, i, f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)")
+                everyone = bool(alive.all())
             u_cmd[:, r] = u
             extra[:, r] = controller.signals
-            if i == ticks or not alive.any():
+            if i == ticks or not (everyone or alive.any()):
                 break
-            rows[:, r, 0] = plant.advance(np.where(alive, u, 0.0))
+            rows[:, r, 0] = plant.advance(u if everyone else np.where(alive, u, 0.0))
         if alive.any():
             rows[:, kept - 1, 0] = plant.finish()
             if sums is not None:

@@ -1,0 +1,5 @@
+"""`python -m qcsim`: the qcsim command line."""
+
+from qcsim.cli import main
+
+raise SystemExit(main())
