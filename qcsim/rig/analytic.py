@@ -80,33 +80,20 @@ def simulate_open_loop(dof: int, params: RigParameters, road, u_applied_N, durat
 
 
 # A road smooth on an interval and slower than this many radians over it is replaced there by its
-# Chebyshev interpolant on n points, the fewest (at most CHEB_NODES) whose error bound
-# (ωΔt/2)^n / (n! 2^(n-1)) is below CHEB_TOL relative: 16 points at ωΔt = π, a road at the
-# controller's Nyquist frequency; 9 for the 4 Hz sine at Δt = 10 ms. That keeps the integrator's
+# Chebyshev interpolant (CHEB_NODES points): the error bound (ωΔt/2)^n / (n! 2^(n-1)) is 2e-15
+# relative at ωΔt = π, a road at the controller's Nyquist frequency. That keeps the integrator's
 # road calls (about 150 an interval) from summing a 1000-component multisine each time.
 CHEB_NODES = 16
 CHEB_MAX_RADIANS = np.pi
-CHEB_TOL = 1e-16
-
-
-def cheb_nodes(radians: float) -> int:
-    """The fewest interpolation points n ≤ CHEB_NODES with (θ/2)^n / (n! 2^(n-1)) < CHEB_TOL."""
-    bound = 1.0
-    for n in range(1, CHEB_NODES + 1):
-        bound *= (radians / 2) / n  # (θ/2)^n / n!
-        if bound / 2 ** (n - 1) < CHEB_TOL:
-            return max(n, 2)
-    return CHEB_NODES
 
 
 def interval_road(road, t0: float, t1: float):
     """w(t) for scalar t in [t0, t1]: the road itself, or its Chebyshev interpolant there."""
     f = getattr(road, "max_frequency_hz", None)
     smooth = getattr(road, "smooth_on", lambda a, b: False)(t0, t1)
-    radians = None if f is None else 2 * np.pi * f * (t1 - t0)
-    if not smooth or radians is None or radians > CHEB_MAX_RADIANS:
+    if not smooth or f is None or 2 * np.pi * f * (t1 - t0) > CHEB_MAX_RADIANS:
         return lambda t: float(road(np.float64(t)))
-    cheb = np.polynomial.Chebyshev.interpolate(road, cheb_nodes(radians) - 1, domain=[t0, t1])
+    cheb = np.polynomial.Chebyshev.interpolate(road, CHEB_NODES - 1, domain=[t0, t1])
     coef = [float(c) for c in cheb.coef]
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
 
