@@ -40,6 +40,9 @@ class Measurement:
 
 
 class Controller(Protocol):
+    """What qcsim calls once per control period Δt (module docstring): reset(), __call__(Measurement)
+    -> commanded force u in N, signal_names and signals(); optionally uses_acceleration = False."""
+
     signal_names: tuple[str, ...]
 
     def reset(self) -> None: ...

@@ -43,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate one run and write metrics.json and trajectory.csv")
     run.add_argument("--method", help="A sliding mode, B LQ, C passive, D conventional sliding mode (default C); "
                                       "several, comma-separated (A,B,C), run side by side into DIR/<method>/")
+    run.add_argument("--controller", action="append", default=[], metavar="SPEC",
+                     help="a controller of your own: package.module:NAME, path/to/file.py:NAME or an installed "
+                          "entry point's NAME (group qcsim.controllers); repeatable, and runs beside --method's")
     run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine)")
     run.add_argument("--amplitude", type=float, metavar="M",
                      help="sine amplitude, random-road RMS or bump height, metres")
@@ -72,6 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="runs/reproduce", metavar="DIR", help="output directory (default runs/reproduce)")
     rep.add_argument("--duration", type=float, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
     rep.add_argument("--transient", type=float, default=5.0, metavar="S", help="metrics window start (default 5)")
+    rep.add_argument("--controller", action="append", default=[], metavar="SPEC",
+                     help="a controller of your own beside A-D on both roads (one more column in every table and "
+                          "figure, and verdicts against A, B, C); repeatable")
     rep.add_argument("--tune-evals", type=int, default=16, metavar="N",
                      help="runs for each of the two tunings, in generations of 8 (default 16)")
 
@@ -106,6 +112,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--threads", type=int, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
     bench.add_argument("--small-batch-rigs", type=int, default=200, metavar="N",
                        help="rigs in the small batch benchmark, 5 s each (default 200; 0 skips it)")
+    bench.add_argument("--env-rigs", type=int, default=32, metavar="N",
+                       help="rigs in the Gymnasium vector-env benchmark, 5 s each or --duration if shorter (default 32; 0 skips it; "
+                            "needs the gym extra)")
     return parser
 
 
@@ -201,24 +210,31 @@ def _cmd_run(args) -> int:
     _apply_road_flags(args, road)
     overrides = _run_overrides(args)
     overrides["road"] = road
-    methods = _methods(args.method or file_data.get("run", {}).get("method"))
+    if args.method or args.controller:  # the flags choose the methods; else the file's (default C)
+        methods = (_methods(args.method) if args.method else []) + list(args.controller)
+    else:
+        methods = [None]
     configs = []
     for method in methods:
-        overrides["run"]["method"] = method
+        if method is not None:
+            overrides["run"]["method"] = method
         configs.append(build_config(file_data, overrides))  # every setting checked before any run
+    labels = [c.label for c in configs]
+    if len(set(labels)) != len(labels):
+        raise QcsimInputError("--controller", ",".join(labels), "controllers with different names (each gets DIR/NAME/)")
     # Every output checked before any run: nothing runs that could not be written.
-    names = RUN_FILES if len(configs) == 1 else tuple(methods)
+    names = RUN_FILES if len(configs) == 1 else tuple(labels)
     out = check_output_dir(args.out, command="run", names=names)
     rrd = check_output_file(args.rrd, out=out, reserved=names) if args.rrd else None
     _check_viewer_flags(args)
     for config in configs:
         for warning in warnings_for(config):
-            print(f"qcsim: warning: method {config.method}: {warning}", file=sys.stderr)
+            print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)
     results = [run(config) for config in configs]
     with output_file(rrd if rrd is not None and rrd.inside is None else None) as (rrd_tmp, commit_rrd):
         with output_dir(out, extra={"command_line": args.argv}) as tmp:
             for result in results:
-                write_run_files(result, tmp if len(results) == 1 else tmp / result.config.method)
+                write_run_files(result, tmp if len(results) == 1 else tmp / result.config.label)
             if args.rrd or args.spawn or args.connect:
                 from qcsim.outputs.recording import Recording
 
@@ -251,11 +267,11 @@ def _check_viewer_flags(args) -> None:
 
 def _report(config, m) -> int:
     if m["diverged"]:
-        print(f"qcsim: method {config.method} DIVERGED at t = {m['diverged_at_s']:.3f} s: {m['diverged_reason']}",
+        print(f"qcsim: method {config.label} DIVERGED at t = {m['diverged_at_s']:.3f} s: {m['diverged_reason']}",
               file=sys.stderr)
         return 1
     rms = m["rms"]
-    print(f"method {config.method} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
+    print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
           f"rms acc_z1 {rms['acc_z1']:.4g} m/s^2, vel_z1 {rms['vel_z1']:.4g} m/s, z1 {rms['z1']:.4g} m, "
           f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}")
     return 0
@@ -267,11 +283,19 @@ def _cmd_reproduce(args) -> int:
 
     _require_count("--tune-evals", args.tune_evals)
     RunConfig(duration_s=args.duration, transient_s=args.transient)  # validates both, before any run
+    from qcsim.sim import plugins
+
+    specs = [plugins.normalise(spec) for spec in args.controller]  # each loads, before any run
     summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals,
-                        command_line=args.argv)
-    done = sum(v["reproduced"] for v in summary["verdicts"])
-    print(f"reproduced {done} of {len(summary['verdicts'])} claims; wrote {args.out} "
+                        command_line=args.argv, controllers=specs)
+    claims = [v for v in summary["verdicts"] if "user_controller" not in v]
+    done = sum(v["reproduced"] for v in claims)
+    print(f"reproduced {done} of {len(claims)} claims; wrote {args.out} "
           f"(report.md, tables, figures, recordings) in {summary['seconds']:.1f} s")
+    for label in dict.fromkeys(v["user_controller"] for v in summary["verdicts"] if "user_controller" in v):
+        mine = [v for v in summary["verdicts"] if v.get("user_controller") == label]
+        print(f"{label}: better in {sum(v['reproduced'] for v in mine)} of {len(mine)} comparisons with A, B and C "
+              "(report.md, \"Verdicts\")")
     return 0
 
 
@@ -371,7 +395,8 @@ def _cmd_bench(args) -> int:
     require_finite("--batch-duration", args.batch_duration, "a finite number of seconds > 0 and <= 3600",
                    lambda v: 0 < v <= 3600)
     for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-rigs", args.batch_rigs, 0),
-                             ("--threads", args.threads, 1), ("--small-batch-rigs", args.small_batch_rigs, 0)):
+                             ("--threads", args.threads, 1), ("--small-batch-rigs", args.small_batch_rigs, 0),
+                             ("--env-rigs", args.env_rigs, 0)):
         _require_count(flag, value, low)
     from tqdm import tqdm
 
@@ -384,6 +409,15 @@ def _cmd_bench(args) -> int:
             result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
                                                     batch_duration_s=args.batch_duration, nthread=args.threads,
                                                     progress=bar, small_batch_rigs=args.small_batch_rigs))
+        if args.env_rigs > 0:
+            try:
+                import gymnasium  # noqa: F401
+            except ImportError:
+                raise QcsimInputError("--env-rigs", args.env_rigs, "0, or install the gym extra: "
+                                                                   "pip install 'qcsim[gym]'") from None
+            from qcsim.studies.bench import run_env_benchmark
+
+            result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration), nthread=args.threads))
     print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
     return 0
 

@@ -1,4 +1,5 @@
-"""The paper's Figures 2-7 as PNG files (matplotlib, Agg backend: no display needed).
+"""The paper's Figures 2-7 (matplotlib, Agg backend: no display needed). Each function returns
+its `matplotlib.figure.Figure` and, given a path, also saves it there as PNG.
 
   Fig. 2 / 5: time response of body acceleration z̈1, A against B against C (sine / random road)
   Fig. 3 / 6: spectral density Φ of z̈1 (Welch, one-sided, (m/s²)²/Hz)
@@ -14,6 +15,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 COLORS = {"A": "#d62728", "B": "#1f77b4", "C": "#7f7f7f", "D": "#2ca02c"}
 NAMES = {"A": "A: sliding mode (proposed)", "B": "B: LQ", "C": "C: passive", "D": "D: conventional sliding mode"}
+OTHER_COLORS = ("#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22")  # users' controllers
+
+
+def style(label: str, order: int = 0) -> dict:
+    """Line colour and legend text of a method letter, or of a user's controller (its label)."""
+    return {"color": COLORS.get(label, OTHER_COLORS[order % len(OTHER_COLORS)]), "label": NAMES.get(label, label)}
+
+
+def _styles(labels):
+    others = [m for m in labels if m not in COLORS]
+    return {m: style(m, others.index(m) if m in others else 0) for m in labels}
 
 
 def _finish(fig, ax, title, xlabel, ylabel, path):
@@ -23,37 +35,45 @@ def _finish(fig, ax, title, xlabel, ylabel, path):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    plt.close(fig)  # out of pyplot's registry (no leak over many figures); the Figure stays usable
+    return fig
 
 
-def time_response(results: dict, path, *, figure: str, road: str, span_s: tuple[float, float]):
-    """Body acceleration against time for each method in `results` ({method: RunResult})."""
+def time_response(results: dict, path=None, *, figure: str = "Fig. 2", road: str = "sine",
+                  span_s: tuple[float, float] = (0.0, float("inf"))):
+    """Body acceleration z̈1 [m/s²] against time [s] for each run in `results` ({label: RunResult})."""
     fig, ax = plt.subplots(figsize=(8, 3.6))
+    styles = _styles(list(results))
     for method, result in results.items():
         c = result.trajectory.columns
         keep = (c["time_s"] >= span_s[0]) & (c["time_s"] <= span_s[1])
-        ax.plot(c["time_s"][keep], c["acc_z1_m_per_s2"][keep], color=COLORS[method], lw=1.0, label=NAMES[method])
-    _finish(fig, ax, f"{figure}: time response of body acceleration z̈1 ({road} road)", "time t [s]",
+        ax.plot(c["time_s"][keep], c["acc_z1_m_per_s2"][keep], lw=1.0, **styles[method])
+    return _finish(fig, ax, f"{figure}: time response of body acceleration z̈1 ({road} road)", "time t [s]",
             "z̈1 [m/s²]", path)
 
 
-def spectral_density(results: dict, path, *, figure: str, road: str, max_hz: float = 20.0):
+def spectral_density(results: dict, path=None, *, figure: str = "Fig. 3", road: str = "sine", max_hz: float = 20.0):
+    """Welch spectral density Φ of z̈1 [(m/s²)²/Hz] for each run in `results` ({label: RunResult})."""
     fig, ax = plt.subplots(figsize=(8, 3.6))
+    styles = _styles(list(results))
     for method, result in results.items():
         if not len(result.psd):  # diverged: no spectrum
             continue
         freq, psd = result.psd
         keep = (freq > 0) & (freq <= max_hz)
-        ax.semilogy(freq[keep], psd[keep], color=COLORS[method], lw=1.2, label=NAMES[method])
-    _finish(fig, ax, f"{figure}: spectral density Φ of body acceleration ({road} road)", "frequency [Hz]",
+        ax.semilogy(freq[keep], psd[keep], lw=1.2, **styles[method])
+    return _finish(fig, ax, f"{figure}: spectral density Φ of body acceleration ({road} road)", "frequency [Hz]",
             "Φ [(m/s²)²/Hz]", path)
 
 
-def road_estimate(result, path, *, figure: str, road: str, span_s: tuple[float, float]):
+def road_estimate(result, path=None, *, figure: str = "Fig. 4", road: str = "sine",
+                  span_s: tuple[float, float] = (0.0, float("inf"))):
+    """The road w against the observer's estimate ŵ [mm] of one run with the observer (Method A)."""
     c = result.trajectory.columns
     keep = (c["time_s"] >= span_s[0]) & (c["time_s"] <= span_s[1])
     fig, ax = plt.subplots(figsize=(8, 3.6))
     ax.plot(c["time_s"][keep], 1e3 * c["road_w_m"][keep], "k-", lw=1.2, label="exact w")
     ax.plot(c["time_s"][keep], 1e3 * c["w_hat_m"][keep], "k--", lw=1.2, label="estimated ŵ (observer, eq. 21-22)")
-    _finish(fig, ax, f"{figure}: estimation of the {road} road w (Method A)", "time t [s]", "w [mm]", path)
+    return _finish(fig, ax, f"{figure}: estimation of the {road} road w (Method A)", "time t [s]", "w [mm]", path)

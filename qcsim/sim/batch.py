@@ -9,6 +9,9 @@ MuJoCo's warnings: a rollout thread's data serves several rigs, so in a batch a 
 by its effect (a state MuJoCo reset is caught by its time, a control it would discard by its size
 before it is applied); a run of one rig also reads its own data's warning counters.
 
+Users' controllers (qcsim.sim.plugins) run in the same loop, one object per rig; the runs of each
+SPEC form a batch of their own beside the paper methods' one.
+
 Constraints: every run on the 3-DOF plant with the same duration, timestep, control period and
 delay periods l (rigs may differ in any other parameter, road, method or controller setting).
 Memory per rig, whatever the duration: its vibrator force for one road block (ROAD_BLOCK_PERIODS
@@ -29,11 +32,12 @@ import numpy as np
 from qcsim.controllers.laws import METHOD_CODES, ControlSettings
 from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
 from qcsim.sim import metrics as metrics_mod
+from qcsim.sim import plugins
 from qcsim.errors import QcsimInputError
 from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
 from qcsim.rig.model import build_model, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, MujocoRigs
-from qcsim.sim.simulation import Noise, Trajectory, run_loop, trajectory_of
+from qcsim.sim.simulation import Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
 
 PASSIVE = METHOD_CODES["C"]  # u = 0
 
@@ -86,21 +90,41 @@ class PipelineControllers:
         return self.pipeline.step(measured[:, 1:5], w_true, measured[:, 5])
 
 
+def _loop_controller(configs, params):
+    """The loop's controller for runs of one kind: the built-in pipeline for paper methods, or the
+    users' controllers of one SPEC (one object per rig, built by its factory). Also each run's LQ
+    design (None for a user's controller)."""
+    if configs[0].builtin:
+        arrays, designs = zip(*[_arrays(c, p) for c, p in zip(configs, params)])
+        return PipelineControllers(PipelineArrays.stack(list(arrays)), params[0].delay_periods), designs
+    objects = [plugins.make_controller(c.method, plant_description(p, c.control.design_weights), c.control.options)
+               for c, p in zip(configs, params)]
+    names = {tuple(o.signal_names) for o in objects}
+    if len(names) > 1:
+        raise QcsimInputError("controller", configs[0].method, "a factory whose controllers all have the same "
+                              f"signal_names (got {sorted(names)})")
+    return PerRigControllers(objects, names=[c.method for c in configs]), [None] * len(configs)
+
+
+def _kind(config) -> str:
+    return "" if config.builtin else config.method
+
+
 def run_configs(configs, plant, *, stability: bool = False, record: bool = True) -> list[RunResult]:
-    """Run `configs` on `plant` (MujocoRigs of their rigs, or a one-rig ScipyPlant) through the one
-    loop, with the built-in controllers; what `qcsim.sim.experiments.run` returns for each."""
+    """Run `configs` (of one kind: paper methods, or one user SPEC) on `plant` (MujocoRigs of
+    their rigs, or a one-rig ScipyPlant) through the one loop; what `qcsim.sim.experiments.run`
+    returns for each."""
     params = plant.params_list
     dt = params[0].control_period_s
     ticks = round(configs[0].duration_s / dt)
-    arrays, designs = zip(*[_arrays(c, p) for c, p in zip(configs, params)])
-    controller = PipelineControllers(PipelineArrays.stack(list(arrays)), params[0].delay_periods)
+    controller, designs = _loop_controller(configs, params)
     sums = metrics_mod.RunningSums(configs, dt, PLANT_COLUMNS) if not record else None
     noise = Noise([c.noise for c in configs], min(ROAD_BLOCK_PERIODS, ticks + 1))
     out = run_loop(plant, controller, ticks=ticks, noise=noise, sums=sums)
     models = getattr(plant, "models", None)
 
     def report(k):
-        if not stability or configs[k].method == "C":
+        if not stability or configs[k].method == "C" or designs[k] is None:
             return None
         return stability_report(params[k], configs[k].control, designs={configs[k].control.design: designs[k]})
 
@@ -112,7 +136,8 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
                                     out["reasons"][k])
             results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report(k), geometry))
             continue
-        trajectory = trajectory_of(out, k, dt, SIGNALS if config.method != "C" else (), plant.name)
+        names = controller.signal_names if config.method != "C" else ()
+        trajectory = trajectory_of(out, k, dt, names, plant.name)
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
         results.append(RunResult(config, params[k], trajectory, metrics, psd, report(k), geometry))
@@ -127,7 +152,14 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     record: keep every sampled signal (trajectories, PSD); False keeps only the metrics' sums.
     """
     check_batchable(configs)
-    models = [build_model(c.rig) for c in configs]
-    plant = MujocoRigs(None, [c.make_road() for c in configs], nthread=nthread, models=models,
-                       open_loop=all(c.method == "C" for c in configs))
-    return run_configs(configs, plant, stability=stability, record=record)
+    groups: dict[str, list[int]] = {}
+    for k, c in enumerate(configs):  # paper methods in one batch, each user SPEC in one of its own
+        groups.setdefault(_kind(c), []).append(k)
+    results = [None] * len(configs)
+    for members in groups.values():
+        group = [configs[k] for k in members]
+        plant = MujocoRigs(None, [c.make_road() for c in group], nthread=nthread,
+                           models=[build_model(c.rig) for c in group], open_loop=all(c.method == "C" for c in group))
+        for k, result in zip(members, run_configs(group, plant, stability=stability, record=record)):
+            results[k] = result
+    return results

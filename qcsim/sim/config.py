@@ -19,6 +19,8 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
     design = "discrete"        # sampled-data at Δt (default), or "continuous" (eq. 10 as printed)
     us_star = 1.01
     T = [0.0, 0.0, 0.007, 0.012]
+    factory = "my_pkg.ctrl:Skyhook"   # a user's controller (qcsim.sim.plugins) instead of a method;
+    options = { c_sky_Ns_per_m = 1500.0 }   # keyword arguments of that factory
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from qcsim.rig.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite, require_text
 from qcsim.rig.params import RigParameters
 from qcsim.rig.roads import ROADS, make_road
+from qcsim.sim import plugins
 from qcsim.sim.simulation import SensorNoise
 
 METHODS = ("A", "B", "C", "D")
@@ -56,6 +59,7 @@ class ControlConfig:
     weights: CostWeights = CostWeights()
     settings: ControlSettings = ControlSettings()
     design_r: float = 1e-8
+    options: dict = dataclasses.field(default_factory=dict)  # a user factory's keyword arguments
 
     @property
     def design_weights(self) -> CostWeights:
@@ -78,13 +82,15 @@ class ControlConfig:
         require_finite("controller.T3", st.T[2], "a finite number > 0 (observer stability, section 4)", lambda v: v > 0)
         require_text("controller.observer", st.observer, ("on", "true"))  # the observer of eq. 21-22, or the true road
         require_text("controller.predictor", st.predictor, PREDICTORS)
+        if not isinstance(self.options, dict) or not all(isinstance(k, str) and k.isidentifier() for k in self.options):
+            raise QcsimInputError("controller.options", self.options, "a table of keyword arguments for the factory")
 
     @classmethod
     def from_table(cls, values: dict) -> "ControlConfig":
         values = dict(values)
         weight_names = {f.name for f in dataclasses.fields(CostWeights)}
         setting_names = {f.name for f in dataclasses.fields(ControlSettings)}
-        known = weight_names | setting_names | {"design", "design_r"}
+        known = weight_names | setting_names | {"design", "design_r", "options"}
         for key in values:
             if key not in known:
                 raise QcsimInputError(f"controller.{key}", values[key], "controller settings are " + ", ".join(sorted(known)))
@@ -92,7 +98,7 @@ class ControlConfig:
         settings = {k: values[k] for k in setting_names if k in values}
         if isinstance(settings.get("T"), list):
             settings["T"] = tuple(settings["T"])
-        top = {k: values[k] for k in ("design", "design_r") if k in values}
+        top = {k: values[k] for k in ("design", "design_r", "options") if k in values}
         return cls(weights=weights, settings=ControlSettings(**settings), **top)
 
 
@@ -110,7 +116,7 @@ class RunConfig:
     run, at most DEFAULT_TRANSIENT_S (5 s).
     """
 
-    method: str = "C"
+    method: str = "C"   # A, B, C, D, or a user controller's SPEC (qcsim.sim.plugins)
     plant: str = "3dof"
     duration_s: float = 20.0
     transient_s: float | None = None
@@ -120,7 +126,8 @@ class RunConfig:
     control: ControlConfig = ControlConfig()
 
     def __post_init__(self):
-        require_text("run.method", self.method, METHODS)
+        if not (isinstance(self.method, str) and plugins.is_builtin(self.method)):
+            object.__setattr__(self, "method", _method_or_spec(self.method))
         require_text("run.plant", self.plant, PLANTS)
         require_finite("run.duration_s", self.duration_s, "a finite number of seconds > 0", lambda v: v > 0)
         periods = self.duration_s / self.rig.control_period_s
@@ -141,6 +148,16 @@ class RunConfig:
         if not isinstance(self.road, dict):
             raise QcsimInputError("road", self.road, "a table of road settings")
 
+    @property
+    def label(self) -> str:
+        """The method's letter, or the user factory's NAME: what tables, legends and folders show."""
+        return plugins.label(self.method)
+
+    @property
+    def builtin(self) -> bool:
+        """A paper method (A-D), run by the built-in pipeline; else a user's controller."""
+        return plugins.is_builtin(self.method)
+
     def make_road(self):
         """The road of these settings, built once per config (a CSV road is read once)."""
         return self._road
@@ -154,6 +171,16 @@ class RunConfig:
     @property
     def window_s(self) -> tuple[float, float]:
         return (float(self.transient_s), float(self.duration_s))
+
+
+def _method_or_spec(method) -> str:
+    """A paper method's letter, or a user controller's SPEC (normalised and loaded: qcsim.sim.plugins)."""
+    if isinstance(method, str) and len(method.strip()) > 1:
+        return plugins.normalise(method)
+    words = ", ".join(f'"{m}"' for m in METHODS)
+    got = "" if isinstance(method, str) else f" (got {type(method).__name__}; write the word in quotes)"
+    raise QcsimInputError("run.method", method, f"one of the words {words}, or a controller SPEC "
+                          f"(module:NAME, file.py:NAME, or an entry point's name){got}")
 
 
 def road_rate_warnings(road, rig: RigParameters) -> list[str]:
@@ -186,6 +213,8 @@ def settings_tables(config: RunConfig) -> dict:
     controller = {"design": control.design, "design_r": control.design_r,
                   **dataclasses.asdict(control.weights), **dataclasses.asdict(control.settings)}
     controller["T"] = list(controller["T"])
+    if control.options:
+        controller["options"] = dict(control.options)
     return {"run": {"method": config.method, "plant": config.plant, "duration_s": config.duration_s,
                     "transient_s": config.transient_s},
             "road": road_table, "rig": rig, "noise": dataclasses.asdict(config.noise), "controller": controller}
@@ -202,6 +231,8 @@ def _toml_value(value) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
     raise TypeError(f"no TOML form for {value!r}")
 
 
@@ -246,6 +277,13 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
         for table, values in source.items():
             merged.setdefault(table, {}).update(values)
     run = merged["run"]
+    controller = dict(merged["controller"])
+    if "factory" in controller:  # `[controller] factory = SPEC` is the run's method
+        factory = controller.pop("factory")
+        if run.get("method", factory) != factory:
+            raise QcsimInputError("controller.factory", factory,
+                                  f"either run.method ({run['method']!r}) or a factory, not both")
+        run["method"] = factory
     run_fields = {"method", "plant", "duration_s", "transient_s"}
     for key in run:
         if key not in run_fields:
@@ -255,7 +293,7 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     require_text("road.kind", road["kind"], tuple(ROADS))
     rig = RigParameters.default().replace(**_known("rig", RigParameters, merged["rig"]))
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
-    control = ControlConfig.from_table(merged["controller"])
+    control = ControlConfig.from_table(controller)
     config = RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
     road = config.make_road()  # built and checked now, before any run starts
     road_rate_warnings(road, config.rig)

@@ -34,10 +34,15 @@ def plant_description(params, weights: CostWeights) -> PlantDescription:
 
 
 def make_controller(method: str, params, control: ControlConfig, design=None):
-    """The controller of a paper method (A, B, C, D) with its LQ design (solved here unless given)."""
+    """The controller of a paper method (A, B, C, D) with its LQ design (solved here unless given),
+    or of a user's factory SPEC (qcsim.sim.plugins, called with the plant description)."""
     if method == "C":
         return PassiveController()
     description = plant_description(params, control.design_weights)
+    if method not in LAWS:
+        from qcsim.sim import plugins
+
+        return plugins.make_controller(method, description, control.options)
     design = design or solve_design(description, control.design)
     return LAWS[method](description, design, control.settings)
 
@@ -144,6 +149,6 @@ def record(groups: dict[str, list[RunResult]], recording) -> None:
     first = next(iter(groups.values()))[0]
     geometry = first.geometry or rig_geometry(build_model(first.params))
     for prefix, results in groups.items():
-        runs = [(r.config.method, r.trajectory, r.metrics, r.psd) for r in results]
+        runs = [(r.config.label, r.trajectory, r.metrics, r.psd) for r in results]
         rec_mod.record_runs(recording.stream, runs, geometry, prefix=prefix, send_blueprint=False)
-    recording.stream.send_blueprint(rec_mod.blueprint([(p, [r.config.method for r in rs]) for p, rs in groups.items()]))
+    recording.stream.send_blueprint(rec_mod.blueprint([(p, [r.config.label for r in rs]) for p, rs in groups.items()]))

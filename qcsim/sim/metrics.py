@@ -53,6 +53,10 @@ def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
     return welch(x, fs=fs, nperseg=nperseg, detrend="constant", scaling="density")
 
 
+# The sampled signals in eq. 8's integrand (qcsim.rig.equations.cost_integrand), in its order.
+J_COLUMNS = ("vel_z1_m_per_s", "susp_m", "vel_z2_m_per_s", "tire_m", "u_applied_N")
+
+
 class RunningSums:
     """The metrics of N runs from running sums over each run's window, tick by tick, when the
     samples are not kept (metrics-only batches, sweeps): sums of squares for the RMS rows, and of
@@ -64,8 +68,7 @@ class RunningSums:
     def __init__(self, configs, dt_s: float, columns):
         self.configs, self.dt = configs, dt_s
         self.rms_index = [list(columns).index(c) for c in RMS_COLUMNS.values()]
-        self.j_index = [list(columns).index(c) for c in
-                        ("vel_z1_m_per_s", "susp_m", "vel_z2_m_per_s", "tire_m", "u_applied_N")]
+        self.j_index = [list(columns).index(c) for c in J_COLUMNS]
         self.t0 = np.array([c.window_s[0] for c in configs])
         self.t1 = np.array([c.window_s[1] for c in configs])
         # eq. 8's weights of every run as arrays, so the integrand is one array expression per tick

@@ -111,24 +111,54 @@ class Noise:
 
 class PerRigControllers:
     """Controller objects of the `controllers.base` interface, one per rig, behind the loop's
-    interface: each sees a Measurement of its own rig (S1-S5 and the applied force)."""
+    interface: each sees a Measurement of its own rig (S1-S5 and the applied force).
 
-    def __init__(self, controllers):
+    names: what failure messages call each rig's controller (a user factory's SPEC). A controller
+    that raises, or returns something that is not a number, ends its rig's run (`errors`), never
+    the others'."""
+
+    def __init__(self, controllers, names=None):
         self.controllers = list(controllers)
+        self.names = list(names) if names is not None else ["" for _ in self.controllers]
         self.needs_acceleration = any(getattr(c, "uses_acceleration", True) for c in self.controllers)
         self.signal_names = tuple(self.controllers[0].signal_names)
         self.signals = np.zeros((len(self.controllers), len(self.signal_names)))
+        self.errors: dict[int, str] = {}
 
     def reset(self) -> None:
+        self.errors.clear()
         for c in self.controllers:
             c.reset()
 
     def command(self, t_s: float, measured, w_true, alive):
         u = np.zeros(len(self.controllers))
         for k in np.flatnonzero(alive):
-            u[k] = float(self.controllers[k](Measurement(t_s, *measured[k], w_true[k])))
-            self.signals[k] = self.controllers[k].signals()
+            try:
+                u[k] = float(self.controllers[k](Measurement(t_s, *measured[k].tolist(), float(w_true[k]))))
+                self.signals[k] = self.controllers[k].signals()
+            except Exception as e:  # noqa: BLE001 - a user's controller: its run fails, reported
+                self.errors[k] = f"the controller {self.names[k]} raised {type(e).__name__}: {e}".replace("  ", " ")
+                u[k] = math.nan
         return u
+
+    def failure(self, k: int, u: float) -> str:
+        """Why rig k's command ends its run."""
+        name = f" {self.names[k]}" if self.names[k] else ""
+        return self.errors.get(k) or f"the controller{name} commanded u = {u:g} N (not finite, or beyond 1e10 N)"
+
+
+def divergence(sample, engine) -> dict[int, str]:
+    """The rigs whose sampled row (N, PLANT_COLUMNS) ends their run, with why: a MuJoCo failure
+    (`engine`: the plant's failures(), None if every rig is well), a signal that is not finite, a
+    displacement beyond DIVERGENCE_LIMIT_M. Empty, at the cost of one comparison, when all is well."""
+    healthy = (np.abs(sample) <= _BOUNDS).all(axis=1)  # finite, and displacements within the limit
+    if engine is None and healthy.all():
+        return {}
+    engine = engine or [None] * len(sample)
+    finite = np.isfinite(sample).all(axis=1)
+    return {int(k): engine[k] or ("a signal became NaN or infinite" if not finite[k]
+                                  else f"a displacement beyond {DIVERGENCE_LIMIT_M} m")
+            for k in np.flatnonzero(~(healthy & np.array([e is None for e in engine])))}
 
 
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
@@ -154,12 +184,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     def end(k, i, reason):
         alive[k], last[k], diverged_at[k], reasons[k] = False, i - 1, i * dt, reason
 
-    def end_sick(i, sample, healthy, engine):
-        finite = np.isfinite(sample).all(axis=1)
-        for k in np.flatnonzero(alive & ~(healthy & np.array([e is None for e in engine]))):
-            end(k, i, engine[k] or ("a signal became NaN or infinite" if not finite[k]
-                                    else f"a displacement beyond {DIVERGENCE_LIMIT_M} m"))
-
+    failure = getattr(controller, "failure", None) or (
+        lambda k, u: f"the controller commanded u = {u:g} N (not finite, or beyond 1e10 N)")
     plant.reset(ticks)
     controller.reset()
     everyone = True  # every rig still running: the common case takes no per-rig step
@@ -169,10 +195,11 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             if sums is not None and i > 0:  # the previous tick, complete with its acceleration
                 sums.add(i - 1, rows[:, 0], alive)
             sample = plant.sample(controller.needs_acceleration)
-            engine = plant.failures()
-            healthy = (np.abs(sample) <= _BOUNDS).all(axis=1)  # finite, and displacements within the limit
-            if engine is not None or not healthy.all():
-                end_sick(i, sample, healthy, engine or [None] * n)
+            sick = divergence(sample, plant.failures())
+            if sick:
+                for k, reason in sick.items():
+                    if alive[k]:
+                        end(k, i, reason)
                 everyone = bool(alive.all())
                 if not alive.any():
                     break
@@ -181,7 +208,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             u = controller.command(i * dt, measured, sample[:, _ROAD], alive)
             if not (np.abs(u) <= MAX_FORCE_N).all():  # MuJoCo would discard it
                 for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):
-                    end(k, i, f"the controller commanded u = {float(u[k]):g} N (not finite, or beyond 1e10 N)")
+                    end(k, i, failure(k, float(u[k])))
                 everyone = bool(alive.all())
             u_cmd[:, r] = u
             extra[:, r] = controller.signals

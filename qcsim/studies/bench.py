@@ -131,6 +131,10 @@ def format_benchmark(r: dict) -> str:
         f"{r['batch_seconds']['threads']} threads: {r['batch_seconds']['closed_loop_method_A']:.1f} s against "
         f"{r['batch_seconds']['rollout']:.1f} s, batch_vs_rollout = {r['batch_vs_rollout']:.2f}",
         f"  batch scaling from 1 thread: {r['batch_scaling_1_to_n_threads']:.2f}x",
+    ]) + ([] if "vector_env_vs_separate_envs" not in r else [
+        f"Gymnasium: {r['env_rigs']} rigs x {r['env_duration_s']:g} s, vector env "
+        f"{r['env_rig_steps_per_s']['vector_env']:.0f} rig-steps/s against {r['env_rig_steps_per_s']['separate_envs']:.0f} "
+        f"for separate envs: vector_env_vs_separate_envs = {r['vector_env_vs_separate_envs']:.2f}",
     ]) + ([] if "small_batch_vs_rollout" not in r else [
         f"  batch of {r['small_batch_seconds']['rigs']} x {r['small_batch_seconds']['duration_s']:g} s: "
         f"{r['small_batch_seconds']['closed_loop_method_A']:.1f} s against {r['small_batch_seconds']['rollout']:.1f} s, "
@@ -211,6 +215,33 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
             "small_batch_seconds": {"closed_loop_method_A": small_s, "rollout": small_floor, "rigs": small_batch_rigs,
                                     "duration_s": SMALL_BATCH_DURATION_S, "threads": nthread}} if small else {}),
     }
+
+
+def run_env_benchmark(*, rigs: int = 32, duration_s: float = 5.0, nthread: int = 2) -> dict:
+    """Steps per second of the Gymnasium vector environment (N rigs through the batch engine, `nthread`
+    threads) against N separate QuarterCarEnv in a gymnasium SyncVectorEnv, zero actions, same roads."""
+    import gymnasium
+
+    from qcsim.gym import QuarterCarEnv, QuarterCarVectorEnv
+
+    settings = {"run": {"duration_s": duration_s}, "road": {"kind": "random", "rms_m": 1e-3}}
+    timings = {}
+    for name, make in (("vector_env", lambda: QuarterCarVectorEnv(rigs, settings, nthread=nthread)),
+                       ("separate_envs", lambda: gymnasium.vector.SyncVectorEnv(
+                           [lambda: QuarterCarEnv(settings) for _ in range(rigs)]))):
+        env = make()
+        env.reset(seed=0)
+        steps = round(duration_s / RigParameters.default().control_period_s)
+        actions = np.zeros((rigs, 1))
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            env.step(actions)
+        timings[name] = time.perf_counter() - t0
+        env.close()
+    rig_steps = rigs * steps
+    return {"env_rigs": rigs, "env_duration_s": duration_s, "env_threads": nthread,
+            "env_rig_steps_per_s": {k: rig_steps / v for k, v in timings.items()},
+            "vector_env_vs_separate_envs": timings["separate_envs"] / timings["vector_env"]}
 
 
 SMALL_BATCH_DURATION_S = 5.0  # with 200 rigs (the default), the size of a sweep's batch

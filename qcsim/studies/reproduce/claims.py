@@ -27,7 +27,9 @@ def _ordered(values: dict) -> tuple[bool, str]:
     ok = None not in numbers and all(x < y for x, y in zip(numbers, numbers[1:]))
     return ok, text
 
-def verdicts(results: dict, phase: dict | None) -> list[dict]:
+def verdicts(results: dict, phase: dict | None, extra=()) -> list[dict]:
+    """The paper's claims, then for each user controller in `extra` (labels in `results`) whether
+    it beats A, B and C on z̈1 and on J, road by road."""
     value = lambda road, m, row: None if results[road][m].metrics["diverged"] else _sim_value(results[road][m], row)
     out = []
     for road_name in results:
@@ -56,4 +58,14 @@ def verdicts(results: dict, phase: dict | None) -> list[dict]:
         out.append({"claim": f"A much better than the conventional sliding mode D ({road_name} road, z̈1)",
                     "reproduced": None not in (a, d) and a <= MUCH_BETTER * d,
                     "numbers": text + f" m/s² (rule: A at least {1 - MUCH_BETTER:.0%} below D)"})
+    for label in extra:
+        for road_name in results:
+            for row in ("acc_z1", "J"):
+                mine = value(road_name, label, row)
+                for m, name in (("A", "A (sliding mode)"), ("B", "B (LQ)"), ("C", "C (passive)")):
+                    theirs = value(road_name, m, row)
+                    _, text = _ordered({label: mine, m: theirs})
+                    out.append({"claim": f"{label} below {name} for {row} on the {road_name} road",
+                                "reproduced": None not in (mine, theirs) and mine < theirs, "numbers": text,
+                                "user_controller": label})
     return out

@@ -36,12 +36,25 @@ def _progress(total, desc):
     return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
 
 def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
-              command_line=None) -> dict:
+              command_line=None, controllers=()) -> dict:
     """Run everything and write DIR; returns the summary written to summary.json.
+
+    controllers: users' controllers (SPECs or factories, qcsim.sim.plugins) run on both roads beside
+    A-D: one more column in each table and figure, and verdicts against A, B and C.
 
     DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
     """
+    from qcsim.sim.plugins import spec_of
+
+    from qcsim.errors import QcsimInputError
+    from qcsim.sim.plugins import label
+
+    specs = [spec_of(c) for c in controllers]
+    names = [label(s) for s in specs]
+    if len(set(names)) != len(names) or set(names) & set(METHODS):
+        raise QcsimInputError("--controller", ",".join(names), "controllers whose names differ from each other "
+                                                               "and from A, B, C, D (one table column each)")
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
@@ -56,9 +69,10 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
         # 2. Every method and every printed-settings variant on both roads: one batch.
         keys, configs = [], []
         for road_name, road in road_settings.items():
-            for method in METHODS:
-                keys.append((road_name, method, None))
-                configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road}))
+            for method in (*METHODS, *specs):
+                config = build_config({"run": {**run_cfg, "method": method}, "road": road})
+                keys.append((road_name, config.label, None))
+                configs.append(config)
             for method in "AB":
                 for variant, overrides in PRINTED_VARIANTS.items():
                     keys.append((road_name, method, variant))
@@ -81,7 +95,8 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     window = (transient_s, duration_s)
     sine_a = results["sine"]["A"]
     phase = None if sine_a.metrics["diverged"] else observer_phase(sine_a, 4.0, window)
-    claims = verdicts(results, phase)
+    labels = [c.label for c in configs[len(METHODS):len(METHODS) + len(specs)]]
+    claims = verdicts(results, phase, extra=labels)
     with output_dir(target, extra={"command_line": command_line}) as tmp:
         tables = {}
         (tmp / "settings").mkdir()
@@ -94,7 +109,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             rows = table_rows(road_name, results[road_name])
             tables[road_name] = rows
             write_tables(tmp, road_name, rows, road_settings[road_name])
-            runs = {m: results[road_name][m] for m in "ABC"}
+            runs = {m: results[road_name][m] for m in ("A", "B", "C", *labels)}
             f_time, f_psd, f_road = spec["fig_files"]
             span = (duration_s - 2.0, duration_s) if road_name == "sine" else (duration_s - 5.0, duration_s)
             figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span)
@@ -104,7 +119,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
 
         recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
         try:
-            record({f"{road}/": [results[road][m] for m in METHODS] for road in ROADS}, recording)
+            record({f"{road}/": [results[road][m] for m in (*METHODS, *labels)] for road in ROADS}, recording)
         finally:
             recording.close()
         seconds = time.perf_counter() - t_start

@@ -13,11 +13,12 @@ def _sim_value(result, row):
     return result.metrics["J"] if row == "J" else result.metrics["rms"][row]
 
 def table_rows(road_name: str, results: dict) -> list[dict]:
-    """One dict per (row, method): Paper, Sim, ratio Sim/Paper, with labels."""
+    """One dict per (row, method): Paper, Sim, ratio Sim/Paper, with labels. `results` holds the
+    paper's methods A-D and any user controllers (by label; no Paper value: "—")."""
     published = ROADS[road_name]["paper"]
     rows = []
     for row in paper.ROWS:
-        for method in METHODS:
+        for method in [*METHODS, *(m for m in results if m not in METHODS)]:
             p = published.get(method, {}).get(row)
             sim = None if results[method].metrics["diverged"] else _sim_value(results[method], row)
             entry = {"row": row, "method": method, "paper": p, "sim": sim,
@@ -48,13 +49,14 @@ def write_tables(folder, road_name, rows, road_settings):
 def tables_markdown(road_name, rows) -> str:
     spec = ROADS[road_name]
     by = {(e["row"], e["method"]): e for e in rows}
-    head = "| row | " + " | ".join(f"{m} Paper | {m} Sim | {m} ratio" for m in METHODS) + " |"
+    methods = list(dict.fromkeys(e["method"] for e in rows))
+    head = "| row | " + " | ".join(f"{m} Paper | {m} Sim | {m} ratio" for m in methods) + " |"
     lines = [f"**{spec['table']}** ({road_name} road): RMS over the window, SI units. "
              "Paper = the paper's Table; Sim = this simulation; ratio = Sim/Paper.", "", head,
-             "|" + "---|" * (1 + 3 * len(METHODS))]
+             "|" + "---|" * (1 + 3 * len(methods))]
     for row in paper.ROWS:
         cells = []
-        for m in METHODS:
+        for m in methods:
             e = by[row, m]
             paper_cell = _fmt(e["paper"])
             ratio_cell = _fmt(e["ratio"])

@@ -75,7 +75,12 @@ def load_plan(path) -> SweepPlan:
     path = pathlib.Path(path)
     if not path.is_file():
         raise QcsimInputError("config", str(path), "an existing sweep TOML file")
-    data = parse_toml(path, "config")
+    return plan_from_tables(parse_toml(path, "config"), path.read_text())
+
+
+def plan_from_tables(data: dict, text: str = "") -> SweepPlan:
+    """A sweep plan from the tables of a sweep file (as `tomllib` reads them), validated completely.
+    text: the file as written (kept as sweep.toml); from Python, a TOML rendering of `data`."""
     for key in data:
         if key not in ("base", "grid", "random", "sweep"):
             raise QcsimInputError(f"sweep.{key}", data[key], "tables [base], [grid], [random], [sweep]")
@@ -117,7 +122,7 @@ def load_plan(path) -> SweepPlan:
     from qcsim.sim.batch import check_batchable
 
     check_batchable([_config_for(base, settings) for _, settings in rows], name="sweep")  # every row valid and batchable
-    return SweepPlan(base, rows, paths, batch_size, nthread, path.read_text())
+    return SweepPlan(base, rows, paths, batch_size, nthread, text)
 
 def _base_value(config, table, field):
     """The base run's value of a setting (given in [base] or a default), for relative draws."""

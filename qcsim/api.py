@@ -1,0 +1,163 @@
+"""qcsim's Python API: runs, batches and sweeps from a script or a notebook (re-exported by `qcsim`).
+
+Settings are given as the tables of a `qcsim run --config` file (a dict such as
+{"run": {"method": "B"}, "road": {"kind": "sine"}}), a path to such a TOML file, or a
+`RunConfig`. A run through the API and `qcsim run` with the same settings give the same numbers,
+bit for bit: both go through `qcsim.sim.experiments.run`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import numpy as np
+
+from qcsim.sim.config import RunConfig, _toml_value, build_config, load_toml
+from qcsim.sim.plugins import spec_of
+
+
+@dataclasses.dataclass
+class Result:
+    """One finished run.
+
+    Attributes:
+      config: the RunConfig it ran (every effective setting).
+      metrics: the `metrics.json` document as a dict (README, "Outputs"): rms, J, peak, diverged, ...
+      trajectory: {column: (n,) numpy array}, keyed by the trajectory.csv columns (SI units in the
+        names: time_s, acc_z1_m_per_s2, z1_m, u_applied_N, ... and the controller's signals).
+      psd: (frequency_Hz, psd_acc_z1_m2_per_s4_per_Hz) of the body acceleration over the metrics
+        window (Welch), or () if the run diverged.
+      run: the underlying `qcsim.sim.experiments.RunResult`.
+    """
+
+    run: object
+
+    @property
+    def config(self) -> RunConfig:
+        return self.run.config
+
+    @property
+    def metrics(self) -> dict:
+        return self.run.metrics_document()
+
+    @property
+    def trajectory(self) -> dict[str, np.ndarray]:
+        return self.run.trajectory.columns
+
+    @property
+    def psd(self) -> tuple:
+        return self.run.psd
+
+    @property
+    def diverged(self) -> bool:
+        return self.run.trajectory.diverged
+
+    def save(self, out_dir) -> pathlib.Path:
+        """Write the files of `qcsim run --out DIR` (metrics.json, trajectory.csv, psd.csv, settings.toml)
+        into a new, empty or qcsim-written folder, atomically; returns the folder."""
+        from qcsim.sim.experiments import write_run
+
+        write_run(self.run, out_dir)
+        return pathlib.Path(out_dir).resolve()
+
+    def record(self, path) -> pathlib.Path:
+        """Save the run as a Rerun recording (.rrd; `qcsim view FILE` opens it); returns the path."""
+        return record([self], path)
+
+
+def config(settings=None, *, controller=None) -> RunConfig:
+    """A validated RunConfig from settings tables (dict), a TOML file path, or a RunConfig.
+
+    controller: a user's factory (class or function, called as factory(plant, **options) with the
+    `qcsim.controllers.design_model.PlantDescription`) or a SPEC string (qcsim.sim.plugins); it
+    replaces the method.
+    """
+    if isinstance(settings, RunConfig):
+        cfg = settings
+        if controller is not None:
+            cfg = dataclasses.replace(cfg, method=spec_of(controller))
+        return cfg
+    if isinstance(settings, (str, pathlib.Path)):
+        tables = load_toml(settings)
+    elif settings is None:
+        tables = {}
+    elif isinstance(settings, dict):
+        tables = {k: dict(v) for k, v in settings.items()}
+    else:
+        from qcsim.errors import QcsimInputError
+
+        raise QcsimInputError("settings", type(settings).__name__, "a dict of settings tables, a TOML path or a RunConfig")
+    if controller is not None:
+        tables.setdefault("run", {})["method"] = spec_of(controller)
+    return build_config(tables)
+
+
+def run(settings=None, *, controller=None) -> Result:
+    """Simulate one run (nothing written). settings, controller: as for `config`.
+
+    >>> result = qcsim.run({"run": {"method": "B", "duration_s": 10}})
+    >>> result.metrics["rms"]["acc_z1"], result.trajectory["acc_z1_m_per_s2"]
+    """
+    from qcsim.sim.experiments import run as run_one
+
+    return Result(run_one(config(settings, controller=controller)))
+
+
+def run_batch(settings_list, *, controller=None, nthread: int = 2, record: bool = True) -> list[Result]:
+    """Several runs stepped together on the MuJoCo rig (one duration, timestep, control period and
+    delay for all; rigs, roads, methods and controllers may differ), bit for bit the single runs.
+    record=False keeps only the metrics (no trajectories, much less memory)."""
+    from qcsim.sim.batch import run_batch as run_many
+
+    configs = [config(s, controller=controller) for s in settings_list]
+    return [Result(r) for r in run_many(configs, nthread=nthread, record=record)]
+
+
+def sweep(plan, out_dir, *, workers: int = 2, resume: bool = False) -> dict:
+    """Run a sweep (the `qcsim sweep` file format: qcsim.studies.sweep.plan) into `out_dir`; returns
+    its summary (summary.json). plan: a path to a sweep TOML file, or its tables as a dict."""
+    from qcsim.studies.sweep import load_plan, plan_from_tables, run_sweep
+
+    if isinstance(plan, dict):
+        sweep_plan = plan_from_tables(plan, _sweep_text(plan))
+    else:
+        sweep_plan = load_plan(plan)
+    return run_sweep(sweep_plan, out_dir, workers=workers, resume=resume, progress=False)
+
+
+def reproduce(out_dir, *, controllers=(), duration_s: float = 25.0, transient_s: float = 5.0,
+              tune_evals: int = 16) -> dict:
+    """`qcsim reproduce` from Python: the paper's Tables 1-2 and Figures 2-7 into `out_dir`, with
+    each of `controllers` (factories or SPECs) as one more column and line, and verdicts against A,
+    B and C. Returns the summary (summary.json): calibrated amplitudes, verdicts, tuned values."""
+    from qcsim.studies.reproduce import reproduce as run_reproduction
+
+    RunConfig(duration_s=duration_s, transient_s=transient_s)  # both checked before anything runs
+    return run_reproduction(out_dir, duration_s=duration_s, transient_s=transient_s, tune_evals=tune_evals,
+                            controllers=controllers)
+
+
+def _sweep_text(plan: dict) -> str:
+    """The sweep tables as TOML (keys quoted: "run.method" is one key), for the folder's sweep.toml."""
+    lines = []
+    for table, values in plan.items():
+        lines += [f"[{table}]"] + [f'"{key}" = {_toml_value(value)}' for key, value in values.items()] + [""]
+    return "\n".join(lines)
+
+
+def record(results, path) -> pathlib.Path:
+    """Save runs side by side as one Rerun recording (.rrd), as `qcsim run --rrd` does."""
+    from qcsim.outputs.folders import check_output_file, output_file
+    from qcsim.outputs.recording import Recording
+    from qcsim.sim.experiments import record as record_runs
+
+    target = check_output_file(path, flag="path")
+    with output_file(target) as (tmp, commit):
+        recording = Recording(rrd_path=tmp)
+        try:
+            record_runs({"": [r.run for r in results]}, recording)
+        finally:
+            recording.close()
+        commit()
+    return target.path
