@@ -15,7 +15,7 @@
   <!-- RK4 at 0.5 ms: see models/README.md (timestep study). Control period 10 ms = 20 steps. -->
   <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81">
     <!-- No contacts and no constraints on this rig: skipping those stages changes no bit and
-         saves a fifth of each step (models/README.md). -->
+         saves a fifth of each step (models/README.md). Pole friction re-enables constraints. -->
     <flag contact="disable" constraint="disable"/>
   </option>
 
@@ -25,6 +25,9 @@
     <!-- Pneumatic delay d = l·Δt (eq. 23), applied by the control layer's delay line; see
          models/README.md for why not by the actuator's own delay attribute. -->
     <numeric name="pneumatic_delay_s" data="0.04"/>
+    <!-- Valve dynamics: first-order lag of the applied force after the delay, time constant in
+         seconds; 0 (the paper's model) is none. Applied by the control layer (models/README.md). -->
+    <numeric name="valve_time_constant_s" data="0"/>
   </custom>
 
   <default>
@@ -46,14 +49,16 @@
     <geom name="guide_pole_right" class="guide_pole" fromto="0.22 0 0 0.22 0 1.0"/>
 
     <body name="car_body" pos="0 0 0.75">
-      <joint name="z1" class="rig_mass"/>
+      <!-- frictionloss: Coulomb friction of the guide poles on the body, N (0: the paper's model,
+           which folds it into c). A value > 0 turns MuJoCo's constraint stage back on. -->
+      <joint name="z1" class="rig_mass" frictionloss="0"/>
       <inertial pos="0 0 0" mass="44.3" diaginertia="0.5 0.5 0.5"/>
       <geom name="car_body" class="rig_mass" size="0.2 0.15 0.06" rgba="0.2 0.4 0.8 1"/>
       <site name="accelerometer_S1" pos="0 0 0" size="0.01"/>
     </body>
 
     <body name="wheel" pos="0 0 0.42">
-      <joint name="z2" class="rig_mass"/>
+      <joint name="z2" class="rig_mass" frictionloss="0"/>
       <inertial pos="0 0 0" mass="11.41" diaginertia="0.1 0.1 0.1"/>
       <geom name="wheel" class="rig_mass" size="0.16 0.1 0.04" rgba="0.15 0.15 0.15 1"/>
     </body>

@@ -384,6 +384,9 @@ def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
         if unstable and variant == chosen:
             print(f"qcsim: warning: the {variant} LQ design is UNSTABLE on the sampled, delayed loop: " + line,
                   file=sys.stderr)
+    if verbose:
+        for note in report.get("not_in_the_linear_loop", []):
+            print(f"  not in this linear analysis: {note}")
 
 
 def _cmd_bench(args) -> int:

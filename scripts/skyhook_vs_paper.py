@@ -57,11 +57,12 @@ def main(argv=None) -> int:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    fmt = lambda v: "diverged" if v is None else f"{v:.3g}"
     lines = ["| road | c_sky [N s/m] | z̈1 RMS [m/s²] | J | u RMS [N] | A | B | C (z̈1 RMS) |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['road']} | {r['c_sky_Ns_per_m']:g} | {r['acc_z1_rms_m_per_s2']:.3g} | {r['J']:.3g} | "
-                     f"{r['u_rms_N']:.3g} | {r['A_acc_z1_rms_m_per_s2']:.3g} | {r['B_acc_z1_rms_m_per_s2']:.3g} | "
-                     f"{r['C_acc_z1_rms_m_per_s2']:.3g} |")
+        lines.append(f"| {r['road']} | {r['c_sky_Ns_per_m']:g} | {fmt(r['acc_z1_rms_m_per_s2'])} | {fmt(r['J'])} | "
+                     f"{fmt(r['u_rms_N'])} | {fmt(r['A_acc_z1_rms_m_per_s2'])} | {fmt(r['B_acc_z1_rms_m_per_s2'])} | "
+                     f"{fmt(r['C_acc_z1_rms_m_per_s2'])} |")
     (out / "gain_scan.md").write_text("\n".join(lines) + "\n")
 
     import matplotlib
@@ -71,7 +72,8 @@ def main(argv=None) -> int:
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     for ax, road_name in zip(axes, roads):
         mine = [r for r in rows if r["road"] == road_name]
-        ax.plot([r["c_sky_Ns_per_m"] for r in mine], [r["acc_z1_rms_m_per_s2"] for r in mine], "o-", label="skyhook")
+        ax.plot([r["c_sky_Ns_per_m"] for r in mine], [r["acc_z1_rms_m_per_s2"] or float("nan") for r in mine], "o-",
+                label="skyhook (gaps: diverged)")
         for m, style in zip("ABC", ("r--", "b--", "k:")):
             ax.axhline(mine[0][f"{m}_acc_z1_rms_m_per_s2"], color=style[0], ls=style[1:], label=f"Method {m}")
         ax.set(title=f"{road_name} road", xlabel="c_sky [N s/m]", ylabel="z̈1 RMS [m/s²]")
@@ -85,6 +87,7 @@ def main(argv=None) -> int:
     for road, r in best.items():
         print(f"{road}: best skyhook c_sky = {r['c_sky_Ns_per_m']:g} N s/m, z̈1 RMS {r['acc_z1_rms_m_per_s2']:.3g} m/s² "
               f"(A {r['A_acc_z1_rms_m_per_s2']:.3g}, B {r['B_acc_z1_rms_m_per_s2']:.3g}, C {r['C_acc_z1_rms_m_per_s2']:.3g})")
+    print(f"{sum(r['diverged'] for r in rows)} of {len(rows)} skyhook runs diverged (gain_scan.md)")
     print(f"wrote {out}: reproduction/ (Tables 1-2 with a Skyhook column), gain_scan.csv/.md/.png")
     return 0
 

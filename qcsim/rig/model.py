@@ -30,6 +30,7 @@ SENSORS = ("S1_body_accelerometer", "S2_body_velocity", "S3_wheel_velocity", "S4
            "S5_wheel_position", "S6_table_position", "pneumatic_force", "vibrator_force")
 CONTROL_PERIOD = "control_period_s"
 DELAY = "pneumatic_delay_s"
+VALVE = "valve_time_constant_s"
 
 
 def load_spec(xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjSpec:
@@ -74,6 +75,13 @@ def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpe
     support.springlength = [preload["support_spring"]] * 2
 
     _element(spec.joint, "w_prime").damping = [params.c3_table_Ns_per_m, 0, 0]
+    _element(spec.joint, "z1").frictionloss = params.pole_friction_z1_N
+    _element(spec.joint, "z2").frictionloss = params.pole_friction_z2_N
+    constraint = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    if params.has_pole_friction:  # frictionloss is a constraint: that stage must run
+        spec.option.disableflags &= ~constraint
+    else:
+        spec.option.disableflags |= constraint
 
     pneumatic = _element(spec.actuator, "pneumatic")
     if params.force_limit_N is None:
@@ -86,6 +94,7 @@ def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpe
     spec.option.gravity = [0.0, 0.0, -params.gravity_m_per_s2]
     _element(spec.numeric, CONTROL_PERIOD).data = [params.control_period_s]
     _element(spec.numeric, DELAY).data = [params.delay_s]
+    _element(spec.numeric, VALVE).data = [params.valve_time_constant_s]
     return spec
 
 
@@ -112,6 +121,7 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
     _check_names(model)
     bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
     tid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, n)
+    jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
     pneumatic = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
     numeric = lambda n: model.numeric_data[model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, n)]]
     bump_low, bump_high = model.tendon_lengthspring[tid("bump_springs")]
@@ -136,6 +146,9 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
         control_period_s=float(numeric(CONTROL_PERIOD)),
         delay_s=float(numeric(DELAY)),
         force_limit_N=float(model.actuator_forcerange[pneumatic][1]) if limited else None,
+        pole_friction_z1_N=float(model.dof_frictionloss[model.jnt_dofadr[jid("z1")]]),
+        pole_friction_z2_N=float(model.dof_frictionloss[model.jnt_dofadr[jid("z2")]]),
+        valve_time_constant_s=float(numeric(VALVE)),
     )
 
 
@@ -149,7 +162,7 @@ def _element(finder, name):
 def _check_names(model: mujoco.MjModel):
     for kind, names in ((mujoco.mjtObj.mjOBJ_BODY, BODIES), (mujoco.mjtObj.mjOBJ_JOINT, JOINTS),
                         (mujoco.mjtObj.mjOBJ_TENDON, TENDONS), (mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATORS),
-                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD, DELAY))):
+                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD, DELAY, VALVE))):
         for name in names:
             if mujoco.mj_name2id(model, kind, name) < 0:
                 raise QcsimInputError("model", name, f"the rig MJCF must name this {kind.name[6:].lower()}")

@@ -21,6 +21,8 @@ PLAUSIBLE = {
     "k2_tire_N_per_m": (1.0, 1e9, "N/m"), "K_support_N_per_m": (1.0, 1e9, "N/m"), "a_m": (0.0, 0.5, "m"),
     "c3_table_Ns_per_m": (0.0, 1e7, "N s/m"), "gravity_m_per_s2": (0.0, 100.0, "m/s²"),
     "timestep_s": (1e-6, 0.01, "s"), "control_period_s": (1e-6, 1.0, "s"), "delay_s": (0.0, 1.0, "s"),
+    "pole_friction_z1_N": (0.0, 1e5, "N"), "pole_friction_z2_N": (0.0, 1e5, "N"),
+    "valve_time_constant_s": (0.0, 10.0, "s"),
 }
 # The stability analysis is a matrix of (states + delay periods) squared; the road forces of one
 # block are ROAD_BLOCK_PERIODS × steps per control period: both stay small within these bounds.
@@ -49,6 +51,10 @@ class RigParameters:
       control_period_s: sampling and control period Δt (section 5).
       delay_s: pneumatic actuator delay d = l·Δt (eq. 23).
       force_limit_N: bound on |u| applied by the pneumatic actuator, or None for unbounded.
+      pole_friction_z1_N, pole_friction_z2_N: Coulomb friction of the guide poles on the body and
+        on the wheel (MuJoCo joint frictionloss); 0, the paper's model, folds it into c.
+      valve_time_constant_s: first-order lag τ of the applied force after the delay (the
+        pneumatic valve); 0, the paper's model, is none.
     """
 
     m1_kg: float
@@ -66,6 +72,9 @@ class RigParameters:
     control_period_s: float
     delay_s: float
     force_limit_N: float | None
+    pole_friction_z1_N: float
+    pole_friction_z2_N: float
+    valve_time_constant_s: float
 
     @classmethod
     def default(cls) -> "RigParameters":
@@ -117,6 +126,10 @@ class RigParameters:
     def tire_deflection_ratio(self) -> float:
         """k2'/k2: the equivalent tire deflection is z2 − w = (k2'/k2)(z2 − w') (section 2)."""
         return self.k2_tire_N_per_m / self.k2_N_per_m
+
+    @property
+    def has_pole_friction(self) -> bool:
+        return self.pole_friction_z1_N > 0 or self.pole_friction_z2_N > 0
 
     def replace(self, **changes) -> "RigParameters":
         """A copy with some fields changed; unknown names are a clear error."""

@@ -94,8 +94,17 @@ class MujocoRigs:
         self.delay = DelayLine(self.n, p0.delay_periods, [np.inf if p.force_limit_N is None else p.force_limit_N
                                                           for p in self.params_list])
         self._gravity = np.array([p.gravity_m_per_s2 for p in self.params_list])
+        # The valve's first-order lag (τ > 0): its force f(t) = u + (f_i − u)·e^{−(t − t_i)/τ} over a
+        # period with the delayed command u held, set at each physics step's midpoint (as the road).
+        tau = np.array([p.valve_time_constant_s for p in self.params_list])
+        self.lagged = bool(np.any(tau > 0))
+        with np.errstate(divide="ignore"):
+            rate = np.where(tau > 0, 1.0 / np.where(tau > 0, tau, 1.0), np.inf)
+        self._lag_mid = np.exp(-np.outer(rate, (np.arange(self.steps) + 0.5) * self.h))  # 0 where τ = 0
+        self._lag_end = np.exp(-rate * self.dt)
+        self.valve = np.zeros(self.n)  # the valve's force at this tick, N (with a lag)
         self._ratio = np.array([p.tire_deflection_ratio for p in self.params_list])
-        self.chunk = _open_loop_chunk(self.n) if open_loop else 1
+        self.chunk = _open_loop_chunk(self.n) if open_loop and not self.lagged else 1
         self._control = np.zeros((self.n, self.chunk * self.steps, m0.nu))
         self._out_state = np.empty((self.n, self.chunk * self.steps, self._nstate))
         self._out_sensor = np.empty((self.n, self.chunk * self.steps, m0.nsensordata))
@@ -120,6 +129,7 @@ class MujocoRigs:
         self.w_ticks = np.stack([r(np.arange(n_periods + 1) * self.dt) for r in self.roads])
         self._forces = np.empty((self.n, min(ROAD_BLOCK_PERIODS, max(n_periods, 1)) * self.steps))
         self.delay.reset()
+        self.valve = np.zeros(self.n)
         self.close()
         self._roller = mj_rollout.Rollout(nthread=self.nthread)
 
@@ -135,7 +145,7 @@ class MujocoRigs:
         rows[:, COL["road_w_m"]] = self.w_ticks[:, self.tick]
         rows[:, COL["susp_m"]] = s[:, 1] - s[:, 2]
         rows[:, COL["tire_m"]] = self._ratio * (s[:, 2] - s[:, 3])
-        rows[:, COL["u_applied_N"]] = self.delay.upcoming()
+        rows[:, COL["u_applied_N"]] = self.valve if self.lagged else self.delay.upcoming()
         return rows
 
     def failures(self) -> list | None:
@@ -174,7 +184,11 @@ class MujocoRigs:
         if j == 0:
             span = min(self.chunk, self.ticks - i)
             self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
-            self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
+            if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
+                self._control[:, :self.steps, self._pneu] = applied[:, None] + (self.valve - applied)[:, None] * self._lag_mid
+                self.valve = applied + (self.valve - applied) * self._lag_end
+            else:
+                self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
             if span == self.chunk:
                 control, out_state, out_sensor = self._control, self._out_state, self._out_sensor
             else:
@@ -196,6 +210,8 @@ class MujocoRigs:
         """S1 at this tick's state, one forward pass per rig (the same bits as the rollout's first step)."""
         d, out = self.data, np.empty(self.n)
         upcoming = self.delay.upcoming()
+        if self.lagged:  # the force of the first physics step, as the rollout's own S1 at this tick
+            upcoming = upcoming + (self.valve - upcoming) * self._lag_mid[:, 0]
         for k, m in enumerate(self.models):
             mujoco.mj_setState(m, d, self.state[k], self._spec)
             d.ctrl[self._pneu] = upcoming[k]

@@ -137,6 +137,9 @@ class RunConfig:
                                   f"at most {limit:g} s ({MAX_RUN_PERIODS} control periods of "
                                   f"{self.rig.control_period_s:g} s: the samples of a longer run would take "
                                   f"{periods * 160 / 1e9:.3g} GB of memory)")
+        if self.plant != "3dof" and (self.rig.has_pole_friction or self.rig.valve_time_constant_s > 0):
+            raise QcsimInputError("run.plant", self.plant, "3dof for pole friction or valve lag (the MuJoCo rig models "
+                                                          "them; the analytic 2-DOF model does not)")
         if self.rig.delay_s >= self.duration_s:
             raise QcsimInputError("rig.delay_s", self.rig.delay_s, f"a delay shorter than the run ({self.duration_s} s)")
         if self.transient_s is None:

@@ -69,6 +69,15 @@ def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=
     description = plant_description(params, control.design_weights)
     st = control.settings
     report = {"design_r": control.design_r, "observer": st.observer, "predictor": st.predictor}
+    omitted = []
+    if params.has_pole_friction:
+        omitted.append("pole friction: Coulomb friction has no linearisation at zero velocity (it is a dead zone "
+                       "of the force, not a stiffness or a damping); the radii are those of the frictionless loop")
+    if params.valve_time_constant_s > 0:
+        omitted.append(f"valve lag τ = {params.valve_time_constant_s:g} s: the design model and this loop apply "
+                       "the delayed command at once; the radii are those without the lag")
+    if omitted:
+        report["not_in_the_linear_loop"] = omitted
     for variant in variants:
         design = (designs or {}).get(variant) or solve_design(description, variant)
         entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),

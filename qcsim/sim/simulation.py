@@ -29,9 +29,12 @@ MAX_FORCE_N = 1e10
 
 @dataclasses.dataclass(frozen=True)
 class SensorNoise:
-    """Gaussian noise added to what the controller measures (not to the recorded truth).
+    """What the sensors add to what the controller measures (not to the recorded truth).
 
-    Standard deviations: acceleration m/s², velocities m/s, displacements m, force N.
+    Gaussian standard deviations: acceleration m/s², velocities m/s, displacements m, force N;
+    acc_bias_m_per_s2: a constant offset of the accelerometer S1; encoder_resolution_m: the
+    encoders' step (S4, S5 report round(z / step)·step; 0: continuous). Noise first, then the
+    bias and the quantisation.
     """
 
     acc_m_per_s2: float = 0.0
@@ -39,18 +42,23 @@ class SensorNoise:
     pos_m: float = 0.0
     force_N: float = 0.0
     seed: int = 0
+    acc_bias_m_per_s2: float = 0.0
+    encoder_resolution_m: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.name == "seed":
                 require_seed("noise.seed", v)
+            elif f.name == "acc_bias_m_per_s2":
+                require_finite("noise.acc_bias_m_per_s2", v, "a finite number (m/s²)")
             else:
                 require_finite(f"noise.{f.name}", v, "a finite standard deviation >= 0", lambda x: x >= 0)
 
     @property
     def active(self) -> bool:
-        return any((self.acc_m_per_s2, self.vel_m_per_s, self.pos_m, self.force_N))
+        return any((self.acc_m_per_s2, self.vel_m_per_s, self.pos_m, self.force_N, self.acc_bias_m_per_s2,
+                    self.encoder_resolution_m))
 
     def sigma(self) -> np.ndarray:
         """Per measured channel: acc, vel_z1, z1, vel_z2, z2, u_applied."""
@@ -91,6 +99,9 @@ class Noise:
         self.rigs = np.array([k for k, s in enumerate(noises) if s.active], dtype=int)
         self.rngs = [np.random.default_rng(noises[k].seed) for k in self.rigs]
         self.sigma = np.array([noises[k].sigma() for k in self.rigs]).reshape(-1, 6)
+        self.bias = np.array([noises[k].acc_bias_m_per_s2 for k in self.rigs])
+        self.step = np.array([noises[k].encoder_resolution_m for k in self.rigs])
+        self.sensors = bool(np.any(self.bias) or np.any(self.step))  # beyond Gaussian noise
         self.block = block
         self.draws = np.empty((len(self.rigs), block, 6))
 
@@ -106,6 +117,12 @@ class Noise:
         rigs = self.rigs[live]
         noisy = measured.copy()
         noisy[rigs] = noisy[rigs] + self.sigma[live] * self.draws[live, offset]
+        if self.sensors:
+            noisy[rigs, 0] += self.bias[live]
+            step = self.step[live]
+            for col in (2, 4):  # the encoders S4 (z1) and S5 (z2)
+                noisy[rigs, col] = np.where(step > 0, np.round(noisy[rigs, col] / np.where(step > 0, step, 1.0)) * step,
+                                            noisy[rigs, col])
         return noisy
 
 

@@ -62,7 +62,11 @@ def report_markdown(summary, tables, results) -> str:
     lines += ["", "All runs of both roads are in the Rerun recording `reproduce.rrd` (`qcsim view reproduce.rrd`; "
               "a tab per road, entity paths `sine/A/...`, `random/A/...`).", "", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
     for v in summary["verdicts"]:
-        lines.append(f"| {v['claim']} | {'reproduced' if v['reproduced'] else '**not reproduced**'} | {v['numbers']} |")
+        if "user_controller" in v:  # a comparison, not one of the paper's claims
+            verdict = "yes" if v["reproduced"] else "**no**"
+        else:
+            verdict = "reproduced" if v["reproduced"] else "**not reproduced**"
+        lines.append(f"| {v['claim']} | {verdict} | {v['numbers']} |")
     lines += ["", "## Tuned in simulation (`qcsim tune`, sine road, Method A)", "",
               f"Differential evolution, each generation of candidates one batch; every candidate a "
               f"{summary['tune_run_s'][1]:g} s run, its objective over {summary['tune_run_s'][0]:g}-"
