@@ -98,6 +98,17 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
     sweep.add_argument("--resume", action="store_true", help="continue DIR: skip the rows already in results.csv")
 
+    ident = sub.add_parser("identify", help="fit rig parameters to a measured run (system identification)")
+    ident.add_argument("--data", required=True, metavar="FILE.csv",
+                       help="a measured run with the columns of trajectory.csv: time_s, road_w_m, u_command_N, "
+                            "z1_m, z2_m, and optionally w_prime_m, acc_z1_m_per_s2")
+    ident.add_argument("--fit", required=True, metavar="NAMES", help="rig parameters to fit, comma-separated, "
+                                                                     "e.g. c_Ns_per_m,delay_s,pole_friction_z1_N")
+    ident.add_argument("--config", metavar="FILE.toml", help="the rig to start from ([rig] table; default the MJCF's)")
+    ident.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a starting rig value")
+    ident.add_argument("--max-iter", type=int, default=50, metavar="N", help="least-squares iterations (default 50)")
+    ident.add_argument("--out", default="runs/identify", metavar="DIR", help="output directory (default runs/identify)")
+
     view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
     view.add_argument("file", metavar="FILE", help="a recording written with --rrd")
 
@@ -145,8 +156,13 @@ def _run_overrides(args) -> dict:
     """Flags → the nested layout of a TOML config."""
     run = {k: v for k, v in (("plant", args.plant), ("duration_s", args.duration),
                              ("transient_s", args.transient)) if v is not None}
+    return {"run": run, "rig": _rig_overrides(args.param), "controller": _control_overrides(args.control)}
+
+
+def _rig_overrides(items) -> dict:
+    """--param NAME=VALUE flags → the [rig] table."""
     rig = {}
-    for item in args.param:
+    for item in items:
         name, sep, value = item.partition("=")
         if not sep:
             raise QcsimInputError("param", item, "NAME=VALUE, e.g. m1_kg=40")
@@ -154,7 +170,7 @@ def _run_overrides(args) -> dict:
             rig[name] = None if value.lower() == "none" else float(value)
         except ValueError:
             raise QcsimInputError(f"param {name}", value, "a number") from None
-    return {"run": run, "rig": rig, "controller": _control_overrides(args.control)}
+    return rig
 
 
 _TEXT_SETTINGS = {"design", "observer", "predictor"}
@@ -366,6 +382,32 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_identify(args) -> int:
+    from qcsim.outputs.folders import check_output_dir, output_dir
+    from qcsim.sim.config import build_config, load_toml
+    from qcsim.studies import identify as ident
+
+    _require_count("--max-iter", args.max_iter)
+    names = ident._check_fit([n.strip() for n in args.fit.split(",") if n.strip()])
+    file_data = load_toml(args.config) if args.config else {}
+    base = build_config({"rig": file_data.get("rig", {})}, {"rig": _rig_overrides(args.param)}).rig
+    data = ident.read_data(args.data)
+    out = check_output_dir(args.out, command="identify", names=ident.OUTPUT_NAMES)
+    result = ident.identify(data, names, base=base, max_iter=args.max_iter)
+    with output_dir(out, extra={"command_line": args.argv}) as tmp:
+        ident.write_outputs(tmp, data, result, command_line=args.argv)
+    for name in result.names:
+        if result.estimates[name] is None:
+            print(f"{name}: not identifiable from these data (nothing measured depends on it)")
+        else:
+            low, high = result.intervals[name]
+            print(f"{name} = {result.estimates[name]:.6g}  (95 % interval {low:.6g} to {high:.6g})")
+    print("residual RMS: " + ", ".join(f"{k} {v:.3g} ({100 * result.relative_residual[k]:.2g} % of its RMS)"
+                                       for k, v in result.residual_rms.items()))
+    print(f"wrote {out.path}: identify.json, fit.csv, identify.png")
+    return 0
+
+
 def _cmd_view(args) -> int:
     from qcsim.outputs.recording import view
 
@@ -413,9 +455,9 @@ def _cmd_bench(args) -> int:
                                                     batch_duration_s=args.batch_duration, nthread=args.threads,
                                                     progress=bar, small_batch_rigs=args.small_batch_rigs))
         if args.env_rigs > 0:
-            try:
-                import gymnasium  # noqa: F401
-            except ImportError:
+            import importlib.util
+
+            if importlib.util.find_spec("gymnasium") is None:
                 raise QcsimInputError("--env-rigs", args.env_rigs, "0, or install the gym extra: "
                                                                    "pip install 'qcsim[gym]'") from None
             from qcsim.studies.bench import run_env_benchmark
@@ -437,7 +479,7 @@ def main(argv=None) -> int:
         args = _parser().parse_args(argv)
         args.argv = argv
         commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "sweep": _cmd_sweep,
-                    "bench": _cmd_bench, "view": _cmd_view}
+                    "bench": _cmd_bench, "view": _cmd_view, "identify": _cmd_identify}
         return commands[args.command](args)
     except SystemExit as e:  # --help and --version
         return e.code if isinstance(e.code, int) else 0

@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="short runs and a small scan (CI)")
     args = parser.parse_args(argv)
     out = pathlib.Path(args.out)
-    duration, transient = (3.0, 1.0) if args.quick else (25.0, 5.0)
+    duration, transient = (2.0, 0.5) if args.quick else (25.0, 5.0)
     gains = [0.0, 300.0, 1000.0] if args.quick else [0.0, 100.0, 200.0, 300.0, 500.0, 700.0, 1000.0, 1500.0, 2000.0]
 
     # The reproduction first, with the skyhook at its default gain: it calibrates the road amplitudes.

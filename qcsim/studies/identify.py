@@ -1,0 +1,322 @@
+"""`qcsim identify`: fit rig parameters to a measured run (system identification).
+
+Data: a CSV with the columns of trajectory.csv, at the control instants t = iΔt:
+  time_s, road_w_m (the road w = f_e/K), u_command_N (the commanded force, before the delay), and
+  the measured signals to fit: z1_m, z2_m and, if present, w_prime_m and acc_z1_m_per_s2.
+The model replays the commands and the road (a cubic spline through its samples: its error is of
+order (ωΔt)⁴, 4e-4 relative at 5 Hz) on the MuJoCo rig with the candidate parameters, from rest.
+
+Fit: box-bounded nonlinear least squares, `mujoco.minimize.least_squares` (MuJoCo's own solver; its
+residual is vectorised, so each finite-difference Jacobian is one batch of n + 1 rigs through
+`mujoco.rollout`), on the residuals of every fitted signal divided by that signal's RMS. The
+delay d is a whole number of control periods, so it is fitted by profile: the other parameters
+for each candidate l, the best l kept (its interval: the candidates whose cost is within the 95 %
+F-test bound of the best).
+
+Intervals: 95 %, from the Jacobian at the solution, cov = s²(JᵀJ)⁻¹ with s² = |r|²/(m − n)
+(white-noise residuals assumed: on correlated residuals they are too narrow). A parameter whose
+Jacobian column is numerically zero (nothing in the data depends on it, for instance friction on
+a run that never moves) is reported as not identifiable, without a number.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+import pathlib
+
+import numpy as np
+
+from qcsim.errors import QcsimInputError
+from qcsim.rig.params import PLAUSIBLE, RigParameters
+
+REQUIRED = ("time_s", "road_w_m", "u_command_N", "z1_m", "z2_m")
+OPTIONAL_SIGNALS = ("w_prime_m", "acc_z1_m_per_s2")
+CONTINUOUS = tuple(name for name in PLAUSIBLE if name not in ("timestep_s", "control_period_s", "delay_s",
+                                                               "gravity_m_per_s2"))
+FITTABLE = (*CONTINUOUS, "delay_s")
+DIVERGED_RESIDUAL = 1e3  # per sample, in units of the signal's RMS: a candidate that blows up
+IDENTIFIABLE_COLUMN = 1e-9  # a Jacobian column below this fraction of the largest: not identifiable
+OUTPUT_NAMES = ("identify.json", "fit.csv", "identify.png")
+
+
+@dataclasses.dataclass(frozen=True)
+class Measured:
+    time_s: np.ndarray
+    road_w_m: np.ndarray
+    u_command_N: np.ndarray
+    signals: dict  # name -> (n,) measured values
+
+
+def read_data(path) -> Measured:
+    """The measured run; a missing column, a non-uniform time base or a non-number is one line."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise QcsimInputError("--data", str(path), "an existing CSV file with the columns of trajectory.csv")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise QcsimInputError("--data", str(path), "a CSV text file (this one is not UTF-8 text)") from None
+    reader = csv.DictReader(io.StringIO(text))
+    columns = reader.fieldnames or []
+    missing = [c for c in REQUIRED if c not in columns]
+    if missing:
+        raise QcsimInputError("--data", str(path), f"a CSV with the columns {', '.join(REQUIRED)} "
+                                                   f"(missing: {', '.join(missing)})")
+    wanted = [*REQUIRED, *(c for c in OPTIONAL_SIGNALS if c in columns)]
+    values = {c: [] for c in wanted}
+    for lineno, row in enumerate(reader, start=2):
+        for c in wanted:
+            try:
+                values[c].append(float(row[c]))
+            except (TypeError, ValueError):
+                raise QcsimInputError("--data", f"{path}:{lineno}", f"a number in column {c}") from None
+    arrays = {c: np.array(v) for c, v in values.items()}
+    t = arrays["time_s"]
+    if len(t) < 20 or not np.all(np.isfinite(np.stack(list(arrays.values())))):
+        raise QcsimInputError("--data", str(path), "at least 20 rows of finite numbers")
+    if abs(t[0]) > 1e-12 or not np.allclose(np.diff(t), t[1] - t[0], rtol=1e-6, atol=1e-12):
+        raise QcsimInputError("--data", str(path), "rows every control period Δt from t = 0 (time_s uniform)")
+    signals = {c: arrays[c] for c in ("z1_m", "z2_m", *OPTIONAL_SIGNALS) if c in arrays}
+    return Measured(t, arrays["road_w_m"], arrays["u_command_N"], signals)
+
+
+class SampledRoad:
+    """The measured road as a cubic spline through its samples (module docstring)."""
+
+    kind = "measured"
+
+    def __init__(self, t_s, w_m):
+        from scipy.interpolate import CubicSpline
+
+        self._spline = CubicSpline(t_s, w_m)
+        self.end_s = float(t_s[-1])
+
+    def __call__(self, t_s):
+        return self._spline(np.asarray(t_s, dtype=float))
+
+
+class _Replay:
+    """The measured commands, one per tick: the controller of an identification run."""
+
+    signal_names = ()
+    uses_acceleration = False
+
+    def __init__(self, u_N):
+        self.u, self.tick = u_N, 0
+
+    def reset(self):
+        self.tick = 0
+
+    def __call__(self, m):
+        u = self.u[min(self.tick, len(self.u) - 1)]
+        self.tick += 1
+        return float(u)
+
+    def signals(self):
+        return ()
+
+
+def simulate_candidates(base: RigParameters, data: Measured, candidates: list[dict], *, nthread: int = 2) -> np.ndarray:
+    """Each candidate (parameter overrides on `base`) replayed as one rig of one batch; returns
+    (k, len(signals), n) simulated signals (NaN after a divergence)."""
+    from qcsim.rig.model import build_model
+    from qcsim.rig.simulators import COL, MujocoRigs, ROAD_BLOCK_PERIODS
+    from qcsim.sim.simulation import Noise, PerRigControllers, SensorNoise, run_loop
+
+    rigs = [base.replace(**c) for c in candidates]
+    ticks = len(data.time_s) - 1
+    road = SampledRoad(data.time_s, data.road_w_m)
+    plant = MujocoRigs(None, [road] * len(rigs), nthread=nthread, models=[build_model(p) for p in rigs])
+    out = run_loop(plant, PerRigControllers([_Replay(data.u_command_N) for _ in rigs]), ticks=ticks,
+                   noise=Noise([SensorNoise()] * len(rigs), min(ROAD_BLOCK_PERIODS, ticks + 1)))
+    sim = np.stack([out["rows"][:, :, COL[name]] for name in data.signals], axis=1)
+    for k, last in enumerate(out["last"]):
+        sim[k, :, last + 1:] = np.nan
+    return sim
+
+
+def _residuals(sim, data: Measured, scale) -> np.ndarray:
+    """(k, m) residuals (simulated − measured) / RMS, signals concatenated; a divergence is large."""
+    measured = np.stack(list(data.signals.values()))
+    r = (sim - measured[None]) / scale[None, :, None]
+    return np.nan_to_num(r, nan=DIVERGED_RESIDUAL, posinf=DIVERGED_RESIDUAL, neginf=-DIVERGED_RESIDUAL).reshape(len(sim), -1)
+
+
+@dataclasses.dataclass
+class Identification:
+    names: tuple
+    estimates: dict          # name -> value, or None if not identifiable
+    intervals: dict          # name -> (low, high) 95 %, or None
+    identifiable: dict       # name -> bool
+    residual_rms: dict       # signal -> RMS of (fitted − measured), SI units
+    relative_residual: dict  # signal -> that RMS over the measured signal's RMS
+    cost: float
+    iterations: int
+    fitted: np.ndarray       # (signals, n) at the estimates
+    delay_profile: dict | None = None  # delay periods -> cost, when delay_s is fitted
+
+    def as_dict(self) -> dict:
+        doc = dataclasses.asdict(self)
+        doc.pop("fitted")
+        doc["delay_profile"] = None if self.delay_profile is None else {str(k): v for k, v in self.delay_profile.items()}
+        return doc
+
+
+def _check_fit(names) -> tuple:
+    if not names:
+        raise QcsimInputError("--fit", "", "one or more parameters, comma-separated: " + ", ".join(FITTABLE))
+    for name in names:
+        if name not in FITTABLE:
+            raise QcsimInputError("--fit", name, "rig parameters to fit: " + ", ".join(FITTABLE))
+    if len(set(names)) != len(names):
+        raise QcsimInputError("--fit", ",".join(names), "each parameter at most once")
+    return tuple(names)
+
+
+def identify(data: Measured, names, *, base: RigParameters | None = None, max_iter: int = 50, nthread: int = 2,
+             max_delay_periods: int | None = None) -> Identification:
+    """Fit `names` (module docstring) starting from `base` (default: the MJCF's rig)."""
+    from mujoco import minimize
+
+    names = _check_fit(list(names))
+    base = base or RigParameters.default()
+    dt = float(data.time_s[1] - data.time_s[0])
+    if abs(dt - base.control_period_s) > 1e-9:
+        raise QcsimInputError("--data", f"Δt = {dt:g} s", f"rows every control period of the rig ({base.control_period_s:g} s)")
+    scale = np.array([max(float(np.sqrt(np.mean(np.square(v)))), 1e-15) for v in data.signals.values()])
+    continuous = [n for n in names if n != "delay_s"]
+    x0 = np.array([getattr(base, n) for n in continuous], dtype=float)
+    low = np.array([PLAUSIBLE[n][0] for n in continuous])
+    high = np.array([PLAUSIBLE[n][1] for n in continuous])
+    # Each parameter's scale (1 in its unit where it starts at 0); start inside the bounds (a
+    # friction of 0 sits on its bound: start it a little above).
+    typical = np.where(np.abs(x0) > 0, np.abs(x0), 1.0)
+    x0 = np.clip(np.where(x0 <= low, low + 0.1 * typical, x0), low, high)
+
+    def solve(delay_periods: int):
+        overrides = {"delay_s": delay_periods * base.control_period_s}
+
+        def residual(x):  # x (n, k): k candidates, one batch
+            cands = [{**overrides, **dict(zip(continuous, map(float, col)))} for col in np.atleast_2d(x.T)]
+            return _residuals(simulate_candidates(base, data, cands, nthread=nthread), data, scale).T
+
+        if not continuous:
+            r = residual(np.zeros((0, 1)))[:, 0]
+            return np.zeros(0), r, np.zeros((len(r), 0)), 0
+        x, trace = minimize.least_squares(x0, residual, bounds=(low, high), max_iter=max_iter, verbose=0,
+                                          x_scale=typical)
+        r = residual(x[:, None])[:, 0]
+        # The Jacobian at the solution: one more batch of n + 1 rigs (forward differences)
+        steps = 1e-6 * np.maximum(np.abs(x), typical)
+        probes = np.column_stack([x] + [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))])
+        rs = residual(probes)
+        jac = (rs[:, 1:] - rs[:, :1]) / steps[None, :]
+        return x, r, jac, len(trace)
+
+    profile = None
+    best_l = base.delay_periods
+    if "delay_s" in names:  # every candidate l in one batch at the start, then at the solution
+        top = max_delay_periods if max_delay_periods is not None else max(8, 2 * base.delay_periods)
+        best_l = min(_delay_profile(base, data, continuous, x0, top, scale, nthread).items(), key=lambda kv: kv[1])[0]
+    x, r, jac, iterations = solve(best_l)
+    if "delay_s" in names:
+        profile = _delay_profile(base, data, continuous, x, top, scale, nthread)
+        if min(profile, key=profile.get) != best_l:  # the solution moved the best delay: solve there
+            best_l = min(profile, key=profile.get)
+            x, r, jac, iterations = solve(best_l)
+            profile = _delay_profile(base, data, continuous, x, top, scale, nthread)
+
+    m, n = len(r), len(continuous) + ("delay_s" in names)
+    s2 = float(r @ r) / max(m - n, 1)
+    estimates, intervals, identifiable = {}, {}, {}
+    if len(continuous):
+        column = np.linalg.norm(jac * np.maximum(np.abs(x), typical)[None, :], axis=0)  # sensitivity per unit change
+        ok = column > IDENTIFIABLE_COLUMN * max(column.max(), 1e-300)
+        cov = np.full((len(x), len(x)), np.nan)
+        if ok.any():
+            sub = jac[:, ok]
+            try:
+                cov_ok = s2 * np.linalg.inv(sub.T @ sub)
+                cov[np.ix_(ok, ok)] = cov_ok
+            except np.linalg.LinAlgError:
+                ok[:] = False
+        for j, name in enumerate(continuous):
+            identifiable[name] = bool(ok[j] and np.isfinite(cov[j, j]) and cov[j, j] >= 0)
+            if identifiable[name]:
+                half = 1.96 * math.sqrt(cov[j, j])
+                estimates[name], intervals[name] = float(x[j]), (float(x[j] - half), float(x[j] + half))
+            else:
+                estimates[name], intervals[name] = None, None
+    if "delay_s" in names:
+        from scipy.stats import f as f_dist
+
+        bound = profile[best_l] * (1 + n / max(m - n, 1) * f_dist.ppf(0.95, n, max(m - n, 1)))
+        inside = [l for l, c in profile.items() if c <= bound]
+        identifiable["delay_s"] = len(inside) < len(profile)
+        dt_s = base.control_period_s
+        estimates["delay_s"] = best_l * dt_s if identifiable["delay_s"] else None
+        intervals["delay_s"] = (min(inside) * dt_s, max(inside) * dt_s) if identifiable["delay_s"] else None
+    fitted = _fitted(base, data, continuous, x, best_l, nthread)
+    measured = np.stack(list(data.signals.values()))
+    rms = np.sqrt(np.nanmean(np.square(fitted - measured), axis=1))
+    signals = list(data.signals)
+    return Identification(names, estimates, intervals, identifiable, dict(zip(signals, map(float, rms))),
+                          dict(zip(signals, map(float, rms / scale))), float(r @ r), iterations, fitted,
+                          profile)
+
+
+def _delay_profile(base, data, continuous, x, top, scale, nthread) -> dict:
+    """The cost |r|² for each delay of 0..top periods with the other parameters at x (one run each:
+    a batch shares one delay line)."""
+    fixed = dict(zip(continuous, map(float, x)))
+    costs = {}
+    for l in range(top + 1):
+        r = _residuals(simulate_candidates(base, data, [{"delay_s": l * base.control_period_s, **fixed}],
+                                           nthread=0), data, scale)[0]
+        costs[l] = float(r @ r)
+    return costs
+
+
+def _fitted(base, data, continuous, x, delay_periods, nthread):
+    overrides = {"delay_s": delay_periods * base.control_period_s, **dict(zip(continuous, map(float, x)))}
+    return simulate_candidates(base, data, [overrides], nthread=nthread)[0]
+
+
+def plot_fit(data: Measured, result: Identification, path) -> None:
+    """Measured against fitted signals, one panel each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(data.signals)
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names)), sharex=True, squeeze=False)
+    for ax, name, fitted in zip(axes[:, 0], names, result.fitted):
+        ax.plot(data.time_s, data.signals[name], "k-", lw=0.8, label="measured")
+        ax.plot(data.time_s, fitted, "r--", lw=0.8, label="fitted")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].set_title("qcsim identify: " + ", ".join(
+        f"{n} = {'not identifiable' if result.estimates[n] is None else format(result.estimates[n], '.4g')}"
+        for n in result.names))
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(folder, data: Measured, result: Identification, command_line=None) -> None:
+    """identify.json, fit.csv (measured and fitted signals), identify.png."""
+    from qcsim.outputs.folders import write_columns_csv, write_json
+
+    write_json(folder / "identify.json", {**result.as_dict(), "command_line": command_line})
+    columns = {"time_s": data.time_s}
+    for name, fitted in zip(data.signals, result.fitted):
+        columns[f"measured_{name}"] = data.signals[name]
+        columns[f"fitted_{name}"] = fitted
+    write_columns_csv(folder / "fit.csv", columns)
+    plot_fit(data, result, folder / "identify.png")
