@@ -78,6 +78,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--controller", action="append", default=[], metavar="SPEC",
                      help="a controller of your own beside A-D on both roads (one more column in every table and "
                           "figure, and verdicts against A, B, C); repeatable")
+    rep.add_argument("--explain", action="store_true",
+                     help="also fit the rig to the paper's passive rows, run an ablation of every claim and add "
+                          "\"What it would take\" to report.md (minutes, not seconds)")
     rep.add_argument("--tune-evals", type=int, default=16, metavar="N",
                      help="runs for each of the two tunings, in generations of 8 (default 16)")
 
@@ -303,7 +306,7 @@ def _cmd_reproduce(args) -> int:
 
     specs = [plugins.normalise(spec) for spec in args.controller]  # each loads, before any run
     summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals,
-                        command_line=args.argv, controllers=specs)
+                        command_line=args.argv, controllers=specs, explain=args.explain)
     claims = [v for v in summary["verdicts"] if "user_controller" not in v]
     done = sum(v["reproduced"] for v in claims)
     print(f"reproduced {done} of {len(claims)} claims; wrote {args.out} "

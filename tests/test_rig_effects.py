@@ -72,10 +72,14 @@ def test_rig_effects_run_everywhere_and_the_stability_report_says_what_it_omits(
     result = qcsim.run({"run": {"method": "A", "duration_s": 2.0}, "rig": rig})
     assert not result.diverged and result.metrics["rig"]["valve_time_constant_s"] == 0.02
     assert len(result.metrics["stability"]["not_in_the_linear_loop"]) == 2
-    batch = qcsim.run_batch([{"run": {"method": m, "duration_s": 2.0}, "rig": rig} for m in "AC"]
-                            + [{"run": {"method": "A", "duration_s": 2.0}}])
-    assert np.array_equal(batch[0].trajectory["z1_m"], result.trajectory["z1_m"])  # a batch equals the single run
-    assert not np.array_equal(batch[2].trajectory["z1_m"], result.trajectory["z1_m"])
+    plain = {"run": {"method": "A", "duration_s": 2.0}}
+    rigs = [rig, {"valve_time_constant_s": 0.02}, {"pole_friction_z1_N": 3.0}, {}]
+    batch = qcsim.run_batch([{**plain, "rig": r} for r in rigs], nthread=2)
+    for r, b in zip(rigs, batch):  # a batch mixing rigs with and without each effect equals the single runs
+        single = qcsim.run({**plain, "rig": r})
+        for name in ("z1_m", "u_applied_N", "u_command_N", "acc_z1_m_per_s2"):
+            assert np.array_equal(b.trajectory[name], single.trajectory[name]), (r, name)
+    assert not np.array_equal(batch[3].trajectory["z1_m"], result.trajectory["z1_m"])
     with pytest.raises(qcsim.QcsimInputError, match="run.plant"):
         qcsim.run({"run": {"plant": "2dof"}, "rig": {"valve_time_constant_s": 0.02}})
 

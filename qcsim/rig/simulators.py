@@ -96,7 +96,7 @@ class MujocoRigs:
         self._gravity = np.array([p.gravity_m_per_s2 for p in self.params_list])
         # The valve's first-order lag (τ > 0): its force f(t) = u + (f_i − u)·e^{−(t − t_i)/τ} over a
         # period with the delayed command u held, set at each physics step's midpoint (as the road).
-        tau = np.array([p.valve_time_constant_s for p in self.params_list])
+        tau = self._tau = np.array([p.valve_time_constant_s for p in self.params_list])
         self.lagged = bool(np.any(tau > 0))
         with np.errstate(divide="ignore"):
             rate = np.where(tau > 0, 1.0 / np.where(tau > 0, tau, 1.0), np.inf)
@@ -145,7 +145,8 @@ class MujocoRigs:
         rows[:, COL["road_w_m"]] = self.w_ticks[:, self.tick]
         rows[:, COL["susp_m"]] = s[:, 1] - s[:, 2]
         rows[:, COL["tire_m"]] = self._ratio * (s[:, 2] - s[:, 3])
-        rows[:, COL["u_applied_N"]] = self.valve if self.lagged else self.delay.upcoming()
+        upcoming = self.delay.upcoming()  # the force from now on: with a lag, the valve's force at this instant
+        rows[:, COL["u_applied_N"]] = np.where(self._tau > 0, self.valve, upcoming) if self.lagged else upcoming
         return rows
 
     def failures(self) -> list | None:

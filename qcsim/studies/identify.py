@@ -230,26 +230,7 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
             profile = _delay_profile(base, data, continuous, x, top, scale, nthread)
 
     m, n = len(r), len(continuous) + ("delay_s" in names)
-    s2 = float(r @ r) / max(m - n, 1)
-    estimates, intervals, identifiable = {}, {}, {}
-    if len(continuous):
-        column = np.linalg.norm(jac * np.maximum(np.abs(x), typical)[None, :], axis=0)  # sensitivity per unit change
-        ok = column > IDENTIFIABLE_COLUMN * max(column.max(), 1e-300)
-        cov = np.full((len(x), len(x)), np.nan)
-        if ok.any():
-            sub = jac[:, ok]
-            try:
-                cov_ok = s2 * np.linalg.inv(sub.T @ sub)
-                cov[np.ix_(ok, ok)] = cov_ok
-            except np.linalg.LinAlgError:
-                ok[:] = False
-        for j, name in enumerate(continuous):
-            identifiable[name] = bool(ok[j] and np.isfinite(cov[j, j]) and cov[j, j] >= 0)
-            if identifiable[name]:
-                half = 1.96 * math.sqrt(cov[j, j])
-                estimates[name], intervals[name] = float(x[j]), (float(x[j] - half), float(x[j] + half))
-            else:
-                estimates[name], intervals[name] = None, None
+    estimates, intervals, identifiable = confidence_intervals(continuous, x, r, jac, typical, extra_parameters=n - len(x))
     if "delay_s" in names:
         from scipy.stats import f as f_dist
 
@@ -266,6 +247,40 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
     return Identification(names, estimates, intervals, identifiable, dict(zip(signals, map(float, rms))),
                           dict(zip(signals, map(float, rms / scale))), float(r @ r), iterations, fitted,
                           profile)
+
+
+def at_bounds(names, x, low, high) -> dict:
+    """Which estimates sit on a bound of the box (their intervals, from the Jacobian, mean little)."""
+    span = np.maximum(np.asarray(high) - np.asarray(low), 1e-300)
+    return {n: ("lower" if v - lo <= 1e-6 * s else "upper" if hi - v <= 1e-6 * s else None)
+            for n, v, lo, hi, s in zip(names, x, low, high, span)}
+
+
+def confidence_intervals(names, x, r, jac, typical, *, extra_parameters: int = 0):
+    """95 % intervals from the Jacobian at the solution (module docstring): (estimates, intervals,
+    identifiable), each a dict by name; None for a parameter nothing depends on."""
+    m, n = len(r), len(x) + extra_parameters
+    s2 = float(r @ r) / max(m - n, 1)
+    estimates, intervals, identifiable = {}, {}, {}
+    if not len(x):
+        return estimates, intervals, identifiable
+    column = np.linalg.norm(jac * np.asarray(typical)[None, :], axis=0)  # sensitivity per typical change
+    ok = column > IDENTIFIABLE_COLUMN * max(column.max(), 1e-300)
+    cov = np.full((len(x), len(x)), np.nan)
+    if ok.any():
+        sub = jac[:, ok]
+        try:
+            cov[np.ix_(ok, ok)] = s2 * np.linalg.inv(sub.T @ sub)
+        except np.linalg.LinAlgError:
+            ok[:] = False
+    for j, name in enumerate(names):
+        identifiable[name] = bool(ok[j] and np.isfinite(cov[j, j]) and cov[j, j] >= 0)
+        if identifiable[name]:
+            half = 1.96 * math.sqrt(cov[j, j])
+            estimates[name], intervals[name] = float(x[j]), (float(x[j] - half), float(x[j] + half))
+        else:
+            estimates[name], intervals[name] = None, None
+    return estimates, intervals, identifiable
 
 
 def _delay_profile(base, data, continuous, x, top, scale, nthread) -> dict:

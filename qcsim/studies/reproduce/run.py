@@ -36,11 +36,14 @@ def _progress(total, desc):
     return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
 
 def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
-              command_line=None, controllers=()) -> dict:
+              command_line=None, controllers=(), explain: bool = False, fit_iterations: int = 30) -> dict:
     """Run everything and write DIR; returns the summary written to summary.json.
 
     controllers: users' controllers (SPECs or factories, qcsim.sim.plugins) run on both roads beside
     A-D: one more column in each table and figure, and verdicts against A, B and C.
+
+    explain: also fit the rig to the paper's passive rows, run the ablation, and add "What it would
+    take" to report.md and explain.json (qcsim.studies.reproduce.explain; many more runs).
 
     DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
@@ -58,7 +61,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
-    with _progress(4 + 2 * tune_evals, "reproduce") as bar:
+    with _progress(4 + 2 * tune_evals + 3 * explain, "reproduce") as bar:
         # 1. Both roads' amplitudes, their Brent steps batched together.
         jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
                  spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
@@ -91,6 +94,12 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                                   "road": road_settings["sine"]})
         tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD),
                  "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD)}
+        explained = None
+        if explain:
+            from qcsim.studies.reproduce.explain import explain as run_explain
+
+            explained = run_explain({name: c.amplitude_m for name, c in calibrations.items()}, run_cfg,
+                                    fit_iterations=fit_iterations, progress=bar)
 
     window = (transient_s, duration_s)
     sine_a = results["sine"]["A"]
@@ -131,6 +140,14 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                                         for (road, method, variant), m in printed.items()},
                    "observer_phase_sine": phase, "verdicts": claims,
                    "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": list(tune_window)}
+        report = report_markdown(summary, tables, results)
+        if explained is not None:
+            from qcsim.studies.reproduce.explain import explain_document, explain_markdown
+
+            write_json(tmp / "explain.json", explain_document(explained))
+            report += explain_markdown(explained)
+            summary["explain"] = {"A_against_B": explained["A_against_B"]["best"],
+                                  "fit_rms_log_residual": explained["fit"]["rms_log_residual"]}
         write_json(tmp / "summary.json", summary)
-        (tmp / "report.md").write_text(report_markdown(summary, tables, results))
+        (tmp / "report.md").write_text(report)
     return summary
