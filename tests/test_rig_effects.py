@@ -110,7 +110,7 @@ def test_rig_effects_in_a_sweep_and_a_recording(tmp_path):
     plan = {"base": {"run": {"method": "B", "duration_s": 1.0, "transient_s": 0.25}},
             "grid": {"rig.pole_friction_z1_N": [0.0, 5.0], "rig.valve_time_constant_s": [0.0, 0.02]}}
     summary = qcsim.sweep(plan, tmp_path / "sweep", workers=1)
-    assert summary["by_method"]["B"]["rows"] == 4 and summary["by_method"]["B"]["diverged"] == 0
+    assert summary["by_method"]["all"]["rows"] == 4 and summary["by_method"]["all"]["diverged"] == 0
     result = qcsim.run({"run": {"method": "A", "duration_s": 1.0}, "rig": {"valve_time_constant_s": 0.02},
                         "noise": {"encoder_resolution_m": 1e-5}})
     assert is_qcsim_recording(result.record(tmp_path / "lag.rrd"))
