@@ -391,7 +391,7 @@ def _cmd_identify(args) -> int:
     from qcsim.studies import identify as ident
 
     _require_count("--max-iter", args.max_iter)
-    names = ident._check_fit([n.strip() for n in args.fit.split(",") if n.strip()])
+    names = ident.check_fit([n.strip() for n in args.fit.split(",") if n.strip()])
     file_data = load_toml(args.config) if args.config else {}
     base = build_config({"rig": file_data.get("rig", {})}, {"rig": _rig_overrides(args.param)}).rig
     data = ident.read_data(args.data)

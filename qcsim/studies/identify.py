@@ -165,7 +165,7 @@ class Identification:
         return doc
 
 
-def _check_fit(names) -> tuple:
+def check_fit(names) -> tuple:
     if not names:
         raise QcsimInputError("--fit", "", "one or more parameters, comma-separated: " + ", ".join(FITTABLE))
     for name in names:
@@ -181,7 +181,7 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
     """Fit `names` (module docstring) starting from `base` (default: the MJCF's rig)."""
     from mujoco import minimize
 
-    names = _check_fit(list(names))
+    names = check_fit(list(names))
     base = base or RigParameters.default()
     dt = float(data.time_s[1] - data.time_s[0])
     if abs(dt - base.control_period_s) > 1e-9:
@@ -218,7 +218,7 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
 
     profile = None
     best_l = base.delay_periods
-    if "delay_s" in names:  # every candidate l in one batch at the start, then at the solution
+    if "delay_s" in names:  # every candidate l at the start values, then again at the solution
         top = max_delay_periods if max_delay_periods is not None else max(8, 2 * base.delay_periods)
         best_l = min(_delay_profile(base, data, continuous, x0, top, scale, nthread).items(), key=lambda kv: kv[1])[0]
     x, r, jac, iterations = solve(best_l)

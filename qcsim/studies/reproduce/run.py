@@ -48,10 +48,8 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
     """
-    from qcsim.sim.plugins import spec_of
-
     from qcsim.errors import QcsimInputError
-    from qcsim.sim.plugins import label
+    from qcsim.sim.plugins import label, spec_of
 
     specs = [spec_of(c) for c in controllers]
     names = [label(s) for s in specs]
