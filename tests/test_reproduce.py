@@ -49,7 +49,10 @@ def test_every_file_is_written(reproduction):
 def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
     doc = json.loads((reproduction / f"{stem}.json").read_text())
     rows = {(r["row"], r["method"]): r for r in doc["rows"]}
-    assert len(rows) == len(paper.ROWS) * 4
+    from qcsim.studies.reproduce.tables import COMFORT_ROWS
+
+    assert len(rows) == (len(paper.ROWS) + len(COMFORT_ROWS)) * 4
+    assert all(rows["a_w", m]["sim"] > 0 and rows["a_w", m]["paper"] is None for m in "ABCD")  # ISO 2631-1 rows
     with (reproduction / f"{stem}.csv").open() as f:
         for line in csv.DictReader(f):
             entry = rows[line["row"], line["method"]]

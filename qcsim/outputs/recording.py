@@ -202,6 +202,12 @@ def metrics_markdown(method: str, metrics: dict) -> str:
     for key, value in metrics["rms"].items():
         lines.append(f"| {key} | {'diverged' if value is None else f'{value:.4g}'} | {units[key]} |")
     lines.append(f"| J (eq. 8) | {'diverged' if metrics['J'] is None else format(metrics['J'], '.4g')} | — |")
+    comfort = metrics.get("iso2631")
+    if comfort is not None:  # ISO 2631-1, Wk-weighted body acceleration
+        lines += [f"| a_w (ISO 2631-1) | {comfort['a_w_m_per_s2']:.4g} | m/s² |",
+                  f"| VDV | {comfort['vdv_m_per_s1_75']:.4g} | m/s^1.75 |",
+                  f"| MTVV | {comfort['mtvv_m_per_s2']:.4g} | m/s² |",
+                  f"| comfort | {', '.join(comfort['comfort'])} | — |"]
     lines.append(f"\nwindow {metrics['window_s'][0]}–{metrics['window_s'][1]} s; diverged: {metrics['diverged']}")
     return "\n".join(lines)
 

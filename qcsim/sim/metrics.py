@@ -3,7 +3,8 @@
 Every RMS and J is taken over the samples t_i in the window [t0, t1] (after the transient):
   acc_z1 (m/s²), vel_z1 (m/s), z1 (m), susp = z1 − z2 (m), tire = z2 − w (m, eq. 5),
   u (N, the force applied), and J of eq. 8 from the same samples.
-The PSD of body acceleration is Welch's estimate ((m/s²)²/Hz, one-sided).
+The PSD of body acceleration is Welch's estimate ((m/s²)²/Hz, one-sided). Ride comfort by
+ISO 2631-1 (`iso2631`: a_w, VDV, crest factor, MTVV) is qcsim.sim.comfort's, over the same window.
 A diverged run has no metrics: they are None (null in JSON), never NaN.
 """
 
@@ -13,6 +14,7 @@ import numpy as np
 from scipy.signal import welch
 
 from qcsim.rig.equations import CostWeights, cost_integrand, performance_index
+from qcsim.sim.comfort import iso2631
 
 RMS_COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m",
                "susp": "susp_m", "tire": "tire_m", "u": "u_applied_N"}
@@ -33,13 +35,15 @@ def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights()) 
     result = {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
     if trajectory.diverged:
-        result.update(rms={k: None for k in RMS_COLUMNS}, J=None)
+        result.update(rms={k: None for k in RMS_COLUMNS}, J=None, iso2631=None)
         return result
     c = trajectory.columns
     mask = window_mask(trajectory.time_s, window_s)
     result["rms"] = {key: rms(c[col][mask]) for key, col in RMS_COLUMNS.items()}
     result["J"] = performance_index(c["vel_z1_m_per_s"][mask], c["susp_m"][mask], c["vel_z2_m_per_s"][mask],
                                     c["tire_m"][mask], c["u_applied_N"][mask], weights)
+    t = trajectory.time_s
+    result["iso2631"] = iso2631(c["acc_z1_m_per_s2"], float(t[1] - t[0]), mask) if len(t) > 1 else None
     return result
 
 
@@ -77,6 +81,9 @@ class RunningSums:
         self.sq = np.zeros((len(configs), len(RMS_COLUMNS)))
         self.j = np.zeros(len(configs))
         self.count = np.zeros(len(configs))
+        # ISO 2631-1's weighting needs the whole acceleration signal: one float a tick per rig
+        self.acc_index = list(columns).index("acc_z1_m_per_s2")
+        self.acc = np.zeros((len(configs), round(configs[0].duration_s / dt_s) + 1))
 
     def add(self, tick: int, rows, alive) -> None:
         """rows (N, columns) sampled at t = tick·Δt; alive (N,) bool."""
@@ -85,14 +92,17 @@ class RunningSums:
         self.sq[take] += np.square(rows[take][:, self.rms_index])
         self.j[take] += cost_integrand(*rows[:, self.j_index].T, self.weights)[take]
         self.count[take] += 1
+        self.acc[:, tick] = rows[:, self.acc_index]
 
     def metrics(self, k: int, trajectory) -> dict:
         config = self.configs[k]
         out = {"window_s": [float(config.window_s[0]), float(config.window_s[1])], "diverged": trajectory.diverged,
                "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
         if trajectory.diverged:
-            out.update(rms={key: None for key in RMS_COLUMNS}, J=None)
+            out.update(rms={key: None for key in RMS_COLUMNS}, J=None, iso2631=None)
             return out
         out["rms"] = {key: float(np.sqrt(v)) for key, v in zip(RMS_COLUMNS, self.sq[k] / self.count[k])}
         out["J"] = float(self.j[k] / self.count[k])
+        time_s = np.arange(self.acc.shape[1]) * self.dt
+        out["iso2631"] = iso2631(self.acc[k], self.dt, window_mask(time_s, config.window_s))
         return out

@@ -9,7 +9,15 @@ from qcsim.sim.config import METHODS
 from qcsim.studies import paper
 from qcsim.studies.reproduce.spec import ROADS
 
+# ISO 2631-1 comfort rows after the paper's (qcsim.sim.comfort; the paper has no such numbers).
+COMFORT_ROWS = {"a_w": "a_w_m_per_s2", "vdv": "vdv_m_per_s1_75"}
+ROWS = (*paper.ROWS, *COMFORT_ROWS)
+ROW_LABELS = {**paper.ROW_LABELS, "a_w": "a_w ISO 2631-1 Wk-weighted z̈1 [m/s²]", "vdv": "VDV ISO 2631-1 [m/s^1.75]"}
+
+
 def _sim_value(result, row):
+    if row in COMFORT_ROWS:
+        return result.metrics["iso2631"][COMFORT_ROWS[row]]
     return result.metrics["J"] if row == "J" else result.metrics["rms"][row]
 
 def table_rows(road_name: str, results: dict) -> list[dict]:
@@ -17,7 +25,7 @@ def table_rows(road_name: str, results: dict) -> list[dict]:
     paper's methods A-D and any user controllers (by label; no Paper value: "—")."""
     published = ROADS[road_name]["paper"]
     rows = []
-    for row in paper.ROWS:
+    for row in ROWS:
         for method in [*METHODS, *(m for m in results if m not in METHODS)]:
             p = published.get(method, {}).get(row)
             sim = None if results[method].metrics["diverged"] else _sim_value(results[method], row)
@@ -54,7 +62,7 @@ def tables_markdown(road_name, rows) -> str:
     lines = [f"**{spec['table']}** ({road_name} road): RMS over the window, SI units. "
              "Paper = the paper's Table; Sim = this simulation; ratio = Sim/Paper.", "", head,
              "|" + "---|" * (1 + 3 * len(methods))]
-    for row in paper.ROWS:
+    for row in ROWS:
         cells = []
         for m in methods:
             e = by[row, m]
@@ -64,5 +72,5 @@ def tables_markdown(road_name, rows) -> str:
                 paper_cell += f" (Assumed {e['assumed']:.3g})"
                 ratio_cell += f" ({_fmt(e['ratio_assumed'])})"
             cells += [paper_cell, _fmt(e["sim"]), ratio_cell]
-        lines.append(f"| {paper.ROW_LABELS[row]} | " + " | ".join(cells) + " |")
+        lines.append(f"| {ROW_LABELS[row]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -15,7 +15,9 @@ from qcsim.sim.metrics import RMS_COLUMNS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for
 from qcsim.studies.sweep.summary import _write_parquet, plot_distributions, summarise, valid_rows
 
-RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[f"rms_{k}" for k in RMS_COLUMNS], "J")
+COMFORT_FIELDS = {"iso2631_a_w_m_per_s2": "a_w_m_per_s2", "iso2631_vdv_m_per_s1_75": "vdv_m_per_s1_75"}
+RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[f"rms_{k}" for k in RMS_COLUMNS], "J",
+                 *COMFORT_FIELDS)
 
 OUTPUT_NAMES = ("results.csv", "failures.csv", "results.parquet", "summary.json", "distribution.png", "sweep.toml")
 
@@ -29,7 +31,8 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
                     "diverged_reason": m["diverged_reason"],
-                    **{f"rms_{k}": v for k, v in m["rms"].items()}, "J": m["J"]})
+                    **{f"rms_{k}": v for k, v in m["rms"].items()}, "J": m["J"],
+                    **{field: None if m["iso2631"] is None else m["iso2631"][key] for field, key in COMFORT_FIELDS.items()}})
     return out
 
 def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> set[int]:

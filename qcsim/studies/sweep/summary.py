@@ -29,7 +29,7 @@ def valid_rows(results_csv: pathlib.Path, plan: SweepPlan | None) -> tuple[list,
                 row_id = int(row["row"])
                 complete = None not in row.values() and None not in row and row["diverged"] in ("True", "False")
                 if complete and row["diverged"] == "False":
-                    for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS]):
+                    for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS], "iso2631_a_w_m_per_s2", "iso2631_vdv_m_per_s1_75"):
                         float(row[key])
             except (KeyError, TypeError, ValueError):
                 continue
@@ -43,7 +43,8 @@ def _read(results_csv):
     return sorted(valid_rows(pathlib.Path(results_csv), None)[1], key=lambda r: int(r["row"]))
 
 def summarise(results_csv) -> dict:
-    """Per method (run.method, else "all"): rows, diverged, and mean, std, worst (max) of J and each RMS."""
+    """Per method (run.method, else "all"): rows, diverged, and mean, std, worst (max) of J, each RMS and
+    the ISO 2631-1 a_w and VDV."""
     rows = _read(results_csv)
     groups: dict[str, list] = {}
     for r in rows:
@@ -52,7 +53,7 @@ def summarise(results_csv) -> dict:
     for method, members in sorted(groups.items()):
         ok = [r for r in members if r["diverged"] == "False"]
         stats = {"rows": len(members), "diverged": len(members) - len(ok)}
-        for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS]):
+        for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS], "iso2631_a_w_m_per_s2", "iso2631_vdv_m_per_s1_75"):
             values = np.array([float(r[key]) for r in ok])
             stats[key] = ({"mean": float(values.mean()), "std": float(values.std()), "worst": float(values.max())}
                           if len(values) else None)
