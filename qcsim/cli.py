@@ -292,7 +292,17 @@ def _report(config, m) -> int:
     rms = m["rms"]
     print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
           f"rms acc_z1 {rms['acc_z1']:.4g} m/s^2, vel_z1 {rms['vel_z1']:.4g} m/s, z1 {rms['z1']:.4g} m, "
-          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}")
+          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}; "
+          f"ISO 2631-1 a_w {m['iso2631']['a_w_m_per_s2']:.4g} m/s^2 ({', '.join(m['iso2631']['comfort'])})")
+    if "event" in m:
+        e = m["event"]
+        print(f"  event: peak acc_z1 {e['peak_acc_z1_m_per_s2']:.4g} m/s^2, max susp travel "
+              f"{e['max_susp_travel_m']:.4g} m, bump springs engaged {e['time_beyond_gap_s']:.3g} s, peak tire "
+              f"{e['peak_tire_m']:.4g} m, settling {e['settling_time_s']:.3g} s")
+    from qcsim.sim.config import result_warnings
+
+    for warning in result_warnings(config, m):
+        print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)
     return 0
 
 

@@ -33,6 +33,7 @@ from qcsim.controllers.laws import METHOD_CODES, ControlSettings
 from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
 from qcsim.sim import metrics as metrics_mod
 from qcsim.sim import plugins
+from qcsim.sim.config import EVENT_ROADS
 from qcsim.errors import QcsimInputError
 from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
 from qcsim.rig.model import build_model, rig_geometry
@@ -138,7 +139,9 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
             continue
         names = controller.signal_names if config.method != "C" else ()
         trajectory = trajectory_of(out, k, dt, names, plant.name)
-        metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights)
+        event = config.road.get("kind") in EVENT_ROADS
+        metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights,
+                                              gap_m=params[k].a_m if event else None)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
         results.append(RunResult(config, params[k], trajectory, metrics, psd, report(k), geometry))
     return results

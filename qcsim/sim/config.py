@@ -41,6 +41,10 @@ from qcsim.sim import plugins
 from qcsim.sim.simulation import SensorNoise
 
 METHODS = ("A", "B", "C", "D")
+# Roads of one event rather than a stationary excitation: their metrics describe the event too.
+EVENT_ROADS = ("bump", "csv")
+# The suspension "lives beyond the gap" when its RMS exceeds this many gaps a (a warning, ISO 8608).
+GAP_WARNING_FACTOR = 2.0
 PLANTS = ("3dof", "2dof")
 
 
@@ -142,8 +146,9 @@ class RunConfig:
                                                           "them; the analytic 2-DOF model does not)")
         if self.rig.delay_s >= self.duration_s:
             raise QcsimInputError("rig.delay_s", self.rig.delay_s, f"a delay shorter than the run ({self.duration_s} s)")
-        if self.transient_s is None:
-            object.__setattr__(self, "transient_s", min(DEFAULT_TRANSIENT_S, self.duration_s / 4))
+        if self.transient_s is None:  # an event road's window holds the event: it starts at 0
+            default = 0.0 if self.road.get("kind") in EVENT_ROADS else min(DEFAULT_TRANSIENT_S, self.duration_s / 4)
+            object.__setattr__(self, "transient_s", default)
         require_finite("run.transient_s", self.transient_s, "a finite number of seconds")
         if not 0 <= self.transient_s < self.duration_s:
             raise QcsimInputError("run.transient_s", self.transient_s,
@@ -308,6 +313,18 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
 def warnings_for(config: RunConfig) -> list[str]:
     """What a run of `config` should tell its user before it starts (see road_rate_warnings)."""
     return road_rate_warnings(config.make_road(), config.rig)
+
+
+def result_warnings(config: RunConfig, metrics: dict) -> list[str]:
+    """What a finished run should tell its user: a rough road whose suspension RMS is far beyond the
+    bump-spring gap a, where the rig works mostly on its bump springs (k1 + k1')."""
+    susp = (metrics.get("rms") or {}).get("susp")
+    a = config.rig.a_m
+    if config.road.get("kind") != "iso8608" or susp is None or a <= 0 or susp <= GAP_WARNING_FACTOR * a:
+        return []
+    return [f"the suspension travel RMS {1e3 * susp:.3g} mm is {susp / a:.1f} times the bump-spring gap "
+            f"a = {1e3 * a:.3g} mm: this road drives the rig mostly on its bump springs (a slower speed or a "
+            "smoother road class stays in the linear range)"]
 
 
 def _known(table, cls, values) -> dict:

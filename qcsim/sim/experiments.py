@@ -13,7 +13,7 @@ from qcsim.controllers.lq import DESIGNS, design_lq
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription
 from qcsim.rig.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
-from qcsim.sim.config import ControlConfig, RunConfig, settings_tables, to_toml, warnings_for
+from qcsim.sim.config import ControlConfig, RunConfig, result_warnings, settings_tables, to_toml, warnings_for
 from qcsim.errors import QcsimInputError
 from qcsim.outputs.folders import check_output_dir, output_dir, write_columns_csv, write_json
 from qcsim.rig.model import rig_geometry
@@ -113,7 +113,7 @@ class RunResult:
         doc["rig"] = dataclasses.asdict(self.params)
         doc["controller"] = settings_tables(self.config)["controller"]
         doc["noise"] = dataclasses.asdict(self.config.noise)
-        doc["warnings"] = warnings_for(self.config)
+        doc["warnings"] = warnings_for(self.config) + result_warnings(self.config, self.metrics)
         if self.stability is not None:
             doc["stability"] = self.stability
         return doc

@@ -30,8 +30,28 @@ def window_mask(time_s, window_s):
     return (time_s >= t0 - 1e-9) & (time_s <= t1 + 1e-9)
 
 
-def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights()) -> dict:
-    """RMS rows, J and the diverged flag over `window_s` = (t0, t1) seconds."""
+SETTLING_FRACTION = 0.05
+
+
+def event_metrics(time_s, acc, susp, tire, mask, gap_m: float) -> dict:
+    """What a single event (a bump, a measured road) did, over the window's samples, SI units:
+    peak |z̈1|, largest |z1 − z2|, time beyond the bump-spring gap ±a (the bump springs engaged),
+    peak |z2 − w|, and the settling time: from the first to the last sample where |z̈1| exceeds
+    SETTLING_FRACTION (5 %) of its peak."""
+    t, a = time_s[mask], np.abs(acc[mask])
+    peak = float(a.max()) if len(a) else 0.0
+    above = np.flatnonzero(a > SETTLING_FRACTION * peak) if peak > 0 else np.array([], dtype=int)
+    dt = float(time_s[1] - time_s[0]) if len(time_s) > 1 else 0.0
+    beyond = np.abs(susp[mask]) > gap_m
+    return {"peak_acc_z1_m_per_s2": peak, "max_susp_travel_m": float(np.abs(susp[mask]).max()),
+            "bump_springs_engaged": bool(beyond.any()), "time_beyond_gap_s": float(beyond.sum() * dt),
+            "peak_tire_m": float(np.abs(tire[mask]).max()),
+            "settling_time_s": float(t[above[-1]] - t[above[0]]) if len(above) else 0.0}
+
+
+def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights(), *, gap_m: float | None = None) -> dict:
+    """RMS rows, J, ISO 2631-1 comfort and the diverged flag over `window_s` = (t0, t1) seconds;
+    with `gap_m` (an event road: qcsim.sim.config.EVENT_ROADS) also the event's metrics."""
     result = {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
     if trajectory.diverged:
@@ -44,6 +64,8 @@ def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights()) 
                                     c["tire_m"][mask], c["u_applied_N"][mask], weights)
     t = trajectory.time_s
     result["iso2631"] = iso2631(c["acc_z1_m_per_s2"], float(t[1] - t[0]), mask) if len(t) > 1 else None
+    if gap_m is not None:
+        result["event"] = event_metrics(t, c["acc_z1_m_per_s2"], c["susp_m"], c["tire_m"], mask, gap_m)
     return result
 
 
@@ -84,6 +106,12 @@ class RunningSums:
         # ISO 2631-1's weighting needs the whole acceleration signal: one float a tick per rig
         self.acc_index = list(columns).index("acc_z1_m_per_s2")
         self.acc = np.zeros((len(configs), round(configs[0].duration_s / dt_s) + 1))
+        # an event road's metrics need its suspension and tyre signals too
+        from qcsim.sim.config import EVENT_ROADS
+
+        self.events = [c.road.get("kind") in EVENT_ROADS for c in configs]
+        self.event_index = [list(columns).index(c) for c in ("susp_m", "tire_m")]
+        self.event_rows = np.zeros((len(configs), 2, self.acc.shape[1])) if any(self.events) else None
 
     def add(self, tick: int, rows, alive) -> None:
         """rows (N, columns) sampled at t = tick·Δt; alive (N,) bool."""
@@ -93,6 +121,8 @@ class RunningSums:
         self.j[take] += cost_integrand(*rows[:, self.j_index].T, self.weights)[take]
         self.count[take] += 1
         self.acc[:, tick] = rows[:, self.acc_index]
+        if self.event_rows is not None:
+            self.event_rows[:, :, tick] = rows[:, self.event_index]
 
     def metrics(self, k: int, trajectory) -> dict:
         config = self.configs[k]
@@ -104,5 +134,8 @@ class RunningSums:
         out["rms"] = {key: float(np.sqrt(v)) for key, v in zip(RMS_COLUMNS, self.sq[k] / self.count[k])}
         out["J"] = float(self.j[k] / self.count[k])
         time_s = np.arange(self.acc.shape[1]) * self.dt
-        out["iso2631"] = iso2631(self.acc[k], self.dt, window_mask(time_s, config.window_s))
+        mask = window_mask(time_s, config.window_s)
+        out["iso2631"] = iso2631(self.acc[k], self.dt, mask)
+        if self.events[k]:
+            out["event"] = event_metrics(time_s, self.acc[k], *self.event_rows[k], mask, config.rig.a_m)
         return out
