@@ -173,6 +173,8 @@ def test_figures_are_matplotlib_figures():
                 qcsim.figures.road_estimate(results["A"])):
         assert isinstance(fig, Figure) and fig.axes[0].lines
     assert len(qcsim.figures.time_response(results).axes[0].lines) == 3
+    marked = qcsim.figures.time_response(results, paper_rms={"A": 0.476, "B": 0.521})  # B is not in results: unmarked
+    assert len(marked.axes[0].lines) == 3 + 2 and "Paper RMS of A" in [t.get_text() for t in marked.axes[0].get_legend().texts][3]
 
 
 def test_every_public_name_is_documented():

@@ -18,6 +18,9 @@ EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "tabl
                   "table2_random.json", "fig2_sine_acceleration.png", "fig3_sine_spectral_density.png",
                   "fig4_sine_road_estimate.png", "fig5_random_acceleration.png", "fig6_random_spectral_density.png",
                   "fig7_random_road_estimate.png", "reproduce.rrd", "report.md",
+                  *[f"fig{n}.svg" for n in ("2_sine_acceleration", "3_sine_spectral_density", "4_sine_road_estimate",
+                                            "5_random_acceleration", "6_random_spectral_density",
+                                            "7_random_road_estimate")],
                   "summary.json", "settings", "qcsim-manifest.json"}
 
 

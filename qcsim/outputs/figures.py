@@ -1,5 +1,6 @@
 """The paper's Figures 2-7 (matplotlib, Agg backend: no display needed). Each function returns
-its `matplotlib.figure.Figure` and, given a path, also saves it there as PNG.
+its `matplotlib.figure.Figure` and, given a path, also saves it there as PNG with an SVG beside
+it (the same name). Legends sit outside the axes, off the data.
 
   Fig. 2 / 5: time response of body acceleration z̈1, A against B against C (sine / random road)
   Fig. 3 / 6: spectral density Φ of z̈1 (Welch, one-sided, (m/s²)²/Hz)
@@ -7,6 +8,8 @@ its `matplotlib.figure.Figure` and, given a path, also saves it there as PNG.
 """
 
 from __future__ import annotations
+
+import pathlib
 
 import matplotlib
 
@@ -33,30 +36,38 @@ def _finish(fig, ax, title, xlabel, ylabel, path):
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=110)
+        fig.savefig(pathlib.Path(path).with_suffix(".svg"))
     plt.close(fig)  # out of pyplot's registry (no leak over many figures); the Figure stays usable
     return fig
 
 
 def time_response(results: dict, path=None, *, figure: str = "Fig. 2", road: str = "sine",
-                  span_s: tuple[float, float] = (0.0, float("inf"))):
-    """Body acceleration z̈1 [m/s²] against time [s] for each run in `results` ({label: RunResult})."""
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+                  span_s: tuple[float, float] = (0.0, float("inf")), paper_rms: dict | None = None):
+    """Body acceleration z̈1 [m/s²] against time [s] for each run in `results` ({label: RunResult}),
+    sampled every Δt (the controller's samples: a 4 Hz peak is drawn through 25 points a period).
+    paper_rms: {label: the paper's RMS}, drawn as a dotted ±RMS band edge in the run's colour."""
+    fig, ax = plt.subplots(figsize=(9, 3.6))
     styles = _styles(list(results))
     for method, result in results.items():
         c = result.trajectory.columns
         keep = (c["time_s"] >= span_s[0]) & (c["time_s"] <= span_s[1])
         ax.plot(c["time_s"][keep], c["acc_z1_m_per_s2"][keep], lw=1.0, **styles[method])
+    for method, value in (paper_rms or {}).items():
+        if method in styles:
+            for sign in (1, -1):
+                ax.axhline(sign * value, color=styles[method]["color"], ls=":", lw=0.9,
+                           label=f"Paper RMS of {method}: ±{value:g} m/s²" if sign > 0 else None)
     return _finish(fig, ax, f"{figure}: time response of body acceleration z̈1 ({road} road)", "time t [s]",
             "z̈1 [m/s²]", path)
 
 
 def spectral_density(results: dict, path=None, *, figure: str = "Fig. 3", road: str = "sine", max_hz: float = 20.0):
     """Welch spectral density Φ of z̈1 [(m/s²)²/Hz] for each run in `results` ({label: RunResult})."""
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = plt.subplots(figsize=(9, 3.6))
     styles = _styles(list(results))
     for method, result in results.items():
         if not len(result.psd):  # diverged: no spectrum

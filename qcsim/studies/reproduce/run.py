@@ -116,10 +116,12 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             rows = table_rows(road_name, results[road_name])
             tables[road_name] = rows
             write_tables(tmp, road_name, rows, road_settings[road_name])
-            runs = {m: results[road_name][m] for m in ("A", "B", "C", *labels)}
+            runs = {m: results[road_name][m] for m in (*METHODS, *labels)}
             f_time, f_psd, f_road = spec["fig_files"]
             span = (duration_s - 2.0, duration_s) if road_name == "sine" else (duration_s - 5.0, duration_s)
-            figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span)
+            paper_rms = {m: spec["paper"][m]["acc_z1"] for m in spec["paper"]}  # marked on the figure
+            figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span,
+                                  paper_rms=paper_rms)
             figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
             figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
                                   span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)

@@ -25,4 +25,5 @@ NTHREAD = 2  # MuJoCo threads for the batches (the 2-core machines this runs on)
 # What `qcsim reproduce` writes at the top of its folder (checked against the user's files first).
 OUTPUT_NAMES = (*[f"{spec['file']}.{ext}" for spec in ROADS.values() for ext in ("md", "csv", "json")],
                 *[name for spec in ROADS.values() for name in spec["fig_files"]],
+                *[name.replace(".png", ".svg") for spec in ROADS.values() for name in spec["fig_files"]],
                 "reproduce.rrd", "summary.json", "report.md", "settings", "explain.json")
