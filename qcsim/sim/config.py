@@ -288,6 +288,9 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     controller = dict(merged["controller"])
     if "factory" in controller:  # `[controller] factory = SPEC` is the run's method
         factory = controller.pop("factory")
+        if not isinstance(factory, str):
+            raise QcsimInputError("controller.factory", factory, "a SPEC in quotes: module:NAME, file.py:NAME or an "
+                                                                 "entry point's name")
         if run.get("method", factory) != factory:
             raise QcsimInputError("controller.factory", factory,
                                   f"either run.method ({run['method']!r}) or a factory, not both")

@@ -52,6 +52,9 @@ class SensorNoise:
                 require_seed("noise.seed", v)
             elif f.name == "acc_bias_m_per_s2":
                 require_finite("noise.acc_bias_m_per_s2", v, "a finite number (m/s²)")
+            elif f.name == "encoder_resolution_m":
+                require_finite("noise.encoder_resolution_m", v, "a finite encoder step >= 0 (m; 0: continuous)",
+                               lambda x: x >= 0)
             else:
                 require_finite(f"noise.{f.name}", v, "a finite standard deviation >= 0", lambda x: x >= 0)
 
