@@ -101,6 +101,16 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
     sweep.add_argument("--resume", action="store_true", help="continue DIR: skip the rows already in results.csv")
 
+    freq = sub.add_parser("frequency-response", help="transmissibility road → z̈1, z1 − z2, tyre: model and engine")
+    freq.add_argument("--method", default="A,B,C,D", help="methods, comma-separated (default A,B,C,D)")
+    freq.add_argument("--controller", action="append", default=[], metavar="SPEC", help="a controller of your own too")
+    freq.add_argument("--amplitude", type=float, default=1e-4, metavar="M",
+                      help="stepped-sine road amplitude, metres (default 1e-4, below the bump-spring gap)")
+    freq.add_argument("--frequencies", metavar="HZ,...", help="stepped-sine frequencies, comma-separated "
+                                                               "(default 16 from 0.5 to 20 Hz)")
+    freq.add_argument("--config", metavar="FILE.toml", help="the rig and controller settings ([rig], [controller])")
+    freq.add_argument("--out", default="runs/frequency_response", metavar="DIR", help="output directory")
+
     ident = sub.add_parser("identify", help="fit rig parameters to a measured run (system identification)")
     ident.add_argument("--data", required=True, metavar="FILE.csv",
                        help="a measured run with the columns of trajectory.csv: time_s, road_w_m, u_command_N, "
@@ -395,6 +405,44 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_frequency_response(args) -> int:
+    import numpy as np
+
+    from qcsim.errors import require_finite
+    from qcsim.outputs.folders import check_output_dir, output_dir, write_json
+    from qcsim.sim.config import load_toml
+    from qcsim.studies import frequency
+
+    require_finite("--amplitude", args.amplitude, "a finite road amplitude > 0 and <= 0.5 m", lambda v: 0 < v <= 0.5)
+    methods = _methods(args.method) + list(args.controller)
+    freqs = frequency.FREQUENCIES_HZ
+    if args.frequencies:
+        try:
+            freqs = tuple(float(v) for v in args.frequencies.split(","))
+        except ValueError:
+            raise QcsimInputError("--frequencies", args.frequencies, "numbers in hertz, comma-separated") from None
+        for f in freqs:
+            require_finite("--frequencies", f, "frequencies > 0 and below the controller's Nyquist frequency",
+                           lambda v: 0 < v < 50.0)
+    file_data = load_toml(args.config) if args.config else {}
+    base = {k: v for k, v in file_data.items() if k in ("rig", "controller", "noise")}
+    names = ("frequency_response.csv", "frequency_response.png", "frequency_response.svg", "frequency_response.json")
+    for method in methods:  # every setting checked before any run
+        frequency.engine_configs({**base, "run": {"method": method}}, frequency.FREQUENCIES_HZ[:1], args.amplitude)
+    out = check_output_dir(args.out, command="frequency-response", names=names)
+    doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs)
+    with output_dir(out, extra={"command_line": args.argv}) as tmp:
+        frequency.write_outputs(tmp, doc)
+        write_json(tmp / "frequency_response.json", frequency.as_document(doc))
+    at = int(np.argmin(np.abs(np.array(freqs) - 4.0)))
+    for label, gains in doc["engine"].items():
+        model = doc["model"].get(label)
+        print(f"{label}: |z̈1/w| at {freqs[at]:g} Hz {abs(gains['acc_z1'][at]):.4g} (m/s²)/m on the engine"
+              + (f", {abs(model['acc_z1'][at]):.4g} in the sampled-loop model" if model else ""))
+    print(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
+    return 0
+
+
 def _cmd_identify(args) -> int:
     from qcsim.outputs.folders import check_output_dir, output_dir
     from qcsim.sim.config import build_config, load_toml
@@ -492,7 +540,8 @@ def main(argv=None) -> int:
         args = _parser().parse_args(argv)
         args.argv = argv
         commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "sweep": _cmd_sweep,
-                    "bench": _cmd_bench, "view": _cmd_view, "identify": _cmd_identify}
+                    "bench": _cmd_bench, "view": _cmd_view, "identify": _cmd_identify,
+                    "frequency-response": _cmd_frequency_response}
         return commands[args.command](args)
     except SystemExit as e:  # --help and --version
         return e.code if isinstance(e.code, int) else 0

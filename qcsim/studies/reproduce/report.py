@@ -59,6 +59,12 @@ def report_markdown(summary, tables, results) -> str:
             lines.append(f"![{fig}]({name})")
         lines.append("")
 
+    from qcsim.studies.reproduce.spec import TRANSMISSIBILITY_FIGURE
+
+    lines += ["", "## Transmissibility (not in the paper)", "",
+              "Road → body acceleration, suspension travel and tyre deflection of B and C, from the sampled, delayed "
+              "linear loop (observer, predictor and delay line included; `qcsim frequency-response` adds the engine's "
+              "stepped sines for every method).", "", f"![transmissibility]({TRANSMISSIBILITY_FIGURE})"]
     lines += ["", "All runs of both roads are in the Rerun recording `reproduce.rrd` (`qcsim view reproduce.rrd`; "
               "a tab per road, entity paths `sine/A/...`, `random/A/...`).", "", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
     for v in summary["verdicts"]:

@@ -28,7 +28,7 @@ from qcsim.sim.experiments import record
 from qcsim.studies.calibrate import AMPLITUDE_FIELD, calibrate_amplitudes
 from qcsim.studies.reproduce.claims import observer_phase, verdicts
 from qcsim.studies.reproduce.report import report_markdown
-from qcsim.studies.reproduce.spec import NTHREAD, OUTPUT_NAMES, PRINTED_VARIANTS, ROADS
+from qcsim.studies.reproduce.spec import NTHREAD, OUTPUT_NAMES, PRINTED_VARIANTS, ROADS, TRANSMISSIBILITY_FIGURE
 from qcsim.studies.reproduce.tables import table_rows, write_tables
 from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
 
@@ -126,6 +126,10 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
                                   span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
 
+        from qcsim.studies import frequency
+
+        frequency.plot(frequency.model_curves([results["sine"][m].config for m in frequency.MODEL_METHODS]),
+                       tmp / TRANSMISSIBILITY_FIGURE)
         recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
         try:
             record({f"{road}/": [results[road][m] for m in (*METHODS, *labels)] for road in ROADS}, recording)

@@ -22,8 +22,12 @@ PRINTED_VARIANTS = {
 
 NTHREAD = 2  # MuJoCo threads for the batches (the 2-core machines this runs on)
 
+# The transmissibility of B and C from the sampled-loop model (qcsim.studies.frequency), beside Figs 2-7.
+TRANSMISSIBILITY_FIGURE = "fig8_transmissibility.png"
+
 # What `qcsim reproduce` writes at the top of its folder (checked against the user's files first).
 OUTPUT_NAMES = (*[f"{spec['file']}.{ext}" for spec in ROADS.values() for ext in ("md", "csv", "json")],
                 *[name for spec in ROADS.values() for name in spec["fig_files"]],
                 *[name.replace(".png", ".svg") for spec in ROADS.values() for name in spec["fig_files"]],
+                TRANSMISSIBILITY_FIGURE, TRANSMISSIBILITY_FIGURE.replace(".png", ".svg"),
                 "reproduce.rrd", "summary.json", "report.md", "settings", "explain.json")
