@@ -31,8 +31,9 @@ class LoopStability:
         return self.spectral_radius < 1.0
 
 
-def closed_loop_matrix(A_p, b_p, C, description: PlantDescription, g, *, T, predictor: str, observer: str = "on"):
-    """Transition matrix of the loop over one period (see the module docstring)."""
+def closed_loop(A_p, b_p, C, description: PlantDescription, g, *, T, predictor: str, observer: str = "on"):
+    """The loop over one period (see the module docstring): its transition matrix M, z_{k+1} = M z_k,
+    and the row a with a·z_k the force applied over the period (the delayed command, or u if l = 0)."""
     n_p, l = A_p.shape[0], description.delay_periods
     Phi, Gam = zoh(A_p, b_p[:, None], description.dt_s)
     obs = road_observer.RoadObserver(description.A, description.b, description.dt_s, T)
@@ -45,13 +46,20 @@ def closed_loop_matrix(A_p, b_p, C, description: PlantDescription, g, *, T, pred
         w_hat = road_observer.estimate(w_star, x1, obs.T) if observer == "on" else 0.0  # the true road is zero here
         u = laws.lq(laws.sliding_variable(g, pred.predict(np.append(x1, w_hat), pending)))  # eq. 9 on x̂
         applied = pending[0] if l else u
-        out = np.empty(n)
+        out = np.empty(n + 1)
         out[:n_p] = Phi @ x_p + Gam[:, 0] * applied
         out[n_p] = road_observer.advance(w_star, x1, applied, obs.decay, obs.gain, obs.beta, obs.gamma)
-        out[n_p + 1:] = np.append(pending[1:], u) if l else []
+        out[n_p + 1:n] = np.append(pending[1:], u) if l else []
+        out[n] = applied
         return out
 
-    return np.column_stack([tick(e) for e in np.eye(n)])
+    columns = np.column_stack([tick(e) for e in np.eye(n)])
+    return columns[:n], columns[n]
+
+
+def closed_loop_matrix(A_p, b_p, C, description: PlantDescription, g, **kwargs):
+    """Transition matrix of the loop over one period (see the module docstring)."""
+    return closed_loop(A_p, b_p, C, description, g, **kwargs)[0]
 
 
 def loop_stability(name, A_p, b_p, C, description, g, **kwargs) -> LoopStability:

@@ -13,7 +13,7 @@ import pathlib
 
 import numpy as np
 
-from qcsim.sim.config import RunConfig, _toml_value, build_config, load_toml
+from qcsim.sim.config import RunConfig, build_config, load_toml, to_toml
 from qcsim.sim.plugins import spec_of
 
 
@@ -120,7 +120,7 @@ def sweep(plan, out_dir, *, workers: int = 2, resume: bool = False) -> dict:
     from qcsim.studies.sweep import load_plan, plan_from_tables, run_sweep
 
     if isinstance(plan, dict):
-        sweep_plan = plan_from_tables(plan, _sweep_text(plan))
+        sweep_plan = plan_from_tables(plan, to_toml(plan))
     else:
         sweep_plan = load_plan(plan)
     return run_sweep(sweep_plan, out_dir, workers=workers, resume=resume, progress=False)
@@ -136,14 +136,6 @@ def reproduce(out_dir, *, controllers=(), duration_s: float = 25.0, transient_s:
     RunConfig(duration_s=duration_s, transient_s=transient_s)  # both checked before anything runs
     return run_reproduction(out_dir, duration_s=duration_s, transient_s=transient_s, tune_evals=tune_evals,
                             controllers=controllers)
-
-
-def _sweep_text(plan: dict) -> str:
-    """The sweep tables as TOML (keys quoted: "run.method" is one key), for the folder's sweep.toml."""
-    lines = []
-    for table, values in plan.items():
-        lines += [f"[{table}]"] + [f'"{key}" = {_toml_value(value)}' for key, value in values.items()] + [""]
-    return "\n".join(lines)
 
 
 def record(results, path) -> pathlib.Path:

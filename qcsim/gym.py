@@ -93,6 +93,11 @@ def _roads(configs, seeds):
     return out
 
 
+def _user_reward(reward_fn, row, u_N) -> float:
+    """A reward function of your own on one sampled row: the observation by name, and the road."""
+    return float(reward_fn(dict(zip(OBSERVATION, row[_OBS].tolist())) | {"road_w_m": float(row[COL["road_w_m"]])}, u_N))
+
+
 def _bound(config, max_force_N):
     limit = config.rig.force_limit_N
     return float(limit if limit is not None else max_force_N)
@@ -133,7 +138,7 @@ class QuarterCarEnv(gymnasium.Env):
         if self.reward_fn is None:
             reward = float(rigs.rewards(sample)[0])
         else:
-            reward = float(self.reward_fn(dict(zip(OBSERVATION, row[_OBS].tolist())) | {"road_w_m": row[COL["road_w_m"]]}, u))
+            reward = _user_reward(self.reward_fn, row, u)
         return row[_OBS].copy(), reward, False, rigs.tick >= rigs.ticks, info
 
 
@@ -189,9 +194,8 @@ class QuarterCarVectorEnv(VectorEnv):
         if self.reward_fn is None:
             rewards = np.where(rigs.alive, rigs.rewards(sample), 0.0)
         else:
-            rewards = np.array([float(self.reward_fn(dict(zip(OBSERVATION, sample[k, _OBS].tolist()))
-                                                     | {"road_w_m": sample[k, COL["road_w_m"]]}, u[k]))
-                                if rigs.alive[k] else 0.0 for k in range(self.num_envs)])
+            rewards = np.array([_user_reward(self.reward_fn, sample[k], u[k]) if rigs.alive[k] else 0.0
+                                for k in range(self.num_envs)])
         self._obs[rigs.alive] = sample[rigs.alive][:, _OBS]
         truncated = np.full(self.num_envs, rigs.tick >= rigs.ticks) & was_alive & ~terminated
         self._needs_reset = rigs.tick >= rigs.ticks or not rigs.alive.any()

@@ -240,15 +240,20 @@ def _toml_value(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + " }"
     raise TypeError(f"no TOML form for {value!r}")
 
 
+def _toml_key(key: str) -> str:
+    """A bare key as it is, any other quoted ("run.method" is one key, not a dotted path)."""
+    return key if key and all(c.isalnum() or c in "_-" for c in key) else _toml_value(key)
+
+
 def to_toml(tables: dict, header: str = "") -> str:
-    """Tables of scalars and lists as TOML text (enough for settings files)."""
+    """Tables of scalars, lists and inline tables as TOML text (settings and sweep files)."""
     lines = [f"# {line}" for line in header.splitlines()]
     for table, values in tables.items():
-        lines += ["", f"[{table}]"] + [f"{key} = {_toml_value(v)}" for key, v in values.items()]
+        lines += ["", f"[{table}]"] + [f"{_toml_key(key)} = {_toml_value(v)}" for key, v in values.items()]
     return "\n".join(lines).lstrip("\n") + "\n"
 
 

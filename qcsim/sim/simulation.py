@@ -163,8 +163,13 @@ class PerRigControllers:
 
     def failure(self, k: int, u: float) -> str:
         """Why rig k's command ends its run."""
-        name = f" {self.names[k]}" if self.names[k] else ""
-        return self.errors.get(k) or f"the controller{name} commanded u = {u:g} N (not finite, or beyond 1e10 N)"
+        return self.errors.get(k) or command_failure(u, self.names[k])
+
+
+def command_failure(u_N: float, name: str = "") -> str:
+    """Why a command ends its run: not a finite number, or beyond MAX_FORCE_N."""
+    who = f" {name}" if name else ""
+    return f"the controller{who} commanded u = {u_N:g} N (not finite, or beyond 1e10 N)"
 
 
 def divergence(sample, engine) -> dict[int, str]:
@@ -204,8 +209,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     def end(k, i, reason):
         alive[k], last[k], diverged_at[k], reasons[k] = False, i - 1, i * dt, reason
 
-    failure = getattr(controller, "failure", None) or (
-        lambda k, u: f"the controller commanded u = {u:g} N (not finite, or beyond 1e10 N)")
+    failure = getattr(controller, "failure", None) or (lambda k, u: command_failure(u))
     plant.reset(ticks)
     controller.reset()
     everyone = True  # every rig still running: the common case takes no per-rig step

@@ -19,9 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from qcsim.controllers import laws, observer as road_observer
 from qcsim.controllers.lq import zoh
-from qcsim.controllers.predictor import Predictor
+from qcsim.controllers.stability import closed_loop
 from qcsim.rig.equations import linear_3dof_matrices
 
 OUTPUTS = ("acc_z1", "susp", "tire")
@@ -45,47 +44,26 @@ def model_response(params, config, frequencies_hz) -> dict:
     b_w[4] = params.K_support_N_per_m / params.m3_kg  # f_e = K·w on m3
     ratio = params.tire_deflection_ratio
     dt = params.control_period_s
-    Phi, Gam = zoh(A, b[:, None], dt)
+    Phi, _ = zoh(A, b[:, None], dt)
     n_p = len(A)
-    active = config.method == "B"
-    if active:
+    if config.method == "B":  # the loop with the road at zero; the road enters through E below
         description = plant_description(params, config.control.design_weights)
         g = solve_design(description, config.control.design).g
         st = config.control.settings
-        obs = road_observer.RoadObserver(description.A, description.b, dt, st.T)
-        pred = Predictor(description.A, description.b, dt, params.delay_periods, st.predictor)
-    l = params.delay_periods if active else 0
-    n = n_p + (1 + l if active else 0)
-
-    def tick(z):  # one period of the loop with the road at zero (its input enters through E)
-        x_p = z[:n_p]
-        out = np.zeros(n, dtype=complex)
-        if not active:
-            out[:n_p] = Phi @ x_p
-            return out
-        w_star, pending = z[n_p], z[n_p + 1:]
-        x1 = C @ x_p
-        w_hat = road_observer.estimate(w_star, x1, obs.T)
-        u = laws.lq(laws.sliding_variable(g, pred.predict(np.append(x1, w_hat), pending)))
-        applied = pending[0] if l else u
-        out[:n_p] = Phi @ x_p + Gam[:, 0] * applied
-        out[n_p] = road_observer.advance(w_star, x1, applied, obs.decay, obs.gain, obs.beta, obs.gamma)
-        if l:
-            out[n_p + 1:] = np.append(pending[1:], u)
-        return out
-
-    M = np.column_stack([tick(e) for e in np.eye(n)])
-    expAh = Phi
+        M, applied_row = closed_loop(A, b, C, description, g, T=st.T, predictor=st.predictor, observer="on")
+    else:  # passive: the plant alone
+        M, applied_row = Phi, np.zeros(n_p)
+    n = len(M)
     result = {k: np.empty(len(frequencies_hz), dtype=complex) for k in OUTPUTS}
     for i, f in enumerate(frequencies_hz):
         jw = 2j * np.pi * f
         z_of = np.exp(jw * dt)
-        G = np.linalg.solve(jw * np.eye(n_p) - A, (z_of * np.eye(n_p) - expAh) @ b_w)
+        G = np.linalg.solve(jw * np.eye(n_p) - A, (z_of * np.eye(n_p) - Phi) @ b_w)
         E = np.zeros(n, dtype=complex)
         E[:n_p] = G
         Z = np.linalg.solve(z_of * np.eye(n) - M, E)
         x_p = Z[:n_p]
-        applied = (Z[n_p + 1] if l else 0.0) if active else 0.0
+        applied = applied_row @ Z
         result["acc_z1"][i] = A[0] @ x_p + b[0] * applied
         result["susp"][i] = x_p[1] - x_p[3]
         result["tire"][i] = ratio * (x_p[3] - x_p[5])

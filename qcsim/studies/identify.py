@@ -208,12 +208,7 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
             return np.zeros(0), r, np.zeros((len(r), 0)), 0
         x, trace = minimize.least_squares(x0, residual, bounds=(low, high), max_iter=max_iter, verbose=0,
                                           x_scale=typical)
-        r = residual(x[:, None])[:, 0]
-        # The Jacobian at the solution: one more batch of n + 1 rigs (forward differences)
-        steps = 1e-6 * np.maximum(np.abs(x), typical)
-        probes = np.column_stack([x] + [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))])
-        rs = residual(probes)
-        jac = (rs[:, 1:] - rs[:, :1]) / steps[None, :]
+        r, jac = forward_jacobian(residual, x, 1e-6 * np.maximum(np.abs(x), typical))
         return x, r, jac, len(trace)
 
     profile = None
@@ -254,6 +249,14 @@ def at_bounds(names, x, low, high) -> dict:
     span = np.maximum(np.asarray(high) - np.asarray(low), 1e-300)
     return {n: ("lower" if v - lo <= 1e-6 * s else "upper" if hi - v <= 1e-6 * s else None)
             for n, v, lo, hi, s in zip(names, x, low, high, span)}
+
+
+def forward_jacobian(residual, x, steps):
+    """The residual at x and its forward-difference Jacobian, from one batch of n + 1 points
+    (`residual` vectorised as mujoco.minimize's: (n, k) points → (m, k))."""
+    probes = np.column_stack([x] + [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))])
+    rs = residual(probes)
+    return rs[:, 0], (rs[:, 1:] - rs[:, :1]) / np.asarray(steps)[None, :]
 
 
 def confidence_intervals(names, x, r, jac, typical, *, extra_parameters: int = 0):

@@ -94,7 +94,7 @@ def fit_to_paper(amplitudes: dict, run_table: dict, *, max_iter: int = 30) -> di
     from mujoco import minimize
 
     from qcsim.rig.params import RigParameters
-    from qcsim.studies.identify import at_bounds, confidence_intervals
+    from qcsim.studies.identify import at_bounds, confidence_intervals, forward_jacobian
 
     rig0 = RigParameters.default()
     x0 = np.array([amplitudes["sine"], amplitudes["random"], rig0.c_Ns_per_m, 0.5, 0.5, rig0.c3_table_Ns_per_m])
@@ -122,10 +122,7 @@ def fit_to_paper(amplitudes: dict, run_table: dict, *, max_iter: int = 30) -> di
         return np.array(out).T
 
     x, trace = minimize.least_squares(x0, residual, bounds=(low, high), max_iter=max_iter, verbose=0, x_scale=typical)
-    steps = 1e-5 * typical
-    probes = np.column_stack([x] + [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))])
-    rs = residual(probes)
-    r, jac = rs[:, 0], (rs[:, 1:] - rs[:, :1]) / steps[None, :]
+    r, jac = forward_jacobian(residual, x, 1e-5 * typical)
     estimates, intervals, identifiable = confidence_intervals(FIT_NAMES, x, r, jac, typical)
     fitted = rows_of(_run_all(tables_of(x), record=False))
     rows = {road: {row: {"paper": paper_passive(road, row), "fitted": fitted[road]["rms"][row],
@@ -138,9 +135,8 @@ def fit_to_paper(amplitudes: dict, run_table: dict, *, max_iter: int = 30) -> di
                                      "and u = 0 there"}
 
 
-def frequency_ratios(metrics_by_road: dict) -> dict:
-    """The sine road's acc/vel and vel/disp RMS ratios, rad/s (a pure 4 Hz response: 25.1 for both)."""
-    m = metrics_by_road["sine"]["rms"] if "rms" in metrics_by_road["sine"] else metrics_by_road["sine"]
+def frequency_ratios(m: dict) -> dict:
+    """The acc/vel and vel/disp RMS ratios of a sine-road row set, rad/s (a pure 4 Hz response: 25.1 for both)."""
     return {"acc_over_vel_rad_per_s": m["acc_z1"] / m["vel_z1"], "vel_over_disp_rad_per_s": m["vel_z1"] / m["z1"]}
 
 
@@ -181,7 +177,7 @@ def explain(amplitudes: dict, run_table: dict, *, fit_iterations: int = 30, prog
     results = dict(zip(keys, _run_all(tables, record=True)))
     _tick(progress)
     out = {"fit": fit, "variants": {}, "frequency_ratios": {
-        "paper": frequency_ratios({"sine": paper.TABLE_1_SINE["C"]})}}
+        "paper": frequency_ratios(paper.TABLE_1_SINE["C"])}}
     by_claim: dict = {}
     for name in variants:
         runs = {road: {m: results[name, road, m] for m in METHODS} for road in ROADS}
@@ -194,7 +190,7 @@ def explain(amplitudes: dict, run_table: dict, *, fit_iterations: int = 30, prog
                                 "J": r.metrics["J"]} for m, r in runs[road].items()} for road in ROADS},
             "verdicts": claims}
         out["frequency_ratios"][name] = None if runs["sine"]["C"].metrics["diverged"] else \
-            frequency_ratios({"sine": runs["sine"]["C"].metrics})
+            frequency_ratios(runs["sine"]["C"].metrics["rms"])
         for v in claims:
             by_claim.setdefault(v["claim"], {"holds_under": [], "fails_under": [], "numbers": {}})
             by_claim[v["claim"]]["holds_under" if v["reproduced"] else "fails_under"].append(name)
