@@ -7,6 +7,7 @@ Every output path is checked before anything runs (qcsim.outputs.folders). Exit 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -122,8 +123,11 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--max-iter", type=int, default=50, metavar="N", help="least-squares iterations (default 50)")
     ident.add_argument("--out", default="runs/identify", metavar="DIR", help="output directory (default runs/identify)")
 
-    view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
+    view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer, or serve it to a browser")
     view.add_argument("file", metavar="FILE", help="a recording written with --rrd")
+    view.add_argument("--web", action="store_true", help="serve the Rerun web viewer with FILE on 127.0.0.1 "
+                                                         "(no display needed); prints the address; Ctrl-C stops")
+    _add_port_flags(view)
 
     bench = sub.add_parser("bench", help="throughput of the closed loop against raw MuJoCo rollout and scipy")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
@@ -147,6 +151,16 @@ def _add_viewer_flags(parser) -> None:
     parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer and stream to it")
     parser.add_argument("--connect", metavar="URL", help="stream to a running Rerun viewer, "
                         "e.g. rerun+http://127.0.0.1:9876/proxy")
+    parser.add_argument("--serve-web", action="store_true",
+                        help="serve the Rerun web viewer on 127.0.0.1 and stream the run to it (no display needed); "
+                             "prints the address; keeps serving after the run until Ctrl-C")
+    _add_port_flags(parser)
+
+
+def _add_port_flags(parser) -> None:
+    parser.add_argument("--web-port", type=int, metavar="PORT", help="the web viewer's port (default: a free one)")
+    parser.add_argument("--grpc-port", type=int, metavar="PORT",
+                        help="the port the page loads the recording from (default: a free one)")
 
 
 def _require_count(flag: str, value: int, low: int = 1) -> None:
@@ -259,39 +273,57 @@ def _cmd_run(args) -> int:
     for config in configs:
         for warning in warnings_for(config):
             print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)
-    results = [run(config) for config in configs]
-    with output_file(rrd if rrd is not None and rrd.inside is None else None) as (rrd_tmp, commit_rrd):
-        with output_dir(out, extra={"command_line": args.argv}) as tmp:
-            for result in results:
-                write_run_files(result, tmp if len(results) == 1 else tmp / result.config.label)
-            if args.rrd or args.spawn or args.connect:
-                from qcsim.outputs.recording import Recording
+    with contextlib.ExitStack() as stack:
+        server = None
+        if args.serve_web:  # up before the runs, so the address is on screen while they run
+            from qcsim.outputs.web_viewer import WebViewer
 
-                path = None if rrd is None else (tmp / rrd.inside if rrd.inside else rrd_tmp)
-                recording = Recording(rrd_path=path, spawn=args.spawn, connect_url=args.connect)
-                try:
-                    record({"": results}, recording)
-                finally:
-                    recording.close()
-        commit_rrd()  # the recording only after the outputs: both complete, or neither
-    code = 0
-    for config, result in zip(configs, results):
-        if result.stability is not None:
-            _print_stability(result.stability, config.control.design, verbose=args.stability)
-        code = max(code, _report(config, result.metrics))
-    print(f"wrote {out.path}" + (f" and {rrd.path}" if rrd is not None and rrd.inside is None else ""))
+            server = stack.enter_context(WebViewer(web_port=args.web_port, grpc_port=args.grpc_port))
+            _announce(server, "the runs will stream")
+        results = [run(config) for config in configs]
+        urls = ([args.connect] if args.connect else []) + ([server.grpc_url] if server else [])
+        with output_file(rrd if rrd is not None and rrd.inside is None else None) as (rrd_tmp, commit_rrd):
+            with output_dir(out, extra={"command_line": args.argv}) as tmp:
+                for result in results:
+                    write_run_files(result, tmp if len(results) == 1 else tmp / result.config.label)
+                if args.rrd or args.spawn or urls:
+                    from qcsim.outputs.recording import Recording
+
+                    path = None if rrd is None else (tmp / rrd.inside if rrd.inside else rrd_tmp)
+                    recording = Recording(rrd_path=path, spawn=args.spawn, connect_urls=urls)
+                    try:
+                        record({"": results}, recording)
+                    finally:
+                        recording.close()
+            commit_rrd()  # the recording only after the outputs: both complete, or neither
+        code = 0
+        for config, result in zip(configs, results):
+            if result.stability is not None:
+                _print_stability(result.stability, config.control.design, verbose=args.stability)
+            code = max(code, _report(config, result.metrics))
+        print(f"wrote {out.path}" + (f" and {rrd.path}" if rrd is not None and rrd.inside is None else ""),
+              flush=True)
+        if server is not None:
+            print(f"serving the runs at {server.url} until Ctrl-C", flush=True)
+            served = server.wait()
+            code = max(code, served)
     return code
 
 
 def _check_viewer_flags(args) -> None:
     """--spawn needs a display; --connect needs a viewer listening at a well-formed address."""
-    from qcsim.outputs.recording import MissingViewer, check_viewer_url, has_display
+    from qcsim.errors import MissingViewer
+    from qcsim.outputs.recording import check_viewer_url, has_display
 
     if args.spawn and not has_display():
         raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
-                            "save with --rrd FILE and open it with `qcsim view FILE` where there is one")
+                            "use --serve-web for a browser, or save with --rrd FILE and open it with `qcsim view FILE`")
     if args.connect:
         check_viewer_url(args.connect)
+    if not args.serve_web:
+        for flag, value in (("--web-port", args.web_port), ("--grpc-port", args.grpc_port)):
+            if value is not None:
+                raise QcsimInputError(flag, value, "used with --serve-web only")
 
 
 def _report(config, m) -> int:
@@ -409,7 +441,7 @@ def _cmd_frequency_response(args) -> int:
     import numpy as np
 
     from qcsim.errors import require_finite
-    from qcsim.outputs.folders import check_output_dir, output_dir, write_json
+    from qcsim.outputs.folders import check_output_dir, output_dir
     from qcsim.sim.config import load_toml
     from qcsim.studies import frequency
 
@@ -433,12 +465,15 @@ def _cmd_frequency_response(args) -> int:
     doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs)
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
         frequency.write_outputs(tmp, doc)
-        write_json(tmp / "frequency_response.json", frequency.as_document(doc))
     at = int(np.argmin(np.abs(np.array(freqs) - 4.0)))
     for label, gains in doc["engine"].items():
         model = doc["model"].get(label)
         print(f"{label}: |z̈1/w| at {freqs[at]:g} Hz {abs(gains['acc_z1'][at]):.4g} (m/s²)/m on the engine"
               + (f", {abs(model['acc_z1'][at]):.4g} in the sampled-loop model" if model else ""))
+    for label, outputs in frequency.agreement(doc).items():
+        print(f"{label}: engine against model, worst over outputs and frequencies: gain "
+              f"{100 * max(v['gain_rel'] for v in outputs.values()):.2g} %, phase "
+              f"{max(v['phase_deg'] for v in outputs.values()):.2g}°")
     print(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
     return 0
 
@@ -470,9 +505,25 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_view(args) -> int:
-    from qcsim.outputs.recording import view
+    from qcsim.outputs.recording import check_recording_file, view
 
-    return view(args.file)
+    if not args.web:
+        if args.web_port is not None or args.grpc_port is not None:
+            raise QcsimInputError("--web-port" if args.web_port is not None else "--grpc-port",
+                                  args.web_port if args.web_port is not None else args.grpc_port, "used with --web only")
+        return view(args.file)
+    from qcsim.outputs.web_viewer import WebViewer
+
+    path = check_recording_file(args.file)
+    with WebViewer(path.resolve(), web_port=args.web_port, grpc_port=args.grpc_port) as server:
+        _announce(server, f"serving {path}")
+        return server.wait()
+
+
+def _announce(server, what: str) -> None:
+    """The address of a served web viewer, first thing on stdout, so that a user (or a script) can open it."""
+    print(f"{what} to a browser at {server.url}", flush=True)
+    print(f"  (loopback only; from another machine: {server.tunnel_hint}; Ctrl-C stops)", flush=True)
 
 
 def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
@@ -533,7 +584,7 @@ def main(argv=None) -> int:
     for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
     import os
 
-    from qcsim.outputs.recording import MissingViewer
+    from qcsim.errors import MissingViewer
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

@@ -15,6 +15,10 @@ class QcsimInputError(ValueError):
         super().__init__(f"{name}={value!r} is invalid: {allowed}")
 
 
+class MissingViewer(RuntimeError):
+    """The Rerun viewer cannot be started here (no display, no viewer, or its server would not start)."""
+
+
 def require_finite(name: str, value, allowed: str, ok=lambda v: True) -> None:
     """Raise QcsimInputError unless `value` is a finite number (not a bool, not text) with ok(value) true."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):

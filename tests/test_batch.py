@@ -91,3 +91,39 @@ def test_long_runs_cross_road_blocks_identically():
     assert not np.array_equal(b.trajectory.columns["u_command_N"], b_quiet.trajectory.columns["u_command_N"])
     quiet_single = run(quiet).trajectory.columns["u_command_N"]
     assert (quiet_single + 0.0).tobytes() == (b_quiet.trajectory.columns["u_command_N"] + 0.0).tobytes()
+
+
+def test_physics_trace_is_the_engines_own_steps_and_changes_no_bit():
+    """Fig. 2/5 draw z̈1 at every physics step: those values, at the sampling instants, are the
+    sampled z̈1 bit for bit, between them they are resolved at h, and tracing changes no bit of a run
+    (mixed A/C: C alone would step open loop, chunks of periods per call)."""
+    configs = _configs(2.0)[:3]
+    plain = run_batch(configs)
+    traced = run_batch(configs, physics_span_s=(0.5, 1.5))
+    for a, b in zip(plain, traced):
+        for name, column in a.trajectory.columns.items():
+            np.testing.assert_array_equal(column, b.trajectory.columns[name], err_msg=name)
+        trace = b.trajectory.physics
+        h, dt = b.params.timestep_s, b.params.control_period_s
+        steps = round(dt / h)
+        assert trace["time_s"][0] == pytest.approx(0.5) and trace["time_s"][-1] == pytest.approx(1.5 - h)
+        np.testing.assert_allclose(np.diff(trace["time_s"]), h, rtol=1e-9)
+        at_samples = b.trajectory.columns["acc_z1_m_per_s2"][50:150]
+        np.testing.assert_array_equal(trace["acc_z1_m_per_s2"][::steps], at_samples)
+        assert a.trajectory.physics is None
+    passive = run_batch([build_config({"run": {"method": "C", "duration_s": 2.0}})], physics_span_s=(0.5, 1.5))[0]
+    np.testing.assert_array_equal(passive.trajectory.physics["acc_z1_m_per_s2"][::steps],
+                                  passive.trajectory.columns["acc_z1_m_per_s2"][50:150])
+
+
+def test_time_response_draws_the_physics_steps_where_traced():
+    from qcsim.outputs.figures import time_response
+
+    result = run_batch([build_config({"run": {"method": "A", "duration_s": 2.0}})], physics_span_s=(1.0, 2.0))[0]
+    fig = time_response({"A": result}, span_s=(1.0, 2.0))
+    line = fig.axes[0].lines[0]
+    assert len(line.get_xdata()) == len(result.trajectory.physics["time_s"]) > 5 * 100
+    assert "every physics step" in fig.axes[0].get_xlabel()
+    result.trajectory.physics = None
+    fig = time_response({"A": result}, span_s=(1.0, 2.0))
+    assert len(fig.axes[0].lines[0].get_xdata()) == 101 and "every sample" in fig.axes[0].get_xlabel()

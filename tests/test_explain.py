@@ -6,6 +6,7 @@ import json
 import pytest
 
 from conftest import run_cli
+from qcsim.studies import frequency
 from qcsim.studies.reproduce import explain as explain_mod
 
 
@@ -17,6 +18,9 @@ def explained(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:  # three variants of the ten, one fit iteration: the same code, fewer runs
         mp.setattr(explain_mod, "VARIANTS", variants)
         mp.setattr(explain_mod, "explain", lambda *a, **k: full(*a, **{**k, "fit_iterations": 1}))
+        # the engine's stepped sines at two frequencies, 10 s each, fitted over the last 4 s
+        for name, value in (("FREQUENCIES_HZ", (4.0, 12.0)), ("ENGINE_DURATION_S", 10.0), ("ENGINE_FIT_S", 4.0)):
+            mp.setattr(frequency, name, value)
         proc = run_cli("reproduce", "--explain", "--duration", "2", "--transient", "0.5", "--tune-evals", "1",
                        "--out", "rep", cwd=out)
     assert proc.returncode == 0, proc.stderr
@@ -50,3 +54,17 @@ def test_report_says_what_it_would_take(explained):
     assert section.count("**Table 1**") == 1 and section.count("**Table 2**") == 1
     summary = json.loads((explained / "summary.json").read_text())
     assert "A_against_B" in summary["explain"]
+
+
+def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(explained):
+    import csv
+
+    rows = list(csv.DictReader((explained / "frequency_response.csv").open()))
+    engine = [r for r in rows if r["source"] == "engine"]
+    assert [float(r["frequency_Hz"]) for r in engine] == [4.0, 12.0]
+    assert all(float(r[f"{m}_acc_z1_gain"]) > 0 for r in engine for m in "ABCD")
+    agreement = json.loads((explained / "summary.json").read_text())["transmissibility_agreement"]
+    assert set(agreement) == {"B", "C"}
+    assert all(v["gain_rel"] < 0.01 and v["phase_deg"] < 2.0 for outs in agreement.values() for v in outs.values())
+    report = (explained / "report.md").read_text()
+    assert "engine's stepped sines for every method" in report and "frequency_response.csv" in report

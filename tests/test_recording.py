@@ -15,7 +15,8 @@ from conftest import run_cli
 
 from qcsim.sim.config import build_config
 from qcsim.sim.experiments import record, run
-from qcsim.outputs.recording import DISPLACEMENT_SCALE, METHOD_SPACING_M, SERIES, Recording
+from qcsim.outputs.recording import (DISPLACEMENT_SCALE, METHOD_SPACING_M, PSD_FLOOR_M2_PER_S4_PER_HZ, PSD_MAX_HZ,
+                                     SERIES, Recording)
 
 RIG_PARTS = ("car_body", "wheel", "vibrator_table", "suspension_spring", "tire_spring", "support_spring",
              "bump_springs", "pneumatic_force", "road")
@@ -71,13 +72,31 @@ def test_logged_values_equal_the_simulation(recorded, method, index):
     np.testing.assert_allclose(centers, expected.astype(np.float32), rtol=0, atol=1e-7)  # float32 storage
 
 
-def test_psd_bars_are_the_welch_estimate(recorded):
+def test_psd_bars_are_the_welch_estimate_in_decibels_side_by_side(recorded):
     _, results, _, chunks = recorded
     freq, density = results[0].psd
-    batch = chunks["/A/psd/acc_z1"][0]
-    values = np.array(batch.column("BarChart:values").to_pylist()[0][0]["buffer"])  # row 0, tensor 0
-    assert values.shape == density.shape
-    np.testing.assert_array_equal(values, density)
+    shown = freq <= PSD_MAX_HZ
+    bars = {}
+    for method in "AC":
+        batch = chunks[f"/{method}/psd/acc_z1"][0]
+        bars[method] = {name: np.array(batch.column(f"BarChart:{name}").to_pylist()[0][0]["buffer"])
+                        for name in ("values", "abscissa")}  # row 0, tensor 0
+    expected_dB = 10 * np.log10(np.maximum(density[shown], PSD_FLOOR_M2_PER_S4_PER_HZ) / PSD_FLOOR_M2_PER_S4_PER_HZ)
+    np.testing.assert_allclose(bars["A"]["values"], np.maximum(expected_dB, 0), rtol=0, atol=1e-12)
+    assert bars["A"]["values"].max() > 40  # the 4 Hz peak stands far above the 0 dB floor
+    bin_Hz = freq[1] - freq[0]  # each method in its own slot of every bin, none beyond the bin
+    assert np.all(np.abs(bars["A"]["abscissa"] - freq[shown]) < 0.5 * bin_Hz)
+    assert np.all(bars["C"]["abscissa"] - bars["A"]["abscissa"] > 0.3 * bin_Hz)
+
+
+def test_one_metrics_table_holds_every_method(recorded):
+    _, results, _, chunks = recorded
+    text = chunks["/metrics"][0].column("TextDocument:text").to_pylist()[0][0]
+    header = text.splitlines()[0]
+    assert header.split("|")[3:5] == [" A ", " C "]
+    for row in ("RMS acc_z1", "J (eq. 8)", "a_w (ISO 2631-1)", "VDV", "MTVV", "comfort"):
+        assert f"| {row} |" in text
+    assert f"{results[1].metrics['rms']['acc_z1']:.4g}" in text
 
 
 def test_bump_springs_change_colour_while_engaged(recorded):
@@ -120,7 +139,8 @@ def test_spawn_and_view_without_a_display_are_clear_errors(tmp_path):
 
 
 def test_connect_streams_to_a_running_viewer_server(tmp_path):
-    """A headless Rerun server on loopback (`rerun --save`) receives what --connect streams."""
+    """A headless Rerun server on loopback (`rerun --save`) receives what --connect streams, and --rrd's
+    file gets the same at the same time (a tee, not one sink replacing the other)."""
     import socket
     import time
 
@@ -143,7 +163,7 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
                     raise
                 time.sleep(0.2)
         proc = _qcsim("run", "--method", "C", "--duration", "1", "--transient", "0.5", "--out", str(tmp_path / "out"),
-                      "--connect", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path)
+                      "--connect", f"rerun+http://127.0.0.1:{port}/proxy", "--rrd", "also.rrd", cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
         time.sleep(1.0)
     finally:
@@ -160,3 +180,4 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         warnings.simplefilter("ignore")
         paths = {chunk.entity_path for chunk in RrdReader(saved).stream()}
     assert {"/C/series/acc_z1", "/C/rig/car_body", "/rig/guide_poles"} <= paths
+    assert paths == {chunk.entity_path for chunk in RrdReader(tmp_path / "also.rrd").stream()}

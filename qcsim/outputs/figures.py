@@ -47,22 +47,29 @@ def _finish(fig, ax, title, xlabel, ylabel, path):
 
 def time_response(results: dict, path=None, *, figure: str = "Fig. 2", road: str = "sine",
                   span_s: tuple[float, float] = (0.0, float("inf")), paper_rms: dict | None = None):
-    """Body acceleration z̈1 [m/s²] against time [s] for each run in `results` ({label: RunResult}),
-    sampled every Δt (the controller's samples: a 4 Hz peak is drawn through 25 points a period).
-    paper_rms: {label: the paper's RMS}, drawn as a dotted ±RMS band edge in the run's colour."""
+    """Body acceleration z̈1 [m/s²] against time [s] for each run in `results` ({label: RunResult}):
+    at every physics step where the run traced them (Trajectory.physics: what the rig did between
+    the controller's samples), else at the samples every Δt (a 4 Hz peak through 25 points a
+    period); the title says which. paper_rms: {label: the paper's RMS}, a dotted ±RMS line in the run's colour."""
     fig, ax = plt.subplots(figsize=(9, 3.6))
     styles = _styles(list(results))
+    steps = set()
     for method, result in results.items():
-        c = result.trajectory.columns
-        keep = (c["time_s"] >= span_s[0]) & (c["time_s"] <= span_s[1])
-        ax.plot(c["time_s"][keep], c["acc_z1_m_per_s2"][keep], lw=1.0, **styles[method])
+        trace = result.trajectory.physics
+        if trace is not None:
+            steps.add(f"every physics step, h = {1e3 * (trace['time_s'][1] - trace['time_s'][0]):.3g} ms")
+        else:
+            trace = result.trajectory.columns
+            steps.add(f"every sample, Δt = {1e3 * (trace['time_s'][1] - trace['time_s'][0]):.3g} ms")
+        keep = (trace["time_s"] >= span_s[0]) & (trace["time_s"] <= span_s[1])
+        ax.plot(trace["time_s"][keep], trace["acc_z1_m_per_s2"][keep], lw=1.0, **styles[method])
     for method, value in (paper_rms or {}).items():
         if method in styles:
             for sign in (1, -1):
                 ax.axhline(sign * value, color=styles[method]["color"], ls=":", lw=0.9,
                            label=f"Paper RMS of {method}: ±{value:g} m/s²" if sign > 0 else None)
-    return _finish(fig, ax, f"{figure}: time response of body acceleration z̈1 ({road} road)", "time t [s]",
-            "z̈1 [m/s²]", path)
+    return _finish(fig, ax, f"{figure}: time response of body acceleration z̈1 ({road} road)",
+                   f"time t [s] (z̈1 at {'; '.join(sorted(steps))})", "z̈1 [m/s²]", path)
 
 
 def spectral_density(results: dict, path=None, *, figure: str = "Fig. 3", road: str = "sine", max_hz: float = 20.0):

@@ -13,17 +13,22 @@ Entity paths (M is the method, A, B, C or D; several methods share one recording
     M/series/<signal>                     Scalars on the timeline "time" (seconds): acc_z1, vel_z1, z1,
                                           susp, tire, u_command, u_applied, road_w, and with a
                                           controller w_hat, s, u_E (units in each series name)
-    M/psd/acc_z1                          BarChart (static): the Welch PSD of body acceleration,
-                                          (m/s²)²/Hz, against frequency in Hz (the abscissa)
+    M/psd/acc_z1                          BarChart (static): the Welch PSD of body acceleration in dB above
+                                          PSD_FLOOR_M2_PER_S4_PER_HZ (psd_decibels; the viewer's plots
+                                          have no log axis), against frequency in Hz up to PSD_MAX_HZ;
+                                          psd.csv of the run holds the values in (m/s²)²/Hz
     M/metrics                             TextDocument: the run's metrics table (as in metrics.json)
+    metrics                               TextDocument: every method's metrics in one table
 
 `qcsim reproduce` puts both roads in one recording, each under its own prefix (`sine/A/...`,
 `random/A/...`, `sine/rig/guide_poles`), with one blueprint tab per road.
 Each method's rig stands METHOD_SPACING_M further along x, so the rigs stand side by side in the 3D
 view. Displacements are drawn DISPLACEMENT_SCALE times larger than life (millimetres on a
 one-metre rig would not be seen); the series hold the true values.
-The geometry comes from the MJCF (`qcsim.rig.model.rig_geometry`). The blueprint (`blueprint()`) lays the views out like the paper's figures: body acceleration
-(Fig. 2/5), its spectral density (Fig. 3/6), road against estimate (Fig. 4/7), and the 3D rig.
+The geometry comes from the MJCF (`qcsim.rig.model.rig_geometry`). The blueprint (`blueprint()`)
+lays the views out like the paper's figures: body acceleration (Fig. 2/5) and the road against its
+estimate (Fig. 4/7) over the last SERIES_WINDOW_S seconds before the time cursor, the spectral
+density (Fig. 3/6) in dB, the 3D rig, and one table of every method's metrics.
 """
 
 from __future__ import annotations
@@ -36,7 +41,13 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from qcsim.errors import MissingViewer  # noqa: F401 - the callers' name for it
+
 DISPLACEMENT_SCALE = 20.0
+SERIES_WINDOW_S = 2.0  # the time series' opening window: 8 periods of the 4 Hz road
+PSD_FLOOR_M2_PER_S4_PER_HZ = 1e-8  # 0 dB of the PSD bars: 80 dB below a 1 (m/s²)²/Hz peak
+PSD_MAX_HZ = 20.0  # the PSD bars stop here, past the paper's figures and the wheel's resonance
+SPAWN_PORT = 9876  # the Rerun viewer's own default
 ARROW_M_PER_N = 2e-3
 METHOD_SPACING_M = 0.8
 METHOD_COLORS = {"A": (220, 50, 50), "B": (50, 110, 220), "C": (90, 90, 90), "D": (40, 160, 70)}
@@ -55,32 +66,30 @@ SERIES = {  # trajectory column -> (series entity, name with unit)
 }
 
 
-class MissingViewer(RuntimeError):
-    """The Rerun viewer cannot be started here (no display, or no viewer)."""
-
-
 def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class Recording:
-    """A RecordingStream to a file, a spawned viewer and/or a running viewer's URL.
+    """A RecordingStream to any of: a file, a spawned viewer, running viewers' or servers' URLs (a tee).
 
     `rrd_path` is written as given: the callers hand it a temporary path and move it into place
     when the outputs it belongs with are complete (qcsim.outputs.folders).
     """
 
-    def __init__(self, *, rrd_path=None, spawn=False, connect_url=None, application_id="qcsim"):
+    def __init__(self, *, rrd_path=None, spawn=False, connect_urls=(), application_id="qcsim"):
         if spawn and not has_display():
             raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
-                                "save with --rrd FILE and open it with `qcsim view FILE` where there is one")
+                                "use --serve-web for a browser, or save with --rrd FILE and open it with `qcsim view FILE`")
         self.stream = rr.RecordingStream(application_id)
-        if rrd_path is not None:
-            self.stream.save(str(rrd_path))
-        if spawn:
-            self.stream.spawn()
-        if connect_url:
-            self.stream.connect_grpc(connect_url)
+        sinks = [] if rrd_path is None else [rr.FileSink(str(rrd_path))]
+        urls = list(connect_urls)
+        if spawn:  # a viewer of its own, fed through one more sink (set_sinks replaces, so all go at once)
+            self.stream.spawn(port=SPAWN_PORT, connect=False)
+            urls.append(f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy")
+        sinks += [rr.GrpcSink(url) for url in urls]
+        if sinks:
+            self.stream.set_sinks(*sinks)
 
     def close(self) -> None:
         self.stream.flush()
@@ -134,8 +143,12 @@ def log_static_rig(rec, geometry, n_methods: int, prefix: str = "") -> None:
     rec.log(f"{prefix}rig/guide_poles", rr.LineStrips3D(strips, colors=[(160, 160, 170)], radii=0.01), static=True)
 
 
-def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, psd, prefix: str = "") -> None:
-    """Send one run's whole trajectory as columns, then its PSD and metrics table, under prefix + method."""
+def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, psd, prefix: str = "",
+            n_methods: int = 1) -> None:
+    """Send one run's whole trajectory as columns, then its PSD and metrics table, under prefix + method.
+
+    The PSD bars of the `n_methods` runs of a recording stand side by side within each frequency bin
+    (run `index` in its own slot of the bin), so no method's bars hide another's."""
     c = trajectory.columns
     # Whole nanoseconds: Rerun truncates float seconds (2.11 s would become 2.109999999 s).
     time = [rr.TimeColumn("time", duration=np.round(c["time_s"] * 1e9).astype("timedelta64[ns]"))]
@@ -188,52 +201,93 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
             rec.send_columns(path, indexes=time, columns=rr.Scalars.columns(scalars=c[column]))
     if len(psd):
         freq, density = psd
-        rec.log(f"{root}/psd/acc_z1", rr.BarChart(density, abscissa=freq, color=color,
-                                                    widths=np.full(len(freq), 0.8 * (freq[1] - freq[0]))),
-                static=True)
+        shown = freq <= PSD_MAX_HZ
+        bin_Hz = freq[1] - freq[0]
+        slot_Hz = 0.9 * bin_Hz / n_methods
+        left = freq[shown] - 0.45 * bin_Hz + index * slot_Hz
+        rec.log(f"{root}/psd/acc_z1", rr.BarChart(psd_decibels(density[shown]), abscissa=left + 0.5 * slot_Hz,
+                                                    color=color, widths=np.full(len(left), slot_Hz)), static=True)
     rec.log(f"{root}/metrics", rr.TextDocument(metrics_markdown(method, metrics), media_type="text/markdown"),
             static=True)
 
 
-def metrics_markdown(method: str, metrics: dict) -> str:
-    """The metrics of one run as a Markdown table (SI units)."""
+def psd_decibels(density):
+    """The PSD on a logarithmic scale for a bar chart (Rerun's plots have no log axis): decibels above
+    PSD_FLOOR_M2_PER_S4_PER_HZ, 10·log10(S / floor), with anything below the floor drawn at 0 dB."""
+    return np.maximum(10.0 * np.log10(np.maximum(density, PSD_FLOOR_M2_PER_S4_PER_HZ) / PSD_FLOOR_M2_PER_S4_PER_HZ),
+                      0.0)
+
+
+def metrics_table_markdown(runs) -> str:
+    """The metrics of several runs as one Markdown table, a column per method (SI units): all of it
+    fits one view, where a tab per method showed one method at a time."""
+    rows = [_metric_rows(metrics) for _, metrics in runs]
+    lines = ["| metric | unit | " + " | ".join(label for label, _ in runs) + " |",
+             "|---|---|" + "---|" * len(runs)]
+    for i, (name, unit, _) in enumerate(rows[0]):
+        lines.append(f"| {name} | {unit} | " + " | ".join(r[i][2] if i < len(r) else "—" for r in rows) + " |")
+    first = runs[0][1]
+    lines.append(f"\nwindow {first['window_s'][0]}–{first['window_s'][1]} s; diverged: "
+                 + ", ".join(f"{label} {metrics['diverged']}" for label, metrics in runs))
+    return "\n".join(lines)
+
+
+def _metric_rows(metrics: dict) -> list[tuple[str, str, str]]:
+    """(name, unit, value text) of one run's metrics: RMS values, J, and ISO 2631-1 comfort."""
     units = {"acc_z1": "m/s²", "vel_z1": "m/s", "z1": "m", "susp": "m", "tire": "m", "u": "N"}
-    lines = [f"### Method {method}", "", "| RMS | value | unit |", "|---|---|---|"]
-    for key, value in metrics["rms"].items():
-        lines.append(f"| {key} | {'diverged' if value is None else f'{value:.4g}'} | {units[key]} |")
-    lines.append(f"| J (eq. 8) | {'diverged' if metrics['J'] is None else format(metrics['J'], '.4g')} | — |")
+    text = lambda value: "diverged" if value is None else f"{value:.4g}"
+    rows = [(f"RMS {key}", units[key], text(value)) for key, value in metrics["rms"].items()]
+    rows.append(("J (eq. 8)", "—", text(metrics["J"])))
     comfort = metrics.get("iso2631")
     if comfort is not None:  # ISO 2631-1, Wk-weighted body acceleration
-        lines += [f"| a_w (ISO 2631-1) | {comfort['a_w_m_per_s2']:.4g} | m/s² |",
-                  f"| VDV | {comfort['vdv_m_per_s1_75']:.4g} | m/s^1.75 |",
-                  f"| MTVV | {comfort['mtvv_m_per_s2']:.4g} | m/s² |",
-                  f"| comfort | {', '.join(comfort['comfort'])} | — |"]
+        rows += [("a_w (ISO 2631-1)", "m/s²", text(comfort["a_w_m_per_s2"])),
+                 ("VDV", "m/s^1.75", text(comfort["vdv_m_per_s1_75"])),
+                 ("MTVV", "m/s²", text(comfort["mtvv_m_per_s2"])),
+                 ("comfort", "—", ", ".join(comfort["comfort"]))]
+    return rows
+
+
+def metrics_markdown(method: str, metrics: dict) -> str:
+    """The metrics of one run as a Markdown table (SI units)."""
+    lines = [f"### Method {method}", "", "| metric | value | unit |", "|---|---|---|"]
+    lines += [f"| {name} | {value} | {unit} |" for name, unit, value in _metric_rows(metrics)]
     lines.append(f"\nwindow {metrics['window_s'][0]}–{metrics['window_s'][1]} s; diverged: {metrics['diverged']}")
     return "\n".join(lines)
 
 
 def _layout(methods, prefix="", name=None):
-    """The paper's figure panels beside the 3D rig, for the runs under `prefix`."""
+    """The paper's figure panels beside the 3D rig and every method's metrics, for the runs under `prefix`.
+
+    The time series open on the SERIES_WINDOW_S seconds before the time cursor (a whole 25 s run in
+    one panel is a solid band at 4 Hz); they scroll with it, and zooming out shows all of the run.
+    """
     methods = list(methods)
     middle = 0.5 * (len(methods) - 1) * METHOD_SPACING_M
     roots = [f"/{prefix}{m}" for m in methods]
     series = lambda entity: [f"+ {r}/series/{entity}" for r in roots]
+    window = rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.cursor_relative(seconds=-SERIES_WINDOW_S),
+                                                  end=rr.TimeRangeBoundary.cursor_relative(seconds=0.0)))
+    legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop, visible=True)
     return rrb.Horizontal(
-        rrb.Spatial3DView(name="Rig (displacements ×20)", origin="/",
-                          contents=[f"+ /{prefix}rig/**"] + [f"+ {r}/rig/**" for r in roots],
-                          eye_controls=rrb.EyeControls3D(
-                              position=[middle, -0.7 - 0.75 * len(methods), 0.95],
-                              look_target=[middle, 0.0, 0.45], eye_up=[0, 0, 1])),
         rrb.Vertical(
-            rrb.TimeSeriesView(name="Fig. 2/5: body acceleration z̈1 [m/s²]", contents=series("acc_z1")),
-            rrb.BarChartView(name="Fig. 3/6: PSD of z̈1 [(m/s²)²/Hz] against frequency [Hz]",
-                             contents=[f"+ {r}/psd/**" for r in roots]),
-            rrb.TimeSeriesView(name="Fig. 4/7: road w and estimate ŵ [m]",
-                               contents=series("road_w") + series("w_hat")),
-            rrb.Tabs(*[rrb.TextDocumentView(name=f"metrics {m}", origin=f"{r}/metrics")
-                       for m, r in zip(methods, roots)]),
+            rrb.Spatial3DView(name="Rig (displacements ×20)", origin="/",
+                              contents=[f"+ /{prefix}rig/**"] + [f"+ {r}/rig/**" for r in roots],
+                              eye_controls=rrb.EyeControls3D(
+                                  position=[middle, -0.7 - 0.75 * len(methods), 0.95],
+                                  look_target=[middle, 0.0, 0.45], eye_up=[0, 0, 1])),
+            rrb.TextDocumentView(name="metrics (SI units)", origin=f"/{prefix}metrics"),
+            row_shares=[1, 1],
         ),
-        column_shares=[2, 3],
+        rrb.Vertical(
+            rrb.TimeSeriesView(name=f"Fig. 2/5: body acceleration z̈1 [m/s²], last {SERIES_WINDOW_S:g} s",
+                               contents=series("acc_z1"), axis_x=window, plot_legend=legend),
+            rrb.BarChartView(name=f"Fig. 3/6: PSD of z̈1 [dB above {PSD_FLOOR_M2_PER_S4_PER_HZ:g} (m/s²)²/Hz] "
+                                  "against frequency [Hz]",
+                             contents=[f"+ {r}/psd/**" for r in roots], plot_legend=legend),
+            rrb.TimeSeriesView(name=f"Fig. 4/7: road w and estimate ŵ [m], last {SERIES_WINDOW_S:g} s",
+                               contents=series("road_w") + series("w_hat"), axis_x=window, plot_legend=legend),
+        ),
+        column_shares=[1, 1],
         name=name,
     )
 
@@ -241,23 +295,26 @@ def _layout(methods, prefix="", name=None):
 def blueprint(groups) -> rrb.Blueprint:
     """groups: [(prefix, methods), ...]; one group is the layout itself, several are tabs."""
     layouts = [_layout(methods, prefix, name=prefix.rstrip("/") or None) for prefix, methods in groups]
-    return rrb.Blueprint(layouts[0] if len(layouts) == 1 else rrb.Tabs(*layouts), collapse_panels=True)
+    return rrb.Blueprint(layouts[0] if len(layouts) == 1 else rrb.Tabs(*layouts),
+                         rrb.BlueprintPanel(state="hidden"), rrb.SelectionPanel(state="hidden"),
+                         # Following: the cursor opens at the end of the runs, after their transients.
+                         rrb.TimePanel(state="collapsed", timeline="time", play_state="following"))
 
 
 def record_runs(rec, runs, geometry, *, prefix: str = "", send_blueprint: bool = True) -> None:
-    """Log several (method, trajectory, metrics, psd) runs side by side under `prefix`."""
+    """Log several (method, trajectory, metrics, psd) runs side by side under `prefix`, and their
+    metrics as one table at `prefix`metrics."""
     log_static_rig(rec, geometry, len(runs), prefix)
     for index, (method, trajectory, metrics, psd) in enumerate(runs):
-        log_run(rec, method, index, trajectory, geometry, metrics, psd, prefix)
+        log_run(rec, method, index, trajectory, geometry, metrics, psd, prefix, n_methods=len(runs))
+    rec.log(f"{prefix}metrics", rr.TextDocument(metrics_table_markdown([(r[0], r[2]) for r in runs]),
+                                                media_type="text/markdown"), static=True)
     if send_blueprint:
         rec.send_blueprint(blueprint([(prefix, [r[0] for r in runs])]))
 
 
-def view(path) -> int:
-    """Open a saved recording in the native viewer (needs a display); returns the viewer's exit code."""
-    import subprocess
-    import sys
-
+def check_recording_file(path) -> pathlib.Path:
+    """FILE of `qcsim view`: an existing Rerun recording."""
     from qcsim.errors import QcsimInputError
 
     path = pathlib.Path(path)
@@ -266,9 +323,18 @@ def view(path) -> int:
     with open(path, "rb") as f:
         if f.read(4) != b"RRF2":
             raise QcsimInputError("FILE", str(path), "a Rerun recording (.rrd); this file is not one")
+    return path
+
+
+def view(path) -> int:
+    """Open a saved recording in the native viewer (needs a display); returns the viewer's exit code."""
+    import subprocess
+    import sys
+
+    path = check_recording_file(path)
     if not has_display():
-        raise MissingViewer("no display (DISPLAY or WAYLAND_DISPLAY is not set): open the file on a machine with "
-                            f"one (`rerun {path}`), or serve it to a browser with `rerun --web-viewer {path}`")
+        raise MissingViewer("no display (DISPLAY or WAYLAND_DISPLAY is not set): serve it to a browser with "
+                            f"`qcsim view --web {path}`, or open it on a machine with one")
     if shutil.which("rerun") is None and not _module_available("rerun_cli"):
         raise MissingViewer("the Rerun viewer is not installed (pip install rerun-sdk)")
     code = subprocess.run([sys.executable, "-m", "rerun", str(path)], check=False).returncode

@@ -109,6 +109,22 @@ class MujocoRigs:
         self._out_state = np.empty((self.n, self.chunk * self.steps, self._nstate))
         self._out_sensor = np.empty((self.n, self.chunk * self.steps, m0.nsensordata))
         self._roller = None
+        self._trace_ticks = None  # trace_physics: the ticks whose physics steps' S1 is kept
+
+    def trace_physics(self, span_s: tuple[float, float]) -> None:
+        """Keep the body acceleration S1 of every physics step (timestep h, not Δt) in `span_s`, for
+        plots that resolve what the rig did between samples (`physics_trace`). Changes no bit of the run."""
+        self._trace_ticks = (int(np.floor(span_s[0] / self.dt + 1e-9)), int(np.ceil(span_s[1] / self.dt - 1e-9)))
+        self._trace = []
+
+    def physics_trace(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(time_s (m,), acc_z1_m_per_s2 (N, m)) of the physics steps kept by trace_physics, else None.
+        At the sampling instants it equals the sampled acceleration, bit for bit."""
+        if self._trace_ticks is None or not self._trace:
+            return None
+        acc = np.concatenate(self._trace, axis=1)
+        first = self._trace_ticks[0] * self.steps
+        return (first + np.arange(acc.shape[1])) * self.h, acc
 
     @property
     def model(self):
@@ -130,6 +146,8 @@ class MujocoRigs:
         self._forces = np.empty((self.n, min(ROAD_BLOCK_PERIODS, max(n_periods, 1)) * self.steps))
         self.delay.reset()
         self.valve = np.zeros(self.n)
+        if self._trace_ticks is not None:
+            self._trace = []
         self.close()
         self._roller = mj_rollout.Rollout(nthread=self.nthread)
 
@@ -198,6 +216,8 @@ class MujocoRigs:
             self._roller.rollout(self.models, self.datas, self.state, control, nstep=span * steps,
                                  state=out_state, sensordata=out_sensor, skip_checks=True)
         acc = self._out_sensor[:, j * steps, self._acc] - self._gravity
+        if self._trace_ticks is not None and self._trace_ticks[0] <= i < self._trace_ticks[1]:
+            self._trace.append(self._out_sensor[:, j * steps:(j + 1) * steps, self._acc] - self._gravity[:, None])
         self.state = self._out_state[:, (j + 1) * steps - 1].copy()
         self.tick += 1
         return acc

@@ -114,7 +114,7 @@ def _kind(config) -> str:
 def run_configs(configs, plant, *, stability: bool = False, record: bool = True) -> list[RunResult]:
     """Run `configs` (of one kind: paper methods, or one user SPEC) on `plant` (MujocoRigs of
     their rigs, or a one-rig ScipyPlant) through the one loop; what `qcsim.sim.experiments.run`
-    returns for each."""
+    returns for each (with Trajectory.physics if the plant traced its physics steps)."""
     params = plant.params_list
     dt = params[0].control_period_s
     ticks = round(configs[0].duration_s / dt)
@@ -123,6 +123,7 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
     noise = Noise([c.noise for c in configs], min(ROAD_BLOCK_PERIODS, ticks + 1))
     out = run_loop(plant, controller, ticks=ticks, noise=noise, sums=sums)
     models = getattr(plant, "models", None)
+    trace = plant.physics_trace() if hasattr(plant, "physics_trace") else None
 
     def report(k):
         if not stability or configs[k].method == "C" or designs[k] is None:
@@ -139,6 +140,9 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
             continue
         names = controller.signal_names if config.method != "C" else ()
         trajectory = trajectory_of(out, k, dt, names, plant.name)
+        if trace is not None:
+            keep = trace[0] <= trajectory.time_s[-1] + 1e-12
+            trajectory.physics = {"time_s": trace[0][keep], "acc_z1_m_per_s2": trace[1][k, keep]}
         event = config.road.get("kind") in EVENT_ROADS
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights,
                                               gap_m=params[k].a_m if event else None)
@@ -147,12 +151,14 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
     return results
 
 
-def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True) -> list[RunResult]:
+def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True,
+              physics_span_s: tuple[float, float] | None = None) -> list[RunResult]:
     """Run every config together on the MuJoCo rig (one MujocoRigs of N rigs); returns what
     `qcsim.sim.experiments.run` returns for each.
 
     stability: also compute each rig's LQ stability report (a few ms per rig; `run` always does).
     record: keep every sampled signal (trajectories, PSD); False keeps only the metrics' sums.
+    physics_span_s: also keep the body acceleration of every physics step in this span (Trajectory.physics).
     """
     check_batchable(configs)
     groups: dict[str, list[int]] = {}
@@ -163,6 +169,8 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
         group = [configs[k] for k in members]
         plant = MujocoRigs(None, [c.make_road() for c in group], nthread=nthread,
                            models=[build_model(c.rig) for c in group], open_loop=all(c.method == "C" for c in group))
+        if physics_span_s is not None:
+            plant.trace_physics(physics_span_s)
         for k, result in zip(members, run_configs(group, plant, stability=stability, record=record)):
             results[k] = result
     return results

@@ -78,6 +78,9 @@ class Trajectory:
     diverged_at_s: float | None
     plant: str
     diverged_reason: str | None = None
+    # Body acceleration at every physics step of a span, when asked for (MujocoRigs.trace_physics):
+    # {"time_s": (m,), "acc_z1_m_per_s2": (m,)}, up to the last sample.
+    physics: dict | None = None
 
     @property
     def time_s(self) -> np.ndarray:

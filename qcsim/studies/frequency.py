@@ -126,15 +126,30 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
     return doc
 
 
+def agreement(doc: dict) -> dict:
+    """{method: {output: {"gain_rel": max |engine/model| − 1, "phase_deg": max phase difference}}} over
+    the stepped-sine frequencies, for each method with both sources (B and C)."""
+    out = {}
+    for method, model in doc["model"].items():
+        out[method] = {}
+        for y in OUTPUTS:
+            ratio = doc["engine"][method][y] / model[y]
+            out[method][y] = {"gain_rel": float(np.max(np.abs(np.abs(ratio) - 1))),
+                              "phase_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
+    return out
+
+
 def model_curves(configs) -> dict:
     """A document with the model's curves only (no runs), for configs of methods B and C."""
     return {"frequencies_hz": [], "amplitude_m": None, "engine": {}, "model": {},
             "curves": {c.label: model_response(c.rig, c, CURVE_HZ) for c in configs if c.method in MODEL_METHODS}}
 
 
-def write_outputs(folder, doc: dict) -> None:
-    """frequency_response.csv (a `source` column: model or engine), .png and .svg."""
+def write_outputs(folder, doc: dict, figure: str = "frequency_response.png") -> None:
+    """frequency_response.csv (a `source` column: model or engine) and .json, and the figure (PNG and SVG)."""
     import csv
+
+    from qcsim.outputs.folders import write_json
 
     f = doc["frequencies_hz"]
     labels = list(doc["engine"])
@@ -152,7 +167,8 @@ def write_outputs(folder, doc: dict) -> None:
                         row += ["", ""] if h is None or not np.isfinite(h[i]) else \
                             [abs(h[i]), float(np.degrees(np.angle(h[i])))]
                 writer.writerow(row)
-    plot(doc, folder / "frequency_response.png")
+    write_json(folder / "frequency_response.json", as_document(doc))
+    plot(doc, folder / figure)
 
 
 def plot(doc: dict, path=None):

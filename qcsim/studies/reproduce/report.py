@@ -63,8 +63,19 @@ def report_markdown(summary, tables, results) -> str:
 
     lines += ["", "## Transmissibility (not in the paper)", "",
               "Road → body acceleration, suspension travel and tyre deflection of B and C, from the sampled, delayed "
-              "linear loop (observer, predictor and delay line included; `qcsim frequency-response` adds the engine's "
-              "stepped sines for every method).", "", f"![transmissibility]({TRANSMISSIBILITY_FIGURE})"]
+              "linear loop (observer, predictor and delay line included)."]
+    agreement = summary.get("transmissibility_agreement")
+    if agreement is None:
+        lines[-1] += (" `qcsim reproduce --explain` and `qcsim frequency-response` add the engine's stepped sines "
+                      "for every method.")
+    else:
+        lines[-1] += (" The markers are the engine's stepped sines for every method (A and D: their describing "
+                      "functions at that road amplitude); frequency_response.csv holds the numbers. Engine against "
+                      "model, worst over the three outputs and the frequencies: "
+                      + "; ".join(f"{m} gain {100 * max(v['gain_rel'] for v in outs.values()):.2g} %, phase "
+                                  f"{max(v['phase_deg'] for v in outs.values()):.2g}°" for m, outs in agreement.items())
+                      + ".")
+    lines += ["", f"![transmissibility]({TRANSMISSIBILITY_FIGURE})"]
     lines += ["", "All runs of both roads are in the Rerun recording `reproduce.rrd` (`qcsim view reproduce.rrd`; "
               "a tab per road, entity paths `sine/A/...`, `random/A/...`).", "", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
     for v in summary["verdicts"]:

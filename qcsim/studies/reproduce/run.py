@@ -32,8 +32,14 @@ from qcsim.studies.reproduce.spec import NTHREAD, OUTPUT_NAMES, PRINTED_VARIANTS
 from qcsim.studies.reproduce.tables import table_rows, write_tables
 from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
 
+# Each road's time-response figure (Fig. 2, Fig. 5): the last this many seconds of its run,
+# drawn at every physics step.
+FIGURE_SPAN_S = {"sine": 2.0, "random": 5.0}
+
+
 def _progress(total, desc):
     return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
+
 
 def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
               command_line=None, controllers=(), explain: bool = False, fit_iterations: int = 30) -> dict:
@@ -79,7 +85,10 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                     keys.append((road_name, method, variant))
                     configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
         results, printed = {name: {} for name in ROADS}, {}
-        for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD)):
+        # The time-response figures' spans, traced at every physics step (no bit of a run changes).
+        trace_span = (duration_s - max(FIGURE_SPAN_S.values()), duration_s)
+        for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD,
+                                                                         physics_span_s=trace_span)):
             if variant is None:
                 results[road_name][method] = result
             else:
@@ -92,9 +101,14 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                                   "road": road_settings["sine"]})
         tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD),
                  "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD)}
-        explained = None
+        explained = transmissibility = None
         if explain:
+            from qcsim.studies import frequency
             from qcsim.studies.reproduce.explain import explain as run_explain
+
+            # Every method's stepped sines on the engine, beside the model's curves (Fig. 8).
+            transmissibility = frequency.frequency_response([*METHODS, *specs], frequencies_hz=frequency.FREQUENCIES_HZ,
+                                                            nthread=NTHREAD)
 
             explained = run_explain({name: c.amplitude_m for name, c in calibrations.items()}, run_cfg,
                                     fit_iterations=fit_iterations, progress=bar)
@@ -118,7 +132,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             write_tables(tmp, road_name, rows, road_settings[road_name])
             runs = {m: results[road_name][m] for m in (*METHODS, *labels)}
             f_time, f_psd, f_road = spec["fig_files"]
-            span = (duration_s - 2.0, duration_s) if road_name == "sine" else (duration_s - 5.0, duration_s)
+            span = (duration_s - FIGURE_SPAN_S[road_name], duration_s)
             paper_rms = {m: spec["paper"][m]["acc_z1"] for m in spec["paper"]}  # marked on the figure
             figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span,
                                   paper_rms=paper_rms)
@@ -128,8 +142,11 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
 
         from qcsim.studies import frequency
 
-        frequency.plot(frequency.model_curves([results["sine"][m].config for m in frequency.MODEL_METHODS]),
-                       tmp / TRANSMISSIBILITY_FIGURE)
+        if transmissibility is None:  # the model's curves only: no runs
+            frequency.plot(frequency.model_curves([results["sine"][m].config for m in frequency.MODEL_METHODS]),
+                           tmp / TRANSMISSIBILITY_FIGURE)
+        else:  # and the engine's stepped sines, with their numbers
+            frequency.write_outputs(tmp, transmissibility, figure=TRANSMISSIBILITY_FIGURE)
         recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
         try:
             record({f"{road}/": [results[road][m] for m in (*METHODS, *labels)] for road in ROADS}, recording)
@@ -144,6 +161,8 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
                                         for (road, method, variant), m in printed.items()},
                    "observer_phase_sine": phase, "verdicts": claims,
                    "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": list(tune_window)}
+        if transmissibility is not None:
+            summary["transmissibility_agreement"] = frequency.agreement(transmissibility)
         report = report_markdown(summary, tables, results)
         if explained is not None:
             from qcsim.studies.reproduce.explain import explain_document, explain_markdown

@@ -30,4 +30,6 @@ OUTPUT_NAMES = (*[f"{spec['file']}.{ext}" for spec in ROADS.values() for ext in 
                 *[name for spec in ROADS.values() for name in spec["fig_files"]],
                 *[name.replace(".png", ".svg") for spec in ROADS.values() for name in spec["fig_files"]],
                 TRANSMISSIBILITY_FIGURE, TRANSMISSIBILITY_FIGURE.replace(".png", ".svg"),
-                "reproduce.rrd", "summary.json", "report.md", "settings", "explain.json")
+                "reproduce.rrd", "summary.json", "report.md", "settings", "explain.json",
+                # under --explain: the engine's stepped sines (qcsim.studies.frequency.write_outputs)
+                "frequency_response.csv", "frequency_response.json")
