@@ -127,3 +127,43 @@ def test_time_response_draws_the_physics_steps_where_traced():
     result.trajectory.physics = None
     fig = time_response({"A": result}, span_s=(1.0, 2.0))
     assert len(fig.axes[0].lines[0].get_xdata()) == 101 and "every sample" in fig.axes[0].get_xlabel()
+
+
+@pytest.mark.parametrize("rigs", [1, 4])
+def test_open_loop_chunks_equal_the_tick_by_tick_loop(monkeypatch, rigs):
+    """Passive batches step a chunk of periods per rollout call with no Python per tick
+    (MujocoRigs.sample_chunk): rows, running sums, divergence ticks and reasons, and the physics
+    trace equal the tick-by-tick loop's, bit for bit. A displacement limit of 2.5 mm makes the
+    larger roads' rigs 'diverge' mid-chunk, at different ticks."""
+    from qcsim.rig.model import build_model
+    from qcsim.rig.simulators import MujocoRigs
+    from qcsim.sim import simulation
+    from qcsim.sim.batch import run_configs
+
+    roads = [{"kind": "sine", "amplitude_m": 3e-3}, {"kind": "sine", "amplitude_m": 1e-3},
+             {"kind": "random", "rms_m": 2.5e-3, "seed": 4}, {"kind": "bump", "height_m": 4e-3}]
+    configs = [build_config({"run": {"method": "C", "duration_s": 3.0, "transient_s": 1.0}, "road": road})
+               for road in roads[:rigs]]
+    bounds = simulation._BOUNDS.copy()
+    bounds[simulation._DISPLACEMENTS] = 2.5e-3
+    monkeypatch.setattr(simulation, "_BOUNDS", bounds)
+    for record in (True, False):
+        out = {}
+        for open_loop in (True, False):
+            plant = MujocoRigs(None, [c.make_road() for c in configs], models=[build_model(c.rig) for c in configs],
+                               open_loop=open_loop)
+            assert (plant.chunk > 1) == open_loop
+            plant.trace_physics((0.5, 2.5))
+            out[open_loop] = run_configs(configs, plant, record=record)
+        for chunked, ticked in zip(out[True], out[False]):
+            assert chunked.metrics == ticked.metrics
+            for name, column in ticked.trajectory.columns.items():
+                np.testing.assert_array_equal(chunked.trajectory.columns[name], column, err_msg=name)
+            if record and ticked.trajectory.physics is None:
+                assert chunked.trajectory.physics is None  # a run that ended before the span
+            elif record:
+                for name in ("time_s", "acc_z1_m_per_s2"):
+                    np.testing.assert_array_equal(chunked.trajectory.physics[name], ticked.trajectory.physics[name])
+        diverged = [r.metrics["diverged_at_s"] for r in out[True]]
+        assert diverged[0] is not None and (rigs == 1 or diverged[1] is None)
+        assert len({d for d in diverged if d is not None}) == (1 if rigs == 1 else 3)  # at distinct ticks

@@ -222,6 +222,44 @@ class MujocoRigs:
         self.tick += 1
         return acc
 
+    def sample_chunk(self) -> tuple[np.ndarray, list]:
+        """Open loop (chunk > 1: every command 0, no valve lag): step the next chunk of periods in one
+        rollout call and return what sample(), failures() and advance() give tick by tick, without
+        Python per tick: rows (N, m, PLANT_COLUMNS) of the m ticks the chunk starts from, each with
+        its body acceleration, and failures per tick (None where every rig is well). Bit for bit
+        the tick-by-tick rows (the same copies and the same arithmetic, as arrays)."""
+        i, steps = self.tick, self.steps
+        m = min(self.chunk, self.ticks - i)
+        warned_before = self.failures() if self.n == 1 and self.nthread == 0 else None
+        states = np.empty((self.n, m, self._nstate))
+        states[:, 0] = self.state
+        self.advance(np.zeros(self.n))  # the whole chunk's physics: one rollout call (traces tick i)
+        if self._trace_ticks is not None:  # and the chunk's other ticks that trace_physics keeps
+            first, end = max(i + 1, self._trace_ticks[0]), min(i + m, self._trace_ticks[1])
+            if first < end:
+                self._trace.append(self._out_sensor[:, (first - i) * steps:(end - i) * steps, self._acc]
+                                   - self._gravity[:, None])
+        states[:, 1:] = self._out_state[:, steps - 1:(m - 1) * steps:steps]
+        self.state = self._out_state[:, m * steps - 1].copy()
+        self.tick = i + m
+        rows = np.empty((self.n, m, len(PLANT_COLUMNS)))
+        rows[:, :, _FROM_STATE] = states[:, :, _STATE_OF]
+        rows[:, :, COL["acc_z1_m_per_s2"]] = self._out_sensor[:, 0:m * steps:steps, self._acc] - self._gravity[:, None]
+        rows[:, :, COL["road_w_m"]] = self.w_ticks[:, i:i + m]
+        rows[:, :, COL["susp_m"]] = states[:, :, 1] - states[:, :, 2]
+        rows[:, :, COL["tire_m"]] = self._ratio[:, None] * (states[:, :, 2] - states[:, :, 3])
+        rows[:, :, COL["u_applied_N"]] = self.delay.upcoming()[:, None]  # 0: every command was 0
+        if self.n == 1 and self.nthread == 0:  # the rig's own counters: a warning shows from the next tick on
+            warned_after = self._warning()
+            return rows, [warned_before] + [None if warned_after is None else [warned_after]] * (m - 1)
+        t = np.arange(i, i + m) * self.steps * self.h
+        late = np.abs(states[:, :, 0] - t) >= 1e-9 * np.maximum(1.0, t) + 1e-12
+        failures = [None] * m
+        for j in np.flatnonzero(late.any(axis=0)):
+            failures[j] = ["MuJoCo reset the state after a warning (bad acceleration, position or velocity)" if bad
+                           else None for bad in late[:, j]]
+        return rows, failures
+
     def finish(self) -> np.ndarray:
         """The acceleration at the last tick (no step follows it); releases the rollout threads."""
         self.close()

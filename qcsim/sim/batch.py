@@ -140,8 +140,8 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
             continue
         names = controller.signal_names if config.method != "C" else ()
         trajectory = trajectory_of(out, k, dt, names, plant.name)
-        if trace is not None:
-            keep = trace[0] <= trajectory.time_s[-1] + 1e-12
+        keep = None if trace is None else trace[0] <= trajectory.time_s[-1] + 1e-12
+        if keep is not None and keep.any():  # the trace up to the run's last sample (a diverged run's, too)
             trajectory.physics = {"time_s": trace[0][keep], "acc_z1_m_per_s2": trace[1][k, keep]}
         event = config.road.get("kind") in EVENT_ROADS
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights,

@@ -217,7 +217,11 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     controller.reset()
     everyone = True  # every rig still running: the common case takes no per-rig step
     try:
-        for i in range(ticks + 1):
+        first = 0
+        if getattr(plant, "chunk", 1) > 1:  # open loop: every tick but the last, a chunk at a time
+            first = _open_loop(plant, ticks, rows, sums, alive, end)
+            everyone = bool(alive.all())
+        for i in range(first, ticks + 1 if alive.any() else 0):
             r = i if sums is None else 0  # the row this tick is written to
             if sums is not None and i > 0:  # the previous tick, complete with its acceleration
                 sums.add(i - 1, rows[:, 0], alive)
@@ -250,6 +254,34 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
         plant.close()
     return {"rows": rows, "u_cmd": u_cmd, "extra": extra, "last": last, "diverged_at": diverged_at,
             "reasons": reasons}
+
+
+def _open_loop(plant, ticks: int, rows, sums, alive, end) -> int:
+    """Ticks 0 … ticks − 1 of an open-loop run (MujocoRigs with chunk > 1: every command 0), a chunk
+    of ticks per rollout call with no Python per tick (MujocoRigs.sample_chunk): the rows, the
+    divergence checks and the running sums of run_loop's tick-by-tick path, in its order and bit for
+    bit. Returns the tick run_loop carries on from (the last, which has no period after it)."""
+    i = 0
+    while i < ticks and alive.any():
+        block, failures = plant.sample_chunk()
+        m = block.shape[1]
+        if sums is None:
+            rows[:, i:i + m] = block
+        quiet = bool((np.abs(block) <= _BOUNDS).all()) and all(f is None for f in failures)
+        if sums is not None or not quiet:  # tick by tick: the sums, or a rig's run ends in this chunk
+            for j in range(m):
+                t = i + j
+                if sums is not None and t > 0:  # the previous tick, complete with its acceleration
+                    sums.add(t - 1, rows[:, 0], alive)
+                for k, reason in divergence(block[:, j], failures[j]).items():
+                    if alive[k]:
+                        end(k, t, reason)
+                if not alive.any():
+                    return ticks
+                if sums is not None:
+                    rows[:, 0] = block[:, j]
+        i += m
+    return ticks
 
 
 def trajectory_of(out: dict, k: int, dt: float, signal_names, plant_name: str) -> Trajectory:

@@ -13,6 +13,7 @@ Every number is labelled Paper, Sim or Assumed."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sys
 import time
@@ -37,6 +38,34 @@ from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUN
 FIGURE_SPAN_S = {"sine": 2.0, "random": 5.0}
 
 
+def _tune_both(base, evals: int) -> dict:
+    """Both of the paper's tunings (sliding mode, observer), one MuJoCo thread each."""
+    return {"sliding": tune_sliding(base, max_evals=evals, nthread=1),
+            "observer": tune_observer(base, max_evals=evals, nthread=1)}
+
+
+@contextlib.contextmanager
+def _side_process():
+    """One worker process (forked where the system can: no second import of qcsim) for work that
+    runs beside this process's; on Ctrl-C it is ended with it."""
+    import concurrent.futures
+    import multiprocessing
+
+    from qcsim.studies.sweep.execute import _ignore_sigint
+
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=_ignore_sigint)
+    try:
+        yield pool
+    except BaseException:
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
 def _progress(total, desc):
     return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
 
@@ -54,6 +83,14 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
     """
+    with _side_process() as side:
+        return _reproduce(out_dir, side, duration_s=duration_s, transient_s=transient_s, tune_evals=tune_evals,
+                          command_line=command_line, controllers=controllers, explain=explain,
+                          fit_iterations=fit_iterations)
+
+
+def _reproduce(out_dir, side, *, duration_s, transient_s, tune_evals, command_line, controllers, explain,
+               fit_iterations) -> dict:
     from qcsim.errors import QcsimInputError
     from qcsim.sim.plugins import label, spec_of
 
@@ -65,7 +102,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
-    with _progress(4 + 2 * tune_evals + 3 * explain, "reproduce") as bar:
+    with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred
         # 1. Both roads' amplitudes, their Brent steps batched together.
         jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
                  spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
@@ -73,6 +110,13 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
         bar.update(2)
         road_settings = {name: {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: calibrations[name].amplitude_m}
                          for name, spec in ROADS.items()}
+        # 3. The paper's experimental tuning, in simulation, on the sine road: in a process of its
+        # own, on the other core, while this one runs step 2 (the same bits on any thread count).
+        # Candidates as long as `qcsim tune`'s, or as the reproduction's runs if those are shorter.
+        tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
+        tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
+                                  "road": road_settings["sine"]})
+        tuning = side.submit(_tune_both, tune_base, tune_evals)
         # 2. Every method and every printed-settings variant on both roads: one batch.
         keys, configs = [], []
         for road_name, road in road_settings.items():
@@ -94,13 +138,6 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             else:
                 printed[road_name, method, variant] = result.metrics
         bar.update(2)
-        # 3. The paper's experimental tuning, in simulation, on the sine road.
-        # Candidates as long as `qcsim tune`'s, or as the reproduction's runs if those are shorter.
-        tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
-        tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
-                                  "road": road_settings["sine"]})
-        tuned = {"sliding": tune_sliding(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD),
-                 "observer": tune_observer(tune_base, max_evals=tune_evals, progress=bar, nthread=NTHREAD)}
         explained = transmissibility = None
         if explain:
             from qcsim.studies import frequency
@@ -152,6 +189,7 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
             record({f"{road}/": [results[road][m] for m in (*METHODS, *labels)] for road in ROADS}, recording)
         finally:
             recording.close()
+        tuned = tuning.result()  # done by now, mostly: it ran beside everything since step 2
         seconds = time.perf_counter() - t_start
         summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
                    "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
