@@ -167,3 +167,49 @@ def test_open_loop_chunks_equal_the_tick_by_tick_loop(monkeypatch, rigs):
         diverged = [r.metrics["diverged_at_s"] for r in out[True]]
         assert diverged[0] is not None and (rigs == 1 or diverged[1] is None)
         assert len({d for d in diverged if d is not None}) == (1 if rigs == 1 else 3)  # at distinct ticks
+
+
+class _ThreadRecorder:
+    """Method B's law in a user's controller that notes which thread computes each command."""
+
+    signal_names = ()
+    threads: list = []
+
+    def __init__(self, plant):
+        from qcsim.controllers.lq import design_lq
+        from qcsim.controllers.pipeline import LQController
+
+        self.inner = LQController(plant, design_lq(plant, "discrete"))
+
+    def reset(self):
+        self.inner.reset()
+
+    def __call__(self, measurement):
+        import threading
+
+        _ThreadRecorder.threads.append(threading.current_thread().name)
+        return self.inner(measurement)
+
+    def signals(self):
+        return ()
+
+
+def test_batches_compute_commands_while_the_physics_steps_and_change_no_bit():
+    """With the delay, a batch steps each period while another thread computes the tick's commands
+    (MujocoRigs.step_ahead): the commands do come from that thread, and the runs equal single runs
+    (which compute them in turn) bit for bit."""
+    import qcsim
+
+    settings = {"run": {"duration_s": 1.0, "transient_s": 0.5}, "road": {"kind": "random", "rms_m": 1e-3, "seed": 2}}
+    config = qcsim.config(settings, controller=_ThreadRecorder)
+    _ThreadRecorder.threads = []
+    single = run(config)
+    assert set(_ThreadRecorder.threads) == {"MainThread"}
+    _ThreadRecorder.threads = []
+    batch = run_batch([config, config])
+    ticks = 100  # 1 s of 10 ms periods; the last tick (no period after it) in the loop's own thread
+    assert sorted(set(_ThreadRecorder.threads)) == ["MainThread", "qcsim-control"]
+    assert _ThreadRecorder.threads.count("qcsim-control") == 2 * ticks
+    for result in batch:
+        for name, column in single.trajectory.columns.items():
+            np.testing.assert_array_equal(result.trajectory.columns[name] + 0.0, column + 0.0, err_msg=name)

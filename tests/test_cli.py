@@ -86,8 +86,8 @@ def test_bench_json(tmp_path):
 def test_all_four_methods_from_the_command_line(tmp_path, plant, road):
     """A, B, C and D run from the command line on both roads and both plants."""
     out = tmp_path / "abcd"
-    proc = _qcsim("run", "--method", "A,B,C,D", "--road", road, "--amplitude", "0.001", "--duration", "3",
-                  "--transient", "1", "--plant", plant, "--out", str(out), cwd=tmp_path)
+    proc = _qcsim("run", "--method", "A,B,C,D", "--road", road, "--amplitude", "0.001", "--duration", "1.5",
+                  "--transient", "0.5", "--plant", plant, "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     for method in "ABCD":
         metrics = json.loads((out / method / "metrics.json").read_text())

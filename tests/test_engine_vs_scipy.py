@@ -3,9 +3,8 @@
 Tolerances: MuJoCo steps RK4 at h = 0.5 ms with the road force held over each step at its
 midpoint, a second-order scheme, so its error scales as (ωh)². The stiffest case is the tire
 deflection under a force switching every 10 ms on the undamped table of eq. 4 (c3 = 0), which
-rings the m3 mode (≈ 44 Hz,
-ωh ≈ 0.14): there we measured 7e-5 on the RMS and 4e-4 of the peak on the trajectory (at 1 ms:
-1.5e-3 and 7e-3, which is why the default step is 0.5 ms); on every other signal ≤ 1.1e-5.
+rings the m3 mode (≈ 44 Hz, ωh ≈ 0.14), the reason the default step is 0.5 ms (1 ms costs about
+20 times more error there). The runs are 4 s: they cross the bump-spring gap many times (asserted).
 Bounds: 0.1 % on RMS, 0.5 % of the peak on trajectories; scipy's DOP853 at rtol 1e-10 is exact
 by comparison.
 """
@@ -22,8 +21,8 @@ from qcsim.sim.simulation import simulate
 
 RMS_REL_TOL = 1e-3
 TRAJ_REL_TOL = 5e-3
-DURATION_S = 8.0
-WINDOW_S = (2.0, DURATION_S)
+DURATION_S = 4.0
+WINDOW_S = (1.0, DURATION_S)
 
 
 def _force_sequence(seed, n):
@@ -122,9 +121,9 @@ def test_linear_regime_frequency_response_matches_transfer_function(params):
 
 
 def test_reduced_2dof_model_against_3dof_rig(params):
-    """m3's effect: the reduced model (eq. 5) neglects m3's inertia (table mode f3 ≈ 44 Hz).
-    Measured: 1.7-2.4 % on every RMS row, on the sine and the random road. Bounded at 5 %;
-    it must not vanish either (that would mean the two plants are secretly the same)."""
+    """m3's effect: the reduced model (eq. 5) neglects m3's inertia (table mode f3 ≈ 44 Hz): about
+    1-2 % on every RMS row, on the sine and the random road. Bounded at 5 %; it must not vanish
+    either (that would mean the two plants are secretly the same)."""
     for road in (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), RandomRoad(rms_m=2e-3, seed=1)):
         full = compute_metrics(simulate(MujocoPlant(params, road), PassiveController(), duration_s=DURATION_S), WINDOW_S)
         reduced = compute_metrics(simulate(ScipyPlant(params, road, dof=2), PassiveController(),

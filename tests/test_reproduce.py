@@ -3,11 +3,10 @@ and `qcsim tune` on a tiny budget."""
 
 import csv
 import json
-import subprocess
-import sys
 
 import pytest
 
+from conftest import run_cli
 from qcsim.studies import paper
 from qcsim.studies.calibrate import calibrate_amplitude
 from qcsim.sim.config import build_config
@@ -28,8 +27,7 @@ EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "tabl
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "reproduce"
-    proc = subprocess.run([sys.executable, "-m", "qcsim.cli", "reproduce", "--out", str(out), "--duration", "6",
-                           "--transient", "2", "--tune-evals", "3"], capture_output=True, text=True)
+    proc = run_cli("reproduce", "--out", out, "--duration", "6", "--transient", "2", "--tune-evals", "3", cwd=out.parent)
     assert proc.returncode == 0, proc.stderr
     return out
 

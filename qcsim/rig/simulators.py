@@ -38,6 +38,8 @@ mujoco.set_mju_user_warning(_keep_warning)
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
 ROAD_BLOCK_PERIODS = 1000
+# Batches at least this large step each period while their commands are computed (step_ahead).
+STEP_AHEAD_MIN_RIGS = 2
 
 
 def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: int) -> np.ndarray:
@@ -68,7 +70,8 @@ class MujocoRigs:
     The loop's interface (qcsim.sim.simulation.run_loop), shared with ScipyPlant:
       reset(n_periods); sample(acceleration) -> (N, len(PLANT_COLUMNS)) rows at this tick, the
       body acceleration computed only if asked (else 0, and `advance` returns it); failures() ->
-      None when every rig is well, else a reason or None per rig; advance(u (N,)) -> the acceleration of the tick just sampled (the
+      None when every rig is well, else a reason or None per rig; step_ahead() steps this
+      period before its commands are known (if can_step_ahead); advance(u (N,)) -> the acceleration of the tick just sampled (the
       rollout's sensors at its first step); finish() -> the acceleration at the last tick.
     """
 
@@ -109,6 +112,7 @@ class MujocoRigs:
         self._out_state = np.empty((self.n, self.chunk * self.steps, self._nstate))
         self._out_sensor = np.empty((self.n, self.chunk * self.steps, m0.nsensordata))
         self._roller = None
+        self._stepped = False  # step_ahead has stepped this tick's period
         self._trace_ticks = None  # trace_physics: the ticks whose physics steps' S1 is kept
 
     def trace_physics(self, span_s: tuple[float, float]) -> None:
@@ -142,7 +146,12 @@ class MujocoRigs:
             mujoco.mj_resetData(m, self.data)
             mujoco.mj_getState(m, self.data, self.state[k], self._spec)
         self._warnings_at_reset = _WARNINGS[0]
-        self.w_ticks = np.stack([r(np.arange(n_periods + 1) * self.dt) for r in self.roads])
+        self.w_ticks = np.empty((self.n, n_periods + 1))
+
+        def fill(k):
+            self.w_ticks[k] = self.roads[k](np.arange(n_periods + 1) * self.dt)
+
+        _each_rig(fill, self.n)
         self._forces = np.empty((self.n, min(ROAD_BLOCK_PERIODS, max(n_periods, 1)) * self.steps))
         self.delay.reset()
         self.valve = np.zeros(self.n)
@@ -150,6 +159,7 @@ class MujocoRigs:
             self._trace = []
         self.close()
         self._roller = mj_rollout.Rollout(nthread=self.nthread)
+        self._stepped = False
 
     def close(self) -> None:
         if self._roller is not None:
@@ -191,36 +201,63 @@ class MujocoRigs:
                 return f"MuJoCo warning {mujoco.mjtWarning(k).name} (info {w[k].lastinfo}){text}"
         return None
 
+    @property
+    def can_step_ahead(self) -> bool:
+        """Whether step_ahead may run: a delay to hide behind (l ≥ 1), one period per rollout call,
+        and enough rigs that a period's physics outlasts a thread hand-off (measured: no gain for one rig)."""
+        return self.delay.periods >= 1 and self.chunk == 1 and self.n >= STEP_AHEAD_MIN_RIGS
+
+    def step_ahead(self) -> None:
+        """Step this period's physics before this tick's commands are known (`can_step_ahead`).
+
+        With the pneumatic delay the force applied over this period was commanded l ticks ago, so
+        the physics need not wait for this tick's commands: the loop computes them in another
+        thread meanwhile (MuJoCo's C code releases Python's lock), and `advance` then only enters
+        them. The same numbers in the same order: not a bit changes.
+        """
+        self._step(self.delay.upcoming())
+        self._stepped = True
+
     def advance(self, u_command_N) -> np.ndarray:
         i, steps = self.tick, self.steps
         applied = self.delay.push(np.asarray(u_command_N, dtype=float))
-        offset = i % ROAD_BLOCK_PERIODS
-        if offset == 0:  # the next road block, the same bits for one rig or many, into one buffer
-            block = min(ROAD_BLOCK_PERIODS, self.ticks - i)
-            for k, (road, p) in enumerate(zip(self.roads, self.params_list)):
-                self._forces[k, :block * steps] = vibrator_forces(road, p, i, block)
         j = i % self.chunk  # this tick's place in the chunk of periods stepped by one rollout call
-        if j == 0:
-            span = min(self.chunk, self.ticks - i)
-            self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
-            if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
-                self._control[:, :self.steps, self._pneu] = applied[:, None] + (self.valve - applied)[:, None] * self._lag_mid
-                self.valve = applied + (self.valve - applied) * self._lag_end
-            else:
-                self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
-            if span == self.chunk:
-                control, out_state, out_sensor = self._control, self._out_state, self._out_sensor
-            else:
-                n = span * steps
-                control, out_state, out_sensor = self._control[:, :n], self._out_state[:, :n], self._out_sensor[:, :n]
-            self._roller.rollout(self.models, self.datas, self.state, control, nstep=span * steps,
-                                 state=out_state, sensordata=out_sensor, skip_checks=True)
+        if self._stepped:
+            self._stepped = False
+        elif j == 0:
+            self._step(applied)
         acc = self._out_sensor[:, j * steps, self._acc] - self._gravity
         if self._trace_ticks is not None and self._trace_ticks[0] <= i < self._trace_ticks[1]:
             self._trace.append(self._out_sensor[:, j * steps:(j + 1) * steps, self._acc] - self._gravity[:, None])
         self.state = self._out_state[:, (j + 1) * steps - 1].copy()
         self.tick += 1
         return acc
+
+    def _step(self, applied) -> None:
+        """One rollout call over the chunk of periods from this tick, with the pneumatic force `applied`."""
+        i, steps = self.tick, self.steps
+        offset = i % ROAD_BLOCK_PERIODS
+        if offset == 0:  # the next road block, the same bits for one rig or many, into one buffer
+            block = min(ROAD_BLOCK_PERIODS, self.ticks - i)
+
+            def fill(k):
+                self._forces[k, :block * steps] = vibrator_forces(self.roads[k], self.params_list[k], i, block)
+
+            _each_rig(fill, self.n)
+        span = min(self.chunk, self.ticks - i)
+        self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
+        if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
+            self._control[:, :self.steps, self._pneu] = applied[:, None] + (self.valve - applied)[:, None] * self._lag_mid
+            self.valve = applied + (self.valve - applied) * self._lag_end
+        else:
+            self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
+        if span == self.chunk:
+            control, out_state, out_sensor = self._control, self._out_state, self._out_sensor
+        else:
+            n = span * steps
+            control, out_state, out_sensor = self._control[:, :n], self._out_state[:, :n], self._out_sensor[:, :n]
+        self._roller.rollout(self.models, self.datas, self.state, control, nstep=span * steps,
+                             state=out_state, sensordata=out_sensor, skip_checks=True)
 
     def sample_chunk(self) -> tuple[np.ndarray, list]:
         """Open loop (chunk > 1: every command 0, no valve lag): step the next chunk of periods in one
@@ -279,6 +316,20 @@ class MujocoRigs:
         return out
 
 
+def _each_rig(fill, n: int) -> None:
+    """fill(k) for k = 0 … n − 1, on two threads for many rigs: a random road's values come from one
+    inverse FFT of its period each (numpy's FFT releases Python's lock), the same bits on any thread."""
+    if n < 8:
+        for k in range(n):
+            fill(k)
+        return
+    import concurrent.futures
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="qcsim-road") as pool:
+        for _ in pool.map(fill, range(n)):
+            pass
+
+
 class MujocoPlant(MujocoRigs):
     """One rig (N = 1) of MujocoRigs, in this process's thread."""
 
@@ -321,6 +372,8 @@ class ScipyPlant:
 
     def failures(self) -> None:
         return None  # scipy raises instead (qcsim.rig.analytic.integrate_interval)
+
+    can_step_ahead = False  # scipy's integration holds Python's lock: nothing to overlap
 
     def advance(self, u_command_N) -> np.ndarray:
         applied = float(self.delay.push(np.asarray(u_command_N, dtype=float))[0])

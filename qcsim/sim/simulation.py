@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 import numpy as np
 
@@ -189,8 +190,55 @@ def divergence(sample, engine) -> dict[int, str]:
             for k in np.flatnonzero(~(healthy & np.array([e is None for e in engine])))}
 
 
+class _ControlThread:
+    """A second thread that computes a tick's commands while this one steps the period's physics.
+
+    MuJoCo's rollout releases Python's lock, so with the pneumatic delay (the period's force was
+    commanded l ticks ago: MujocoRigs.can_step_ahead) physics and control overlap on two cores.
+    The hand-off is two locks used as binary semaphores; the worker wakes while the physics runs,
+    so its wake-up costs the loop little. result() re-raises the job's exception.
+    """
+
+    def __init__(self):
+        self._go, self._done = threading.Lock(), threading.Lock()
+        self._go.acquire()
+        self._done.acquire()
+        self._job = self._result = self._error = None
+        self._thread = threading.Thread(target=self._serve, name="qcsim-control", daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while True:
+            self._go.acquire()
+            if self._job is None:
+                return
+            try:
+                self._result = self._job()
+            except BaseException as e:  # noqa: BLE001 - handed to the loop's thread by result()
+                self._error = e
+            self._done.release()
+
+    def start(self, job) -> None:
+        self._job = job
+        self._go.release()
+
+    def result(self):
+        self._done.acquire()
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+        return self._result
+
+    def close(self) -> None:
+        self._job = None
+        self._go.release()
+        self._thread.join()
+
+
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     """The closed loop, for one rig or N: sample → controller → plant.advance(Δt), every Δt.
+    Where the plant can step ahead (a delay; MujocoRigs.can_step_ahead) the controller runs in a
+    second thread while the plant steps the period (_ControlThread): the same bits, sooner.
 
     plant: MujocoRigs or ScipyPlant; controller: an object with reset(), command(t, measured (N, 6),
     w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
@@ -218,6 +266,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     everyone = True  # every rig still running: the common case takes no per-rig step
     try:
         first = 0
+        thread = _ControlThread() if plant.can_step_ahead and ticks > 0 else None
         if getattr(plant, "chunk", 1) > 1:  # open loop: every tick but the last, a chunk at a time
             first = _open_loop(plant, ticks, rows, sums, alive, end)
             everyone = bool(alive.all())
@@ -235,8 +284,16 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
                 if not alive.any():
                     break
             rows[:, r] = sample
-            measured = noise.measure(i, sample[:, _MEASURED], alive)
-            u = controller.command(i * dt, measured, sample[:, _ROAD], alive)
+
+            def command():
+                return controller.command(i * dt, noise.measure(i, sample[:, _MEASURED], alive), sample[:, _ROAD], alive)
+
+            if thread is not None and i < ticks:  # this period's physics here, the commands there
+                thread.start(command)
+                plant.step_ahead()
+                u = thread.result()
+            else:
+                u = command()
             if not (np.abs(u) <= MAX_FORCE_N).all():  # MuJoCo would discard it
                 for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):
                     end(k, i, failure(k, float(u[k])))
@@ -251,6 +308,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             if sums is not None:
                 sums.add(ticks, rows[:, 0], alive)
     finally:
+        if thread is not None:
+            thread.close()
         plant.close()
     return {"rows": rows, "u_cmd": u_cmd, "extra": extra, "last": last, "diverged_at": diverged_at,
             "reasons": reasons}
