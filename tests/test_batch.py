@@ -194,22 +194,29 @@ class _ThreadRecorder:
         return ()
 
 
-def test_batches_compute_commands_while_the_physics_steps_and_change_no_bit():
-    """With the delay, a batch steps each period while another thread computes the tick's commands
-    (MujocoRigs.step_ahead): the commands do come from that thread, and the runs equal single runs
-    (which compute them in turn) bit for bit."""
+def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(monkeypatch):
+    """With the delay, the loop steps each period while a second thread does the tick's work (its
+    row, checks and commands: MujocoRigs.step_ahead). The work does run there (all but the last
+    tick, which has no period after it), and every run equals the same run done in turn, bit for bit:
+    a user's controller (which reads the acceleration, sampled first), Method B through a valve
+    lag, Method A with sensor noise; one rig at a time and as a batch."""
     import qcsim
+    from qcsim.rig import simulators
 
     settings = {"run": {"duration_s": 1.0, "transient_s": 0.5}, "road": {"kind": "random", "rms_m": 1e-3, "seed": 2}}
-    config = qcsim.config(settings, controller=_ThreadRecorder)
+    configs = [qcsim.config(settings, controller=_ThreadRecorder),
+               build_config({**settings, "run": {**settings["run"], "method": "B"},
+                             "rig": {"valve_time_constant_s": 0.005}}),
+               build_config({**settings, "run": {**settings["run"], "method": "A"}, "noise": NOISE})]
+    monkeypatch.setattr(simulators, "STEP_AHEAD_MIN_RIGS", 10 ** 9)
     _ThreadRecorder.threads = []
-    single = run(config)
+    in_turn = [run(c) for c in configs]
     assert set(_ThreadRecorder.threads) == {"MainThread"}
+    monkeypatch.setattr(simulators, "STEP_AHEAD_MIN_RIGS", 1)
     _ThreadRecorder.threads = []
-    batch = run_batch([config, config])
-    ticks = 100  # 1 s of 10 ms periods; the last tick (no period after it) in the loop's own thread
-    assert sorted(set(_ThreadRecorder.threads)) == ["MainThread", "qcsim-control"]
-    assert _ThreadRecorder.threads.count("qcsim-control") == 2 * ticks
-    for result in batch:
-        for name, column in single.trajectory.columns.items():
+    single = [run(c) for c in configs]
+    assert _ThreadRecorder.threads.count("qcsim-control") == 100 and _ThreadRecorder.threads.count("MainThread") == 1
+    batch = run_batch(configs[1:]) + run_batch(configs[:1] * 2)
+    for result, reference in zip(single + batch, in_turn + in_turn[1:] + in_turn[:1] * 2):
+        for name, column in reference.trajectory.columns.items():
             np.testing.assert_array_equal(result.trajectory.columns[name] + 0.0, column + 0.0, err_msg=name)

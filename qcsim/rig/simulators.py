@@ -38,8 +38,9 @@ mujoco.set_mju_user_warning(_keep_warning)
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
 ROAD_BLOCK_PERIODS = 1000
-# Batches at least this large step each period while their commands are computed (step_ahead).
-STEP_AHEAD_MIN_RIGS = 2
+# Runs of at least this many rigs step each period while the tick's work is done (step_ahead);
+# a setting so that a test can turn it off and compare.
+STEP_AHEAD_MIN_RIGS = 1
 
 
 def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: int) -> np.ndarray:
@@ -203,8 +204,7 @@ class MujocoRigs:
 
     @property
     def can_step_ahead(self) -> bool:
-        """Whether step_ahead may run: a delay to hide behind (l ≥ 1), one period per rollout call,
-        and enough rigs that a period's physics outlasts a thread hand-off (measured: no gain for one rig)."""
+        """Whether step_ahead may run: a delay to hide behind (l ≥ 1) and one period per rollout call."""
         return self.delay.periods >= 1 and self.chunk == 1 and self.n >= STEP_AHEAD_MIN_RIGS
 
     def step_ahead(self) -> None:
@@ -227,6 +227,8 @@ class MujocoRigs:
         elif j == 0:
             self._step(applied)
         acc = self._out_sensor[:, j * steps, self._acc] - self._gravity
+        if self.lagged:
+            self.valve = self._valve_next
         if self._trace_ticks is not None and self._trace_ticks[0] <= i < self._trace_ticks[1]:
             self._trace.append(self._out_sensor[:, j * steps:(j + 1) * steps, self._acc] - self._gravity[:, None])
         self.state = self._out_state[:, (j + 1) * steps - 1].copy()
@@ -248,7 +250,8 @@ class MujocoRigs:
         self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
         if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
             self._control[:, :self.steps, self._pneu] = applied[:, None] + (self.valve - applied)[:, None] * self._lag_mid
-            self.valve = applied + (self.valve - applied) * self._lag_end
+            # the valve's force at the next tick, taken on by advance (sample() may read this tick's meanwhile)
+            self._valve_next = applied + (self.valve - applied) * self._lag_end
         else:
             self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
         if span == self.chunk:

@@ -191,7 +191,8 @@ def divergence(sample, engine) -> dict[int, str]:
 
 
 class _ControlThread:
-    """A second thread that computes a tick's commands while this one steps the period's physics.
+    """A second thread that does a tick's work (its row, checks and commands) while this one steps
+    the period's physics.
 
     MuJoCo's rollout releases Python's lock, so with the pneumatic delay (the period's force was
     commanded l ticks ago: MujocoRigs.can_step_ahead) physics and control overlap on two cores.
@@ -270,39 +271,46 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
         if getattr(plant, "chunk", 1) > 1:  # open loop: every tick but the last, a chunk at a time
             first = _open_loop(plant, ticks, rows, sums, alive, end)
             everyone = bool(alive.all())
-        for i in range(first, ticks + 1 if alive.any() else 0):
+        def tick(i, engine, sample=None):
+            """Tick i up to its commands: the sums of the tick before, this tick's row and checks, the
+            commands u (None once every rig's run has ended)."""
+            nonlocal everyone
             r = i if sums is None else 0  # the row this tick is written to
             if sums is not None and i > 0:  # the previous tick, complete with its acceleration
                 sums.add(i - 1, rows[:, 0], alive)
-            sample = plant.sample(controller.needs_acceleration)
-            sick = divergence(sample, plant.failures())
+            if sample is None:
+                sample = plant.sample(controller.needs_acceleration)
+            sick = divergence(sample, engine)
             if sick:
                 for k, reason in sick.items():
                     if alive[k]:
                         end(k, i, reason)
                 everyone = bool(alive.all())
                 if not alive.any():
-                    break
+                    return None
             rows[:, r] = sample
-
-            def command():
-                return controller.command(i * dt, noise.measure(i, sample[:, _MEASURED], alive), sample[:, _ROAD], alive)
-
-            if thread is not None and i < ticks:  # this period's physics here, the commands there
-                thread.start(command)
-                plant.step_ahead()
-                u = thread.result()
-            else:
-                u = command()
+            u = controller.command(i * dt, noise.measure(i, sample[:, _MEASURED], alive), sample[:, _ROAD], alive)
             if not (np.abs(u) <= MAX_FORCE_N).all():  # MuJoCo would discard it
                 for k in np.flatnonzero(alive & ~(np.abs(u) <= MAX_FORCE_N)):
                     end(k, i, failure(k, float(u[k])))
                 everyone = bool(alive.all())
             u_cmd[:, r] = u
             extra[:, r] = controller.signals
-            if i == ticks or not (everyone or alive.any()):
+            return u if everyone or alive.any() else None
+
+        for i in range(first, ticks + 1 if alive.any() else 0):
+            if thread is not None and i < ticks:  # this period's physics here, the tick's work there
+                engine = plant.failures()  # read before the rollout can raise a warning of the next period
+                # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first.
+                sample = plant.sample(True) if controller.needs_acceleration else None
+                thread.start(lambda: tick(i, engine, sample))
+                plant.step_ahead()
+                u = thread.result()
+            else:
+                u = tick(i, plant.failures())
+            if u is None or i == ticks:
                 break
-            rows[:, r, 0] = plant.advance(u if everyone else np.where(alive, u, 0.0))
+            rows[:, i if sums is None else 0, 0] = plant.advance(u if everyone else np.where(alive, u, 0.0))
         if alive.any():
             rows[:, kept - 1, 0] = plant.finish()
             if sums is not None:
