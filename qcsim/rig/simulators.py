@@ -168,14 +168,22 @@ class MujocoRigs:
             self._roller = None
 
     def sample(self, acceleration: bool = False) -> np.ndarray:
-        s, rows = self.state, np.empty((self.n, len(PLANT_COLUMNS)))
-        rows[:, _FROM_STATE] = s[:, _STATE_OF]
-        rows[:, COL["acc_z1_m_per_s2"]] = self._forward_acceleration() if acceleration else 0.0
-        rows[:, COL["road_w_m"]] = self.w_ticks[:, self.tick]
-        rows[:, COL["susp_m"]] = s[:, 1] - s[:, 2]
-        rows[:, COL["tire_m"]] = self._ratio * (s[:, 2] - s[:, 3])
         upcoming = self.delay.upcoming()  # the force from now on: with a lag, the valve's force at this instant
-        rows[:, COL["u_applied_N"]] = np.where(self._tau > 0, self.valve, upcoming) if self.lagged else upcoming
+        applied = np.where(self._tau > 0, self.valve, upcoming) if self.lagged else upcoming
+        rows = self._rows(self.state[:, None], self.w_ticks[:, self.tick, None], applied[:, None])[:, 0]
+        rows[:, COL["acc_z1_m_per_s2"]] = self._forward_acceleration() if acceleration else 0.0
+        return rows
+
+    def _rows(self, states, w, applied) -> np.ndarray:
+        """Sampled rows (N, m, PLANT_COLUMNS) from the states (N, m, state) at m ticks, the road w and the
+        applied force (N, m); the acceleration column is left for the caller. Eq. 5's tyre deflection
+        on the 3-DOF rig is (k2'/k2)(z2 − w') (section 2)."""
+        rows = np.empty((self.n, states.shape[1], len(PLANT_COLUMNS)))
+        rows[:, :, _FROM_STATE] = states[:, :, _STATE_OF]
+        rows[:, :, COL["road_w_m"]] = w
+        rows[:, :, COL["susp_m"]] = states[:, :, 1] - states[:, :, 2]
+        rows[:, :, COL["tire_m"]] = self._ratio[:, None] * (states[:, :, 2] - states[:, :, 3])
+        rows[:, :, COL["u_applied_N"]] = applied
         return rows
 
     def failures(self) -> list | None:
@@ -282,13 +290,8 @@ class MujocoRigs:
         states[:, 1:] = self._out_state[:, steps - 1:(m - 1) * steps:steps]
         self.state = self._out_state[:, m * steps - 1].copy()
         self.tick = i + m
-        rows = np.empty((self.n, m, len(PLANT_COLUMNS)))
-        rows[:, :, _FROM_STATE] = states[:, :, _STATE_OF]
+        rows = self._rows(states, self.w_ticks[:, i:i + m], self.delay.upcoming()[:, None])  # u 0: open loop
         rows[:, :, COL["acc_z1_m_per_s2"]] = self._out_sensor[:, 0:m * steps:steps, self._acc] - self._gravity[:, None]
-        rows[:, :, COL["road_w_m"]] = self.w_ticks[:, i:i + m]
-        rows[:, :, COL["susp_m"]] = states[:, :, 1] - states[:, :, 2]
-        rows[:, :, COL["tire_m"]] = self._ratio[:, None] * (states[:, :, 2] - states[:, :, 3])
-        rows[:, :, COL["u_applied_N"]] = self.delay.upcoming()[:, None]  # 0: every command was 0
         if self.n == 1 and self.nthread == 0:  # the rig's own counters: a warning shows from the next tick on
             warned_after = self._warning()
             return rows, [warned_before] + [None if warned_after is None else [warned_after]] * (m - 1)
