@@ -16,7 +16,7 @@ from qcsim.errors import QcsimInputError
 EXIT_CODES = {0: "success", 1: "a run diverged, or sweep rows failed (the outputs say which and when)",
               2: "bad input: a setting, file or path (one line names it; nothing was run or changed)",
               70: "an internal error of qcsim (one line; QCSIM_DEBUG=1 shows the traceback)",
-              130: "interrupted (Ctrl-C); nothing half-written"}
+              130: "interrupted (Ctrl-C or SIGTERM); nothing half-written"}
 
 
 class UsageError(Exception):
@@ -579,14 +579,40 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """`kill PID` (SIGTERM) ends a command as Ctrl-C does: temporary outputs removed, a served web
+    viewer stopped; without this, Python would die on the spot and leave the viewer's server behind.
+    The previous handler comes back afterwards (main() may run inside another program)."""
+    import signal
+    import threading
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv=None) -> int:
     """Run one command; returns its exit code (EXIT_CODES). Never lets a traceback reach the user
     for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    with _terminate_as_interrupt():
+        return _main(argv)
+
+
+def _main(argv) -> int:
     import os
 
     from qcsim.errors import MissingViewer
 
-    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(argv)
         args.argv = argv

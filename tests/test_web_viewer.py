@@ -118,11 +118,14 @@ def test_view_web_serves_the_page_and_the_recording(recording, tmp_path):
 def test_run_serve_web_streams_the_run_and_writes_its_outputs(tmp_path):
     args = ["run", "--method", "C", "--duration", "1", "--transient", "0.5", "--out", "out", "--serve-web"]
     with _serving(args, tmp_path) as (proc, url, _):
+        web_port, grpc_port = _ports(url)
         _check_page(url)
         expected = {"/C/series/acc_z1", "/C/rig/car_body", "/C/metrics"}
         assert expected <= _received(url, tmp_path, expected)
         assert (tmp_path / "out" / "metrics.json").is_file()  # the outputs are written as without the flag
-        assert _stop(proc) == 0
+        proc.terminate()  # `kill PID` stops the server as Ctrl-C does: nothing left listening
+        assert proc.wait(timeout=30) == 0
+    assert not _listens(web_port) and not _listens(grpc_port)
 
 
 def test_web_flags_are_checked_before_anything_runs(tmp_path, recording):
