@@ -238,8 +238,9 @@ class _ControlThread:
 
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     """The closed loop, for one rig or N: sample → controller → plant.advance(Δt), every Δt.
-    Where the plant can step ahead (a delay; MujocoRigs.can_step_ahead) the controller runs in a
-    second thread while the plant steps the period (_ControlThread): the same bits, sooner.
+    Where the plant can step ahead (a delay; MujocoRigs.can_step_ahead) the tick's work (row,
+    checks, commands) runs in a second thread while the plant steps the period (_ControlThread):
+    the same bits, sooner.
 
     plant: MujocoRigs or ScipyPlant; controller: an object with reset(), command(t, measured (N, 6),
     w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
@@ -279,7 +280,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             if sums is not None and i > 0:  # the previous tick, complete with its acceleration
                 sums.add(i - 1, rows[:, 0], alive)
             if sample is None:
-                sample = plant.sample(controller.needs_acceleration)
+                sample = plant.sample(False)
             sick = divergence(sample, engine)
             if sick:
                 for k, reason in sick.items():
@@ -299,15 +300,17 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             return u if everyone or alive.any() else None
 
         for i in range(first, ticks + 1 if alive.any() else 0):
-            if thread is not None and i < ticks:  # this period's physics here, the tick's work there
-                engine = plant.failures()  # read before the rollout can raise a warning of the next period
-                # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first.
-                sample = plant.sample(True) if controller.needs_acceleration else None
+            overlap = thread is not None and i < ticks
+            # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first;
+            # a sample without one the other thread takes itself.
+            sample = None if overlap and not controller.needs_acceleration else plant.sample(controller.needs_acceleration)
+            engine = plant.failures()  # after the sample's forward pass, before this period's rollout
+            if overlap:  # this period's physics here, the tick's work there
                 thread.start(lambda: tick(i, engine, sample))
                 plant.step_ahead()
                 u = thread.result()
             else:
-                u = tick(i, plant.failures())
+                u = tick(i, engine, sample)
             if u is None or i == ticks:
                 break
             rows[:, i if sums is None else 0, 0] = plant.advance(u if everyone else np.where(alive, u, 0.0))
