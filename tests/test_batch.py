@@ -208,11 +208,11 @@ def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(
                build_config({**settings, "run": {**settings["run"], "method": "B"},
                              "rig": {"valve_time_constant_s": 0.005}}),
                build_config({**settings, "run": {**settings["run"], "method": "A"}, "noise": NOISE})]
-    monkeypatch.setattr(simulators, "STEP_AHEAD_MIN_RIGS", 10 ** 9)
+    monkeypatch.setattr(simulators, "STEP_AHEAD", False)
     _ThreadRecorder.threads = []
     in_turn = [run(c) for c in configs]
     assert set(_ThreadRecorder.threads) == {"MainThread"}
-    monkeypatch.setattr(simulators, "STEP_AHEAD_MIN_RIGS", 1)
+    monkeypatch.setattr(simulators, "STEP_AHEAD", True)
     _ThreadRecorder.threads = []
     single = [run(c) for c in configs]
     assert _ThreadRecorder.threads.count("qcsim-control") == 100 and _ThreadRecorder.threads.count("MainThread") == 1

@@ -38,9 +38,9 @@ mujoco.set_mju_user_warning(_keep_warning)
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
 ROAD_BLOCK_PERIODS = 1000
-# Runs of at least this many rigs step each period while the tick's work is done (step_ahead);
-# a setting so that a test can turn it off and compare.
-STEP_AHEAD_MIN_RIGS = 1
+# Step each period while the tick's work is done (step_ahead); False does each tick in turn, which
+# the tests compare against.
+STEP_AHEAD = True
 
 
 def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: int) -> np.ndarray:
@@ -213,7 +213,7 @@ class MujocoRigs:
     @property
     def can_step_ahead(self) -> bool:
         """Whether step_ahead may run: a delay to hide behind (l ≥ 1) and one period per rollout call."""
-        return self.delay.periods >= 1 and self.chunk == 1 and self.n >= STEP_AHEAD_MIN_RIGS
+        return STEP_AHEAD and self.delay.periods >= 1 and self.chunk == 1
 
     def step_ahead(self) -> None:
         """Step this period's physics before this tick's commands are known (`can_step_ahead`).

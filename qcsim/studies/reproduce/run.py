@@ -51,11 +51,11 @@ def _side_process():
     import concurrent.futures
     import multiprocessing
 
-    from qcsim.studies.sweep.execute import _ignore_sigint
+    from qcsim.studies.sweep.execute import worker_signals
 
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=_ignore_sigint)
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=worker_signals)
     try:
         yield pool
     except BaseException:

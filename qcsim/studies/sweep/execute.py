@@ -85,7 +85,7 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
     own = executor is None
     if own:
-        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=_ignore_sigint)
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=worker_signals)
     failures = []
     bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
     interrupted = False
@@ -133,11 +133,13 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
     write_json_atomic(out / MANIFEST, manifest_document(target, files, complete=True, extra=extra))
     return summary
 
-def _ignore_sigint() -> None:
-    """Worker processes leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+def worker_signals() -> None:
+    """Worker processes leave Ctrl-C to the parent, which stops them (no traceback from each), and
+    die quietly when it terminates them (not as the parent's SIGTERM-as-Ctrl-C, which forking copies)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 def _data_lines(path: pathlib.Path) -> int:
     with path.open(newline="") as f:
