@@ -51,6 +51,7 @@ def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: i
     return params.K_support_N_per_m * road((index + 0.5) * params.timestep_s)
 
 
+RESET = "MuJoCo reset the state after a warning (bad acceleration, position or velocity)"
 PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "road_w_m",
                  "susp_m", "tire_m", "u_applied_N", "w_prime_m")
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
@@ -193,12 +194,13 @@ class MujocoRigs:
         if self.n == 1 and self.nthread == 0:  # the rig's own data: its counters see every warning
             warning = self._warning()
             return None if warning is None else [warning]
-        t = self.tick * self.steps * self.h
-        late = np.abs(self.state[:, 0] - t) >= 1e-9 * max(1.0, t) + 1e-12
-        if not late.any():
-            return None
-        return ["MuJoCo reset the state after a warning (bad acceleration, position or velocity)" if bad else None
-                for bad in late]
+        late = self._reset(self.state[:, 0], self.tick)
+        return [RESET if bad else None for bad in late] if late.any() else None
+
+    def _reset(self, time_s, tick):
+        """Whether MuJoCo reset each state after a warning: its time is not that of its tick (arrays alike)."""
+        t = np.asarray(tick) * self.steps * self.h
+        return np.abs(time_s - t) >= 1e-9 * np.maximum(1.0, t) + 1e-12
 
     def _warning(self) -> str | None:
         if _WARNINGS[0] == self._warnings_at_reset:
@@ -281,9 +283,9 @@ class MujocoRigs:
         warned_before = self.failures() if self.n == 1 and self.nthread == 0 else None
         states = np.empty((self.n, m, self._nstate))
         states[:, 0] = self.state
-        self.advance(np.zeros(self.n))  # the whole chunk's physics: one rollout call (traces tick i)
-        if self._trace_ticks is not None:  # and the chunk's other ticks that trace_physics keeps
-            first, end = max(i + 1, self._trace_ticks[0]), min(i + m, self._trace_ticks[1])
+        self._step(self.delay.upcoming())  # the whole chunk's physics in one rollout call (u = 0)
+        if self._trace_ticks is not None:  # the chunk's ticks that trace_physics keeps
+            first, end = max(i, self._trace_ticks[0]), min(i + m, self._trace_ticks[1])
             if first < end:
                 self._trace.append(self._out_sensor[:, (first - i) * steps:(end - i) * steps, self._acc]
                                    - self._gravity[:, None])
@@ -295,13 +297,8 @@ class MujocoRigs:
         if self.n == 1 and self.nthread == 0:  # the rig's own counters: a warning shows from the next tick on
             warned_after = self._warning()
             return rows, [warned_before] + [None if warned_after is None else [warned_after]] * (m - 1)
-        t = np.arange(i, i + m) * self.steps * self.h
-        late = np.abs(states[:, :, 0] - t) >= 1e-9 * np.maximum(1.0, t) + 1e-12
-        failures = [None] * m
-        for j in np.flatnonzero(late.any(axis=0)):
-            failures[j] = ["MuJoCo reset the state after a warning (bad acceleration, position or velocity)" if bad
-                           else None for bad in late[:, j]]
-        return rows, failures
+        late = self._reset(states[:, :, 0], np.arange(i, i + m))
+        return rows, [[RESET if bad else None for bad in late[:, j]] if late[:, j].any() else None for j in range(m)]
 
     def finish(self) -> np.ndarray:
         """The acceleration at the last tick (no step follows it); releases the rollout threads."""
