@@ -565,7 +565,8 @@ def _cmd_bench(args) -> int:
 
             result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
                                                     batch_duration_s=args.batch_duration, nthread=args.threads,
-                                                    progress=bar, small_batch_rigs=args.small_batch_rigs))
+                                                    progress=bar, small_batch_rigs=args.small_batch_rigs,
+                                                    repeats=args.repeats))
         if args.env_rigs > 0:
             import importlib.util
 

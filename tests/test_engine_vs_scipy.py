@@ -97,20 +97,21 @@ FREQUENCIES_HZ = [0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0]
 
 
 def test_linear_regime_frequency_response_matches_transfer_function(params):
-    # 0.5 % on amplitude, 0.005 rad on phase; the held road costs (ωh)²/24 ≈ 2e-4 at 20 Hz.
+    # 0.5 % on amplitude, 0.005 rad on phase; the held road costs (ωh)²/24 ≈ 2e-4 at 20 Hz. After a
+    # 2 s fade and 6 s to settle, the last 8 s measured 1.9e-4 and 1.3e-4 rad at worst (24 s runs: 1.6e-4).
     from qcsim.sim.batch import run_batch
     from qcsim.sim.config import build_config
 
     amplitude = 0.1e-3
     # Every frequency one rig of one batch: the same engine as a single run, bit for bit (test_batch).
-    configs = [build_config({"run": {"method": "C", "duration_s": 24.0},
+    configs = [build_config({"run": {"method": "C", "duration_s": 16.0},
                              "road": {"kind": "sine", "amplitude_m": amplitude, "frequency_hz": f, "fade_in_s": 2.0}})
                for f in FREQUENCIES_HZ]
     for f, result in zip(FREQUENCIES_HZ, run_batch(configs, nthread=2)):
         tr = result.trajectory
         assert np.max(np.abs(tr.columns["susp_m"])) < params.a_m  # linear regime
         t = tr.time_s
-        steady = t >= 24.0 - 8.0  # whole periods of every frequency listed
+        steady = t >= 16.0 - 8.0  # whole periods of every frequency listed
         for name, expected in zip(("z1_m", "susp_m"), _linear_3dof_response(params, f)):
             got = _fit_phasor(t[steady], tr.columns[name][steady], f) / amplitude
             amp_err = abs(abs(got) / abs(expected) - 1)

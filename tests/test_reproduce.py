@@ -27,7 +27,7 @@ EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "tabl
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "reproduce"
-    proc = run_cli("reproduce", "--out", out, "--duration", "6", "--transient", "2", "--tune-evals", "3", cwd=out.parent)
+    proc = run_cli("reproduce", "--out", out, "--duration", "2", "--transient", "0.5", "--tune-evals", "2", cwd=out.parent)
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -40,7 +40,7 @@ def test_every_file_is_written(reproduction):
     settings = sorted(p.name for p in (reproduction / "settings").iterdir())
     assert settings == sorted(f"{road}_{m}.toml" for road in ("sine", "random") for m in "ABCD")
     config = build_config(load_toml(reproduction / "settings" / "random_B.toml"))
-    assert config.method == "B" and config.road["kind"] == "random" and config.duration_s == 6.0
+    assert config.method == "B" and config.road["kind"] == "random" and config.duration_s == 2.0
     for name in EXPECTED_FILES:
         if name.endswith(".png"):
             data = (reproduction / name).read_bytes()
@@ -102,13 +102,13 @@ def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
     as calibrating one road at a time; and an independent run at that amplitude hits the target."""
     from qcsim.studies.calibrate import calibrate_amplitudes
 
-    jobs = [(build_config({"run": {"method": "C", "duration_s": 4.0, "transient_s": 1.0}, "road": {"kind": kind}}), target)
+    jobs = [(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}, "road": {"kind": kind}}), target)
             for kind, target in (("sine", 1.74), ("random", 1.32))]
     together = calibrate_amplitudes(jobs, nthread=2)
     for (config, target), cal in zip(jobs, together):
         assert cal == calibrate_amplitude(config, target)
         field = "amplitude_m" if config.road["kind"] == "sine" else "rms_m"
-        check = run(build_config({"run": {"method": "C", "duration_s": 4.0, "transient_s": 1.0},
+        check = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0},
                                   "road": {"kind": config.road["kind"], field: cal.amplitude_m}}))
         assert check.metrics["rms"]["acc_z1"] == pytest.approx(target, rel=5e-3)
 

@@ -26,9 +26,11 @@ def test_random_road_rms_and_flat_band_limited_spectrum():
 
 
 def test_iso8608_class_slope_and_level():
-    road = Iso8608Road(road_class="C", speed_m_per_s=10.0, seed=2, fade_in_s=0.0, n_components=4000)
+    # 1000 components over 200 s: slope within 0.003 of -2 and level within 0.3 % (seeds 2-4), far
+    # inside the tolerances below, at a tenth of the cost of 4000 over 400 s (a direct sum each)
+    road = Iso8608Road(road_class="C", speed_m_per_s=10.0, seed=2, fade_in_s=0.0, n_components=1000)
     fs = 64.0  # above twice the road's highest frequency, v·n_max = 28.3 Hz: nothing aliases into the band
-    t = np.arange(0, 400, 1 / fs)
+    t = np.arange(0, 200, 1 / fs)
     f, p = welch(road(t), fs=fs, nperseg=2048)
     band = (f > 1.0) & (f < 20.0)
     slope = np.polyfit(np.log(f[band]), np.log(p[band]), 1)[0]
@@ -111,8 +113,9 @@ def test_random_road_fft_path_equals_the_direct_sum():
 
     road = RandomRoad(rms_m=1e-3, seed=5)
     for t in ((np.arange(40000) + 0.5) * 5e-4, np.arange(0.0, 450.0, 0.01)):  # midpoints; past two periods
-        direct = road._multisine(t) * _fade(t, road.fade_in_s)
         assert road._on_fft_grid(t) is not None
-        np.testing.assert_allclose(road(t), direct, rtol=0, atol=1e-12 * np.max(np.abs(direct)))
+        some = np.r_[0:500, 500:len(t):7]  # the fade, then every 7th point: the direct sum is O(points × components)
+        direct = road._multisine(t[some]) * _fade(t[some], road.fade_in_s)
+        np.testing.assert_allclose(road(t)[some], direct, rtol=0, atol=1e-12 * np.max(np.abs(direct)))
     irregular = np.sort(np.random.default_rng(0).uniform(0, 10, 500))
     assert road._on_fft_grid(irregular) is None

@@ -34,11 +34,18 @@ VALVE = "valve_time_constant_s"
 
 
 def load_spec(xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjSpec:
-    """Parse the rig MJCF into an editable spec."""
+    """Parse the rig MJCF into an editable spec (a copy of the file's parse, which is kept while
+    the file is unchanged: a batch compiles one model per rig, and parsing was half of that)."""
     path = pathlib.Path(xml_path)
     if not path.is_file():
         raise QcsimInputError("model", str(path), "an existing MJCF file")
-    return mujoco.MjSpec.from_file(str(path))
+    stat = path.stat()
+    return _parsed(str(path.resolve()), stat.st_mtime_ns, stat.st_size).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed(path: str, mtime_ns: int, size: int) -> mujoco.MjSpec:
+    return mujoco.MjSpec.from_file(path)
 
 
 def spring_preloads_m(params: RigParameters) -> dict[str, float]:
@@ -193,5 +200,5 @@ def rig_geometry(model: mujoco.MjModel) -> RigGeometry:
         half_sizes_m=tuple(tuple(float(v) for v in model.geom_size[geom(b)]) for b in BODIES),
         pole_x_m=tuple(float(model.geom_pos[g][0]) for g in poles),
         pole_height_m=float(model.geom_pos[poles[0]][2] + model.geom_size[poles[0]][1]),
-        gap_m=read_parameters(model).a_m,
+        gap_m=float(model.tendon_lengthspring[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "bump_springs")][1]),
     )

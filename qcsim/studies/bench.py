@@ -14,6 +14,7 @@ Ratios are throughputs relative to the closed loop (> 1: faster than the closed 
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import shutil
@@ -161,11 +162,12 @@ def _raw_rollout_seconds(models, forces, steps, nthread) -> float:
 
 def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: int = 1000,
                               batch_duration_s: float = 10.0, nthread: int = 2, progress=None,
-                              small_batch_rigs: int = 200) -> dict:
+                              small_batch_rigs: int = 200, repeats: int = 3) -> dict:
     """single_vs_rollout and batch_vs_rollout for Method A, and the batch's scaling 1 → nthread threads.
 
     Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
-    the controllers, observer, predictor and bookkeeping cost nothing beside the engine.
+    the controllers, observer, predictor and bookkeeping cost nothing beside the engine. The single
+    run and its floor are each the best of `repeats`, interleaved; each batch is timed once.
     """
     from qcsim.sim.batch import run_batch
     from qcsim.sim.config import build_config
@@ -176,15 +178,15 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     single = build_config({"run": {"method": "A", "duration_s": single_duration_s,
                                    "transient_s": min(1.0, single_duration_s / 2)},
                            "road": {"kind": "sine", "amplitude_m": 2e-3}})
-    t0 = time.perf_counter()
-    run(single)
-    single_s = time.perf_counter() - t0
     model = build_model(single.rig)
     p = single.rig
     steps = round(single_duration_s / p.timestep_s)
     road = single.make_road()
     forces = p.K_support_N_per_m * road((np.arange(steps) + 0.5) * p.timestep_s)
-    single_floor = _raw_rollout_seconds([model], forces[None], steps, 0)
+    single_s = single_floor = math.inf
+    for _ in range(repeats):  # interleaved, best of each (the batches below are too long to repeat)
+        single_s = min(single_s, _best(lambda: run(single), 1))
+        single_floor = min(single_floor, _raw_rollout_seconds([model], forces[None], steps, 0))
     progress.update(1)
 
     configs = _method_a_rigs(batch_rigs, batch_duration_s)
