@@ -90,3 +90,28 @@ def test_scene_compiles_and_holds_the_rig():
     scene = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "scene.xml"))
     assert read_parameters(scene) == RigParameters.default()
     assert mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0
+
+
+def test_a_parsed_rig_file_is_reused_until_it_changes(tmp_path):
+    """load_spec keeps each file's parse and hands out copies: the same model bit for bit as a fresh
+    parse, a caller's edits to its spec never reach the next one, and an edited file is parsed again."""
+    import os
+
+    from qcsim.rig.model import RIG_XML, load_spec, rig_geometry
+
+    xml = tmp_path / "rig.xml"
+    xml.write_text(RIG_XML.read_text())
+    params = RigParameters.default()
+    fresh = mujoco.MjSpec.from_file(str(xml))
+    from qcsim.rig.model import apply_parameters
+
+    expected = apply_parameters(fresh, params).compile()
+    first = build_model(params, xml_path=xml)
+    for name in ("body_mass", "tendon_stiffness", "tendon_lengthspring", "body_subtreemass", "dof_invweight0"):
+        assert getattr(first, name).tobytes() == getattr(expected, name).tobytes(), name
+    load_spec(xml).body("car_body").pos = [0, 0, 0.9]  # a caller's edit to its copy
+    assert rig_geometry(build_model(params, xml_path=xml)).heights_m[0] == 0.75
+    xml.write_text(RIG_XML.read_text().replace('<body name="car_body" pos="0 0 0.75">', '<body name="car_body" pos="0 0 0.8">'))
+    stat = xml.stat()
+    os.utime(xml, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # a new version even within the clock's tick
+    assert rig_geometry(build_model(params, xml_path=xml)).heights_m[0] == 0.8
