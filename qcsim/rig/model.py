@@ -131,7 +131,7 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
     jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
     pneumatic = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
     numeric = lambda n: model.numeric_data[model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, n)]]
-    bump_low, bump_high = model.tendon_lengthspring[tid("bump_springs")]
+    bump_low, bump_high = _bump_band_m(model)
     if abs(bump_low + bump_high) > 1e-12:
         raise QcsimInputError("bump_springs.springlength", (bump_low, bump_high),
                               "a dead band [-a, a] centred on the equilibrium")
@@ -157,6 +157,12 @@ def read_parameters(model: mujoco.MjModel) -> RigParameters:
         pole_friction_z2_N=float(model.dof_frictionloss[model.jnt_dofadr[jid("z2")]]),
         valve_time_constant_s=float(numeric(VALVE)),
     )
+
+
+def _bump_band_m(model: mujoco.MjModel) -> tuple[float, float]:
+    """The bump springs' dead band [-a, a] of eq. 1 (their tendon's two spring lengths), m."""
+    low, high = model.tendon_lengthspring[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "bump_springs")]
+    return float(low), float(high)
 
 
 def _element(finder, name):
@@ -200,5 +206,5 @@ def rig_geometry(model: mujoco.MjModel) -> RigGeometry:
         half_sizes_m=tuple(tuple(float(v) for v in model.geom_size[geom(b)]) for b in BODIES),
         pole_x_m=tuple(float(model.geom_pos[g][0]) for g in poles),
         pole_height_m=float(model.geom_pos[poles[0]][2] + model.geom_size[poles[0]][1]),
-        gap_m=float(model.tendon_lengthspring[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "bump_springs")][1]),
+        gap_m=_bump_band_m(model)[1],
     )
