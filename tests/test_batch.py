@@ -220,3 +220,24 @@ def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(
     for result, reference in zip(single + batch, in_turn + in_turn[1:] + in_turn[:1] * 2):
         for name, column in reference.trajectory.columns.items():
             np.testing.assert_array_equal(result.trajectory.columns[name] + 0.0, column + 0.0, err_msg=name)
+
+
+def test_rigs_on_one_road_build_it_once_and_equal_single_runs_bit_for_bit(monkeypatch):
+    """A batch builds each distinct road once (its ticks' w and each block of vibrator forces) and
+    hands it to every rig on it; a rig on the same road with another K gets forces of its own."""
+    from qcsim.rig.roads import RandomRoad
+
+    road = {"kind": "random", "rms_m": 1e-3, "seed": 2}
+    configs = [build_config({"run": {"method": m, "duration_s": 2.0, "transient_s": 1.0}, "road": r, "rig": rig})
+               for m, r, rig in (("A", road, {}), ("B", road, {}), ("C", road, {}), ("D", {**road, "seed": 3}, {}),
+                                 ("B", road, {"K_support_N_per_m": 9e4}))]
+    singles = [run(c) for c in configs]
+    calls = []
+    real = RandomRoad.__call__
+    monkeypatch.setattr(RandomRoad, "__call__", lambda self, t: calls.append(self.seed) or real(self, t))
+    batch = run_batch(configs, nthread=2)
+    assert sorted(calls) == [2, 2, 2, 2, 3, 3]  # w at the ticks and one block of forces, per (road, K)
+    for single, result in zip(singles, batch):
+        for name, values in single.trajectory.columns.items():
+            assert (values + 0.0).tobytes() == (result.trajectory.columns[name] + 0.0).tobytes(), name
+        assert result.metrics == single.metrics

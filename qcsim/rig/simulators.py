@@ -20,6 +20,7 @@ from qcsim.rig import analytic
 from qcsim.errors import QcsimInputError
 from qcsim.rig.model import RIG_XML, build_model, read_parameters
 from qcsim.rig.params import RigParameters
+from qcsim.rig.roads import BumpRoad, Iso8608Road, RandomRoad, SineRoad
 
 # MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the working folder: a
 # file qcsim did not ask for, in the user's folder. qcsim keeps the text instead; every warning
@@ -84,6 +85,7 @@ class MujocoRigs:
         self.params_list = [read_parameters(m) for m in self.models]
         self.roads = list(roads)
         self.n = len(self.models)
+        self._same_road = _same_road(self.roads, self.params_list)
         p0 = self.params_list[0]
         self.steps, self.dt, self.h = p0.steps_per_control, p0.control_period_s, p0.timestep_s
         self.nthread = nthread
@@ -153,7 +155,7 @@ class MujocoRigs:
         def fill(k):
             self.w_ticks[k] = self.roads[k](np.arange(n_periods + 1) * self.dt)
 
-        _each_rig(fill, self.n)
+        _each_road(fill, self._same_road, self.w_ticks)
         self._forces = np.empty((self.n, min(ROAD_BLOCK_PERIODS, max(n_periods, 1)) * self.steps))
         self.delay.reset()
         self.valve = np.zeros(self.n)
@@ -255,7 +257,7 @@ class MujocoRigs:
             def fill(k):
                 self._forces[k, :block * steps] = vibrator_forces(self.roads[k], self.params_list[k], i, block)
 
-            _each_rig(fill, self.n)
+            _each_road(fill, self._same_road, self._forces)
         span = min(self.chunk, self.ticks - i)
         self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
         if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
@@ -317,6 +319,31 @@ class MujocoRigs:
             mujoco.mj_forward(m, d)
             out[k] = d.sensordata[self._acc] - self._gravity[k]
         return out
+
+
+def _same_road(roads, params_list) -> list[list[int]]:
+    """The rigs grouped by the vibrator force they get: an equal road (a road is its settings and
+    seed: the same numbers) and an equal K. A road read from a file, or of a kind qcsim does not
+    know, is only itself."""
+    groups: dict = {}
+    for k, (road, params) in enumerate(zip(roads, params_list)):
+        known = type(road) in (SineRoad, RandomRoad, Iso8608Road, BumpRoad)
+        groups.setdefault((road if known else id(road), params.K_support_N_per_m), []).append(k)
+    return list(groups.values())
+
+
+def _each_road(fill, groups, out) -> None:
+    """fill(k) for the first rig k of each group of `_same_road`, its row of `out` copied to the
+    group's other rigs: a sweep of controllers on one road builds that road once (a random road's
+    block is an inverse FFT of 400 000 points; an ISO 8608 road's a sum of its components)."""
+
+    def fill_group(g):
+        first, *others = groups[g]
+        fill(first)
+        if others:
+            out[others] = out[first]
+
+    _each_rig(fill_group, len(groups))
 
 
 def _each_rig(fill, n: int) -> None:
