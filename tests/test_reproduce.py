@@ -1,5 +1,7 @@
-"""`qcsim reproduce` shortened (a few seconds of simulated time) end to end, the calibration rule,
-and `qcsim tune` on a tiny budget."""
+"""`qcsim reproduce --explain` shortened (a few seconds of simulated time) end to end: every file,
+the tables, the recording, the report; the fit to the paper's passive rows, the ablation, the
+verdicts per variant and "What it would take". Also the calibration rule and `qcsim tune` on a
+tiny budget. (A reproduction without --explain writes none of the explain files: tests/test_scripts.py.)"""
 
 import csv
 import json
@@ -7,7 +9,8 @@ import json
 import pytest
 
 from conftest import run_cli
-from qcsim.studies import paper
+from qcsim.studies import frequency, paper
+from qcsim.studies.reproduce import explain as explain_mod
 from qcsim.studies.calibrate import calibrate_amplitude
 from qcsim.sim.config import build_config
 from qcsim.sim.experiments import run
@@ -24,16 +27,28 @@ EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "tabl
                   "summary.json", "settings", "qcsim-manifest.json"}
 
 
+EXPLAIN_FILES = {"explain.json", "frequency_response.csv", "frequency_response.json"}
+
+
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "reproduce"
-    proc = run_cli("reproduce", "--out", out, "--duration", "2", "--transient", "0.5", "--tune-evals", "2", cwd=out.parent)
+    variants = {k: explain_mod.VARIANTS[k] for k in ("default", "no delay", "pole friction 5 N")}
+    full = explain_mod.explain
+    with pytest.MonkeyPatch.context() as mp:  # three variants of the ten, one fit iteration: the same code, fewer runs
+        mp.setattr(explain_mod, "VARIANTS", variants)
+        mp.setattr(explain_mod, "explain", lambda *a, **k: full(*a, **{**k, "fit_iterations": 1}))
+        # the engine's stepped sines at two frequencies, 10 s each, fitted over the last 4 s
+        for name, value in (("FREQUENCIES_HZ", (4.0, 12.0)), ("ENGINE_DURATION_S", 10.0), ("ENGINE_FIT_S", 4.0)):
+            mp.setattr(frequency, name, value)
+        proc = run_cli("reproduce", "--explain", "--out", out, "--duration", "2", "--transient", "0.5",
+                       "--tune-evals", "1", cwd=out.parent)
     assert proc.returncode == 0, proc.stderr
     return out
 
 
 def test_every_file_is_written(reproduction):
-    assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES
+    assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES | EXPLAIN_FILES
     # Provenance: each run's settings, which `qcsim run --config` accepts.
     from qcsim.sim.config import build_config, load_toml
 
@@ -156,3 +171,44 @@ def test_verdict_rules_on_known_values():
     assert claims["A much better than the conventional sliding mode D (sine road, z̈1)"]
     assert not claims["A much better than the conventional sliding mode D (random road, z̈1)"]
     assert claims["A's u below B's on the random road"]
+
+
+def test_explain_writes_the_fit_the_ablation_and_the_verdicts(reproduction):
+    doc = json.loads((reproduction / "explain.json").read_text())
+    fit = doc["fit"]
+    assert fit["names"] == list(explain_mod.FIT_NAMES)
+    assert set(fit["rows"]) == {"sine", "random"} and all(len(r) == 5 for r in fit["rows"].values())
+    assert "not identifiable" in fit["valve_time_constant_s"]
+    assert list(doc["variants"]) == ["default", "no delay", "pole friction 5 N", "fitted rig"]
+    friction = doc["variants"]["pole friction 5 N"]
+    assert friction["amplitudes_m"] != doc["variants"]["default"]["amplitudes_m"]  # recalibrated
+    assert doc["variants"]["no delay"]["amplitudes_m"] == doc["variants"]["default"]["amplitudes_m"]
+    claims = doc["what_it_would_take"]
+    assert len(claims) == 18 and all(set(c["holds_under"]) | set(c["fails_under"]) == set(doc["variants"])
+                                     for c in claims)
+    assert doc["frequency_ratios"]["paper"]["acc_over_vel_rad_per_s"] == pytest.approx(1.74 / 7.87e-2)
+
+
+def test_report_says_what_it_would_take(reproduction):
+    report = (reproduction / "report.md").read_text()
+    section = report[report.index("## What it would take"):]
+    for heading in ("### The rig fitted to the paper's passive rows", "### Methods A-D under each variant",
+                    "### Each claim, variant by variant", "### Does any plausible rig make the sliding mode (A) beat LQ (B)?",
+                    "### Tables 1-2 on the fitted rig"):
+        assert heading in section
+    assert "valve_time_constant_s" in section and "| pole friction 5 N |" in section
+    assert section.count("**Table 1**") == 1 and section.count("**Table 2**") == 1
+    summary = json.loads((reproduction / "summary.json").read_text())
+    assert "A_against_B" in summary["explain"]
+
+
+def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(reproduction):
+    rows = list(csv.DictReader((reproduction / "frequency_response.csv").open()))
+    engine = [r for r in rows if r["source"] == "engine"]
+    assert [float(r["frequency_Hz"]) for r in engine] == [4.0, 12.0]
+    assert all(float(r[f"{m}_acc_z1_gain"]) > 0 for r in engine for m in "ABCD")
+    agreement = json.loads((reproduction / "summary.json").read_text())["transmissibility_agreement"]
+    assert set(agreement) == {"B", "C"}
+    assert all(v["gain_rel"] < 0.01 and v["phase_deg"] < 2.0 for outs in agreement.values() for v in outs.values())
+    report = (reproduction / "report.md").read_text()
+    assert "engine's stepped sines for every method" in report and "frequency_response.csv" in report
