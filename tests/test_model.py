@@ -97,15 +97,12 @@ def test_a_parsed_rig_file_is_reused_until_it_changes(tmp_path):
     parse, a caller's edits to its spec never reach the next one, and an edited file is parsed again."""
     import os
 
-    from qcsim.rig.model import RIG_XML, load_spec, rig_geometry
+    from qcsim.rig.model import RIG_XML, apply_parameters, load_spec, rig_geometry
 
     xml = tmp_path / "rig.xml"
     xml.write_text(RIG_XML.read_text())
     params = RigParameters.default()
-    fresh = mujoco.MjSpec.from_file(str(xml))
-    from qcsim.rig.model import apply_parameters
-
-    expected = apply_parameters(fresh, params).compile()
+    expected = apply_parameters(mujoco.MjSpec.from_file(str(xml)), params).compile()
     first = build_model(params, xml_path=xml)
     for name in ("body_mass", "tendon_stiffness", "tendon_lengthspring", "body_subtreemass", "dof_invweight0"):
         assert getattr(first, name).tobytes() == getattr(expected, name).tobytes(), name
