@@ -18,8 +18,9 @@ def test_skyhook_beside_the_paper_methods(tmp_path, capsys):
     table = (tmp_path / "reproduction" / "table1_sine.md").read_text()
     assert "Skyhook Sim" in table and "A Sim" in table
     # without --explain: none of its files (tests/test_reproduce.py runs it with them)
-    assert not {"explain.json", "frequency_response.csv", "frequency_response.json"} & {
-        p.name for p in (tmp_path / "reproduction").iterdir()}
+    from test_reproduce import EXPLAIN_FILES
+
+    assert not EXPLAIN_FILES & {p.name for p in (tmp_path / "reproduction").iterdir()}
     assert (tmp_path / "reproduction" / "fig2_sine_acceleration.png").stat().st_size > 0
     rows = list(csv.DictReader((tmp_path / "gain_scan.csv").open()))
     assert len(rows) == 6 and {r["road"] for r in rows} == {"sine", "random"}
