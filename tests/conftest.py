@@ -1,3 +1,6 @@
+import hashlib
+import os
+
 import numpy as np
 import pytest
 
@@ -93,3 +96,23 @@ def run_cli(*args, cwd, env=None):
             os.environ.clear()
             os.environ.update(old_env)
     return subprocess.CompletedProcess(["qcsim", *args], code, out.getvalue(), err.getvalue())
+
+
+def tree_snapshot(root):
+    """Everything under `root`, hidden files too, never following a link: relative path -> SHA-256
+    of a file's bytes, "->target" for a symbolic link, None for a folder. Hostile cases compare it
+    before and after, so a write anywhere (through a link into a folder beside the target, too)
+    shows up as a difference."""
+    out = {}
+    for folder, dirs, files in os.walk(root):
+        for name in dirs + files:
+            path = os.path.join(folder, name)
+            key = os.path.relpath(path, root)
+            if os.path.islink(path):
+                out[key] = "->" + os.readlink(path)
+            elif os.path.isdir(path):
+                out[key] = None
+            else:
+                with open(path, "rb") as f:
+                    out[key] = hashlib.sha256(f.read()).hexdigest()
+    return out

@@ -3,12 +3,12 @@ naming the setting or path, show no traceback, and change nothing on disk (a use
 the target folder beforehand included). Every case fails before any simulation runs, so the table
 is fast."""
 
-import hashlib
 import os
 import socket
 
 import pytest
 
+from conftest import tree_snapshot
 from qcsim.cli import main
 
 SHORT = ["--duration", "1"]
@@ -18,19 +18,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _files(root):
-    """Everything under root (hidden files too): relative path -> content hash (None for folders)."""
-    out = {}
-    for folder, dirs, files in os.walk(root):
-        for name in dirs:
-            out[os.path.relpath(os.path.join(folder, name), root)] = None
-        for name in files:
-            path = os.path.join(folder, name)
-            out[os.path.relpath(path, root)] = (hashlib.sha256(open(path, "rb").read()).hexdigest()
-                                                if not os.path.islink(path) else os.readlink(path))
-    return out
 
 
 def _setup(tmp):
@@ -225,7 +212,7 @@ def test_hostile_input_is_one_line_and_changes_nothing(tmp_path, monkeypatch, ca
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     _setup(tmp_path)
     args = _argv(argv, tmp_path)
-    before = _files(tmp_path)
+    before = tree_snapshot(tmp_path)
     assert main(args) == code
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
@@ -233,7 +220,7 @@ def test_hostile_input_is_one_line_and_changes_nothing(tmp_path, monkeypatch, ca
     assert "Traceback" not in err
     for word in words:
         assert word in lines[0], (word, lines[0])
-    assert _files(tmp_path) == before  # nothing created, changed or removed
+    assert tree_snapshot(tmp_path) == before  # nothing created, changed or removed
 
 
 def test_the_table_is_large_enough():
