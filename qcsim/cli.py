@@ -604,9 +604,14 @@ def _terminate_as_interrupt():
 def main(argv=None) -> int:
     """Run one command; returns its exit code (EXIT_CODES). Never lets a traceback reach the user
     for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
+    from qcsim.outputs.folders import release_all
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    with _terminate_as_interrupt():
-        return _main(argv)
+    try:
+        with _terminate_as_interrupt():
+            return _main(argv)
+    finally:
+        release_all()  # a folder checked but never written (an error, Ctrl-C) is given back as it was
 
 
 def _main(argv) -> int:

@@ -13,7 +13,7 @@ import pytest
 import qcsim.sim.experiments as experiments
 import qcsim.outputs.folders as output
 from qcsim.cli import main
-from qcsim.outputs.folders import MANIFEST, read_manifest
+from qcsim.outputs.folders import LOCK, MANIFEST, read_manifest
 
 SHORT = ["--duration", "1"]
 
@@ -36,7 +36,7 @@ def test_own_folder_keeps_the_users_files_and_replaces_only_qcsims(tmp_path, mon
     assert json.loads((tmp_path / "out" / "metrics.json").read_text())["road"]["amplitude_m"] == 0.002
     # From one method to several: qcsim's old files go, the user's stay, nothing temporary is left.
     assert _run(capsys, "run", "--method", "B,C", *SHORT, "--out", "out")[0] == 0
-    assert _tree(tmp_path) == sorted(["out/my_notes.md", f"out/{MANIFEST}",
+    assert _tree(tmp_path) == sorted(["out/my_notes.md", f"out/{MANIFEST}", f"out/{LOCK}",
                                       *[f"out/{m}/{f}" for m in "BC" for f in experiments.RUN_FILES]])
     manifest = read_manifest(tmp_path / "out")
     assert manifest["complete"] and manifest["command"] == "run" and "my_notes.md" not in manifest["files"]
@@ -59,7 +59,7 @@ def test_recording_inside_the_output_folder_is_one_of_its_files(tmp_path, monkey
         assert _run(capsys, "run", *SHORT, "--out", "out", "--rrd", "out/run.rrd")[0] == 0
     assert "run.rrd" in read_manifest(tmp_path / "out")["files"]
     assert output.is_qcsim_recording(tmp_path / "out" / "run.rrd")
-    assert _tree(tmp_path) == sorted([f"out/{f}" for f in (*experiments.RUN_FILES, MANIFEST, "run.rrd")])
+    assert _tree(tmp_path) == sorted([f"out/{f}" for f in (*experiments.RUN_FILES, MANIFEST, LOCK, "run.rrd")])
 
 
 def test_recording_outside_may_replace_only_a_qcsim_recording(tmp_path, monkeypatch, capsys):

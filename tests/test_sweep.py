@@ -7,6 +7,7 @@ import json
 import pytest
 
 from qcsim.errors import QcsimInputError
+from qcsim.outputs.folders import MANIFEST
 from qcsim.studies.sweep import load_plan, run_sweep
 
 SWEEP = """
@@ -60,6 +61,14 @@ def test_local_processes_and_dask_give_the_same_table(tmp_path):
         assert (tmp_path / "local" / name).stat().st_size > 0
 
 
+def _as_a_kill_leaves_it(folder):
+    """The manifest of a sweep killed while it ran: incomplete, results.csv still being written."""
+    manifest = json.loads((folder / MANIFEST).read_text())
+    manifest["complete"] = False
+    manifest["files"]["results.csv"] = None
+    (folder / MANIFEST).write_text(json.dumps(manifest))
+
+
 def test_resume_skips_completed_rows(tmp_path, monkeypatch):
     import qcsim.studies.sweep.execute as sweep_mod
 
@@ -73,6 +82,7 @@ def test_resume_skips_completed_rows(tmp_path, monkeypatch):
     shutil.copytree(tmp_path / "full", partial)
     lines = (tmp_path / "full" / "results.csv").read_text().splitlines(keepends=True)
     (partial / "results.csv").write_text("".join(lines[:3]) + lines[3][:25])
+    _as_a_kill_leaves_it(partial)
     done = {int(line.split(",")[0]) for line in lines[1:3]}
     ran = []
     real = sweep_mod._run_rows

@@ -1,18 +1,25 @@
 """Output folders and files that never cost a user a file.
 
-The rule, for every file-writing flag (`--out` of run, reproduce and sweep, and `--rrd`):
+The rule, for every file-writing flag (`--out` of every command, and `--rrd`):
   * an output folder must be new, empty, or one qcsim made itself: it carries qcsim's manifest
-    (`qcsim-manifest.json`: the files qcsim wrote there, the command, the versions). `.`, `""`,
-    the working folder and its ancestors are refused;
-  * in a folder qcsim made, only the files its manifest lists are replaced or removed; a file of
-    the user's in the way of a new one is an error, and the user's other files stay as they are;
-  * a recording (`--rrd`) outside the output folder may replace only a Rerun recording that qcsim
-    wrote (its application id starts with "qcsim"); inside the output folder it is one of its files;
+    (`qcsim-manifest.json`: each file qcsim wrote there with its size and SHA-256, the command,
+    the versions). `.`, `""`, the working folder and its ancestors are refused;
+  * qcsim replaces or removes only a file it can show it wrote: one the manifest lists whose size
+    and SHA-256 still match. A file that changed since is the user's now and stays (if a new
+    output needs its name, the command stops before anything moves). A manifest that is not one
+    of qcsim's (a malformed entry, a path that leaves the folder) is one line, exit 2;
+  * qcsim never writes, replaces or removes anything through a symbolic link: a folder holding
+    one anywhere below it is refused (qcsim makes none), every file is written under a fresh
+    temporary name and renamed into place (a rename replaces a name, never a link's target);
+  * one command at a time writes a folder: it holds the folder's lock (`.qcsim.lock`, through
+    filelock) from the check to the end; a second command gets one line, exit 2;
   * everything is checked (`check_output_dir`, `check_output_file`) before any simulation runs,
-    then written to a temporary folder or file beside the target and moved into place only when
-    complete; a failure or Ctrl-C while writing removes the temporary copy and any folder that
-    was made for it. The moves themselves run with SIGINT held back, so an interrupt cannot
-    leave a half-replaced folder.
+    then written to a temporary folder inside the target (`.qcsim-PID-XXXXXXXX.tmp`: a short
+    name, so any target name the file system allows works) and moved into place only when
+    complete, with SIGINT held back; a failure while moving puts every file back. A temporary
+    left by a killed command (its PID is dead) is removed by the next command into that folder;
+  * a recording (`--rrd`) outside the output folder may replace only a Rerun recording that qcsim
+    wrote (its application id starts with "qcsim"); inside the output folder it is one of its files.
 """
 
 from __future__ import annotations
@@ -20,20 +27,27 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import hashlib
 import json
 import os
 import pathlib
 import platform
+import re
+import secrets
 import shutil
 import signal
-import tempfile
+import stat
 import threading
 
 from qcsim.errors import QcsimInputError
 
 MANIFEST = "qcsim-manifest.json"
-MANIFEST_FORMAT = 1
+MANIFEST_FORMAT = 2
+LOCK = ".qcsim.lock"
 _RRD_MAGIC = b"RRF2"
+# qcsim's temporary names: its PID (a dead one marks a leftover) and 8 random characters.
+_TEMPORARY = re.compile(r"\.qcsim-(\d+)-[0-9a-z]{8}\.tmp(\.rrd)?")
+_HASH = re.compile(r"[0-9a-f]{64}")
 
 
 def versions() -> dict:
@@ -48,19 +62,59 @@ def versions() -> dict:
             "scipy": scipy.__version__, "python": platform.python_version()}
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class OutputDir:
-    """A checked output folder: `path` (absolute), the flag that named it, and the files qcsim
-    wrote there before (`previous`, relative POSIX paths; empty for a new or empty folder)."""
+    """A checked, locked output folder: `path` (absolute), the flag that named it, the command, the
+    manifest as qcsim last wrote it (None for a new or empty folder) and `owned`: the files qcsim can
+    show it wrote there ({relative POSIX path: {"size", "sha256"}}). `release()` gives the lock back
+    (and removes a folder the check made, if nothing was written into it)."""
 
     path: pathlib.Path
     flag: str
     command: str
     manifest: dict | None = None
+    owned: dict = dataclasses.field(default_factory=dict)
+    lock: object = None
+    made: list = dataclasses.field(default_factory=list)
+    lock_made: bool = False   # the lock file is this command's: it goes again unless outputs came
+    wrote: bool = False      # something of this command's is in the folder now
 
     @property
     def previous(self) -> tuple:
-        return tuple(self.manifest["files"]) if self.manifest else ()
+        """The files qcsim wrote here that are still as it wrote them."""
+        return tuple(sorted(self.owned))
+
+    @property
+    def listed(self) -> tuple:
+        """Every file the manifest names (changed ones and ones being written included)."""
+        return tuple(sorted(self.manifest["files"])) if self.manifest else ()
+
+    def may_continue(self, name: str) -> bool:
+        """Whether the command that writes `name` in place (a sweep's results.csv) may go on with it:
+        it is as qcsim wrote it, or qcsim was still writing it (the manifest says so)."""
+        return name in self.owned or (self.manifest is not None and name in self.manifest["files"]
+                                      and self.manifest["files"][name] is None)
+
+    def release(self) -> None:
+        if self.lock is None:
+            return
+        if self.lock_made and not self.wrote:  # unlinked while held: a newcomer makes a new one
+            with contextlib.suppress(OSError):
+                (self.path / LOCK).unlink()
+        self.lock.release()
+        self.lock = None
+        _remove_made(self.made)
+        with contextlib.suppress(ValueError):
+            _HELD.remove(self)
+
+
+_HELD: list[OutputDir] = []
+
+
+def release_all() -> None:
+    """Give back every folder lock this process still holds (the command line's last step)."""
+    for target in list(_HELD):
+        target.release()
 
 
 def _absolute(text, flag) -> pathlib.Path:
@@ -80,50 +134,244 @@ def _check_parents(path: pathlib.Path, flag: str) -> None:
             return
 
 
-def read_manifest(folder: pathlib.Path) -> dict | None:
-    """qcsim's manifest of `folder`, or None if there is none or it is not one of qcsim's."""
+def _check_name_lengths(path: pathlib.Path, flag: str, names=()) -> None:
+    """Every name qcsim will make fits the file system (checked now, not after the simulation)."""
+    existing = next((p for p in (path, *path.parents) if p.is_dir()), pathlib.Path("/"))
     try:
-        data = json.loads((folder / MANIFEST).read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
+        limit = os.pathconf(existing, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    for name in (path.name, *(part for n in names for part in pathlib.PurePosixPath(n).parts)):
+        if len(os.fsencode(name)) > limit:
+            raise QcsimInputError(flag, str(path), f"names of at most {limit} bytes ({name[:40]}… has "
+                                                   f"{len(os.fsencode(name))})")
+
+
+def _link_below(folder: pathlib.Path) -> pathlib.Path | None:
+    """The first symbolic link anywhere below `folder` (links are never followed), or None."""
+    for root, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            if os.path.islink(os.path.join(root, name)):
+                return pathlib.Path(root, name)
+    return None
+
+
+def _refuse_links(folder: pathlib.Path, flag: str) -> None:
+    link = _link_below(folder)
+    if link is not None:
+        raise QcsimInputError(flag, str(folder), f"a folder without symbolic links ({link} is one; qcsim never "
+                                                 "writes through a link and makes none); nothing was changed")
+
+
+def digest(path: pathlib.Path) -> dict:
+    """{"size": bytes, "sha256": hex} of a regular file, read without following a link."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+            raise OSError(f"{path} is not a regular file")
+        h = hashlib.file_digest(f, "sha256")
+        return {"size": f.tell(), "sha256": h.hexdigest()}
+
+
+def _matches(path: pathlib.Path, records) -> dict | None:
+    """The record among `records` that the file at `path` still matches (size first, then SHA-256)."""
+    try:
+        info = os.lstat(path)
+    except OSError:
         return None
-    if not (isinstance(data, dict) and data.get("qcsim_manifest") == MANIFEST_FORMAT
-            and isinstance(data.get("files"), list) and all(isinstance(f, str) for f in data["files"])):
+    wanted = [r for r in records if r and stat.S_ISREG(info.st_mode) and r["size"] == info.st_size]
+    if not wanted:
         return None
-    if any(f.startswith("/") or ".." in pathlib.PurePosixPath(f).parts for f in data["files"]):
-        return None  # a manifest must only ever name files inside its own folder
-    return data
+    try:
+        now = digest(path)
+    except OSError:
+        return None
+    return next((r for r in wanted if r["sha256"] == now["sha256"]), None)
+
+
+def _valid_name(name) -> bool:
+    if not isinstance(name, str) or not name or "\\" in name or "\x00" in name:
+        return False
+    parts = pathlib.PurePosixPath(name).parts
+    return (not name.startswith("/") and pathlib.PurePosixPath(name).as_posix() == name
+            and all(p not in (".", "..") for p in parts) and parts[0] not in (MANIFEST, LOCK)
+            and not _TEMPORARY.fullmatch(parts[0]))
+
+
+def _valid_record(record) -> bool:
+    """A file's record: {"size", "sha256"} as written; None while its command is writing it."""
+    if record is None:
+        return True
+    return (isinstance(record, dict) and set(record) == {"size", "sha256"} and isinstance(record["size"], int)
+            and not isinstance(record["size"], bool) and record["size"] >= 0
+            and isinstance(record["sha256"], str) and bool(_HASH.fullmatch(record["sha256"])))
+
+
+def _no_duplicate_keys(pairs):
+    keys = [k for k, _ in pairs]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"a key appears twice: {sorted(k for k in set(keys) if keys.count(k) > 1)[0]!r}")
+    return dict(pairs)
+
+
+def read_manifest(folder: pathlib.Path, flag: str = "--out") -> dict | None:
+    """qcsim's manifest of `folder`, checked entry by entry; None if there is none. A manifest of
+    an older qcsim (a list of names) owns nothing: its files cannot be shown to be qcsim's.
+    Anything else is one line (QcsimInputError naming the entry), before anything moves."""
+    path = folder / MANIFEST
+    if not os.path.lexists(path):
+        return None
+
+    def bad(why):
+        return QcsimInputError(flag, str(folder), f"a folder whose {MANIFEST} is qcsim's ({why}); nothing was changed")
+
+    if os.path.islink(path) or not path.is_file():
+        raise bad("it is not a regular file")
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"), object_pairs_hook=_no_duplicate_keys)
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        raise bad(f"it is not JSON: {e}") from None
+    if not isinstance(data, dict) or data.get("qcsim_manifest") not in (1, MANIFEST_FORMAT):
+        raise bad("no qcsim_manifest format")
+    files = data.get("files")
+    if data["qcsim_manifest"] == 1 and isinstance(files, list):  # names without sizes or hashes
+        files = {name: None for name in files}
+    if not isinstance(files, dict):
+        raise bad("files is not a table of names")
+    for name, record in files.items():
+        if not _valid_name(name):
+            raise bad(f"entry {name!r} is not a relative path inside the folder")
+        if not _valid_record(record):
+            raise bad(f"entry {name!r} has no valid size and sha256")
+    previous = data.get("replaced", {})
+    if not isinstance(previous, dict) or not all(n in files and _valid_record(r) for n, r in previous.items()):
+        raise bad("replaced is not a table of listed files")
+    tops = {}
+    for name in files:
+        for depth, part in enumerate(pathlib.PurePosixPath(name).parts):
+            kind = "file" if depth == len(pathlib.PurePosixPath(name).parts) - 1 else "folder"
+            prefix = "/".join(pathlib.PurePosixPath(name).parts[:depth + 1])
+            if tops.setdefault(prefix, kind) != kind:
+                raise bad(f"{prefix!r} is listed both as a file and as a folder")
+    return {**data, "files": files, "replaced": previous}
+
+
+def _owned(folder: pathlib.Path, manifest: dict | None) -> dict:
+    """The listed files that are still as qcsim wrote them (or as it wrote them before, for a
+    commit that was cut short: its `replaced` records)."""
+    if manifest is None:
+        return {}
+    owned = {}
+    for name, record in manifest["files"].items():
+        match = _matches(folder / name, [record, manifest["replaced"].get(name)])
+        if match is not None:
+            owned[name] = match
+    return owned
+
+
+def _is_dead(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
+def remove_stale_temporaries(folder: pathlib.Path) -> None:
+    """qcsim's own temporaries in `folder` whose command is gone (a dead PID in their name)."""
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            m = _TEMPORARY.fullmatch(entry.name)
+            if m is None or int(m.group(1)) == os.getpid() or not _is_dead(int(m.group(1))):
+                continue
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path, ignore_errors=True)  # never follows a link inside
+            else:
+                with contextlib.suppress(OSError):
+                    os.unlink(entry.path)
+
+
+def _temporary_name(suffix: str = "") -> str:
+    alphabet = "0123456789abcdefghijklmnopqrstuvwxyz"
+    return f".qcsim-{os.getpid()}-{''.join(secrets.choice(alphabet) for _ in range(8))}.tmp{suffix}"
+
+
+def _lock(path: pathlib.Path, flag: str):
+    """This folder's lock, held now or one line: another command is writing it."""
+    import filelock
+
+    lock = filelock.FileLock(path / LOCK, timeout=0)
+    try:
+        lock.acquire()
+    except filelock.Timeout:
+        raise QcsimInputError(flag, str(path), "a folder no other qcsim command is writing (one holds its lock "
+                                               "now; wait for it to end); nothing was changed") from None
+    except OSError as e:
+        raise QcsimInputError(flag, str(path), f"a folder where qcsim can hold its lock {LOCK} "
+                                               f"({e.strerror or e})") from None
+    return lock
+
+
+def _is_empty(path: pathlib.Path) -> bool:
+    """Nothing in it but qcsim's lock and its temporaries."""
+    return all(name == LOCK or _TEMPORARY.fullmatch(name) for name in os.listdir(path))
 
 
 def check_output_dir(text, *, flag: str = "--out", command: str = "run", names=()) -> OutputDir:
-    """Check an output folder before anything runs (see the module docstring). `names` are the
-    top-level names the command will write; one that exists and is not qcsim's is an error now."""
+    """Check an output folder before anything runs (see the module docstring) and take its lock
+    (made, if it is new). `names` are the paths the command will write; one that exists and is
+    not qcsim's is an error now. Give the lock back with `release()` (output_dir does)."""
     path = _absolute(text, flag)
     cwd = pathlib.Path.cwd().resolve()
     if str(text).strip() in (".", "./") or path.resolve() == cwd or path.resolve() in cwd.parents:
         raise QcsimInputError(flag, str(text), "a folder of its own, not the working folder or one of its parents")
     _check_parents(path, flag)
+    _check_name_lengths(path, flag, names)
     if path.is_symlink():
         raise QcsimInputError(flag, str(path), "a folder, not a symbolic link")
-    if not path.exists():
-        return OutputDir(path, flag, command)
-    if not path.is_dir():
-        raise QcsimInputError(flag, str(path), "a folder (this is an existing file; qcsim will not replace it)")
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise QcsimInputError(flag, str(path), "a writable folder")
-    entries = list(path.iterdir())
-    if not entries:
-        return OutputDir(path, flag, command)
-    manifest = read_manifest(path)
-    if manifest is None:
+    if path.exists():
+        if not path.is_dir():
+            raise QcsimInputError(flag, str(path), "a folder (this is an existing file; qcsim will not replace it)")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise QcsimInputError(flag, str(path), "a writable folder")
+        if not _is_empty(path) and not os.path.lexists(path / MANIFEST):  # before the lock: it would add a file
+            raise QcsimInputError(flag, str(path), "a new or empty folder, or one qcsim wrote (it holds files that "
+                                                   f"are not qcsim's and has no {MANIFEST}); nothing was changed")
+        if os.path.islink(path / LOCK):
+            _refuse_links(path, flag)
+    target = OutputDir(path, flag, command, made=_make_parents(path / LOCK))
+    target.lock_made = not os.path.lexists(path / LOCK)
+    try:
+        target.lock = _lock(path, flag)
+        _HELD.append(target)
+        _inspect(target, names)
+    except BaseException:
+        target.release()
+        _remove_made(target.made)
+        raise
+    return target
+
+
+def _inspect(target: OutputDir, names) -> None:
+    """Under the lock: no links, a manifest of qcsim's, what it owns, nothing of the user's in the way."""
+    path, flag = target.path, target.flag
+    remove_stale_temporaries(path)
+    _refuse_links(path, flag)
+    if _is_empty(path):
+        return
+    target.manifest = read_manifest(path, flag)
+    if target.manifest is None:
         raise QcsimInputError(flag, str(path), "a new or empty folder, or one qcsim wrote (it holds files that "
                                                f"are not qcsim's and has no {MANIFEST}); nothing was changed")
-    previous = tuple(manifest["files"])
-    ours = {pathlib.PurePosixPath(f).parts[0] for f in previous} | {MANIFEST}
+    target.owned = _owned(path, target.manifest)
+    ours = {pathlib.PurePosixPath(f).parts[0] for f in target.listed if target.may_continue(f)} | {MANIFEST}
     for name in names:
-        if name not in ours and (path / name).exists():
+        top = pathlib.PurePosixPath(name).parts[0]
+        if top not in ours and os.path.lexists(path / top):
             raise QcsimInputError(flag, str(path), f"a folder where qcsim can write {name} (it exists and "
-                                                   "is not qcsim's); nothing was changed")
-    return OutputDir(path, flag, command, manifest)
+                                                   "is not qcsim's, or changed since qcsim wrote it); nothing was changed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,12 +386,15 @@ class OutputFile:
 
 def is_qcsim_recording(path: pathlib.Path) -> bool:
     """A Rerun recording written by qcsim: the .rrd magic, and an application id "qcsim…" in the
-    stream's first message (the store info)."""
+    stream's first message (the store info). A link is never one."""
     try:
-        with open(path, "rb") as f:
-            head = f.read(4096)
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0) | os.O_NONBLOCK)
     except OSError:
         return False
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+            return False
+        head = f.read(4096)
     return head.startswith(_RRD_MAGIC) and b"qcsim" in head
 
 
@@ -153,19 +404,22 @@ def check_output_file(text, *, flag: str = "--rrd", out: OutputDir | None = None
     `out` itself (a recording may not take one of them)."""
     path = _absolute(text, flag)
     _check_parents(path, flag)
-    if path.is_dir():
+    _check_name_lengths(path, flag)
+    if path.is_dir() and not path.is_symlink():
         raise QcsimInputError(flag, str(path), "a file (this is a folder)")
     if suffix and path.suffix != suffix:
         raise QcsimInputError(flag, str(text), f"a file name ending in {suffix}")
     inside = None
     if out is not None and out.path in path.parents:
         inside = path.relative_to(out.path).as_posix()
-        if inside == MANIFEST or pathlib.PurePosixPath(inside).parts[0] in set(reserved):
+        if inside == MANIFEST or pathlib.PurePosixPath(inside).parts[0] in set(reserved) or not _valid_name(inside):
             raise QcsimInputError(flag, str(path), f"a name that qcsim does not write itself in {out.path}")
-        if path.exists() and inside not in out.previous:
+        if os.path.lexists(path) and inside not in out.owned:
             raise QcsimInputError(flag, str(path), "a new file (this one exists and is not qcsim's)")
         return OutputFile(path, flag, inside)
-    if path.exists() and not (path.is_file() and is_qcsim_recording(path)):
+    if path.is_symlink():
+        raise QcsimInputError(flag, str(path), "a file, not a symbolic link (qcsim never writes through one)")
+    if path.exists() and not is_qcsim_recording(path):
         raise QcsimInputError(flag, str(path), "a new file, or a recording qcsim wrote (this file is neither); "
                                                "nothing was changed")
     return OutputFile(path, flag, None)
@@ -173,11 +427,11 @@ def check_output_file(text, *, flag: str = "--rrd", out: OutputDir | None = None
 
 @contextlib.contextmanager
 def _interrupts_held():
-    """Hold SIGINT back while files are moved into place (the moves take milliseconds)."""
+    """Hold SIGINT and SIGTERM back while files are moved into place (the moves take milliseconds)."""
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         yield
     finally:
@@ -188,7 +442,7 @@ def _make_parents(path: pathlib.Path) -> list[pathlib.Path]:
     """Create the missing parents of `path`; return the ones made (deepest first)."""
     made = []
     for parent in path.parents:
-        if parent.exists():
+        if parent.exists() or parent.is_symlink():
             break
         made.append(parent)
     for parent in reversed(made):
@@ -203,80 +457,174 @@ def _remove_made(made) -> None:
 
 
 def _files_under(folder: pathlib.Path) -> list[str]:
-    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+    """The files a command wrote into its temporary folder; a link or a special file there is refused."""
+    out = []
+    for p in folder.rglob("*"):
+        if p.is_symlink() or not (p.is_file() or p.is_dir()):
+            raise OSError(f"{p} is not a regular file (a link or a special file among the outputs)")
+        if p.is_file():
+            out.append(p.relative_to(folder).as_posix())
+    return sorted(out)
 
 
-def write_json_atomic(path: pathlib.Path, data) -> None:
-    """Write JSON beside `path`, then move it over `path` (a reader sees the old or the new whole)."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        write_json(tmp, data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+def _make_temporary_dir(parent: pathlib.Path) -> pathlib.Path:
+    while True:
+        tmp = parent / _temporary_name()
+        try:
+            tmp.mkdir()
+        except FileExistsError:
+            continue
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)
+        return tmp
 
 
-def manifest_document(target: OutputDir, files, *, complete: bool, extra: dict | None = None) -> dict:
+def _temporary_file(parent: pathlib.Path, suffix: str = "") -> pathlib.Path:
+    """A new, empty file of ours in `parent` (created exclusively: never an existing name or a link)."""
+    while True:
+        tmp = parent / _temporary_name(suffix)
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+
+
+def write_json(path, data) -> None:
+    with open(path, "w") as f:
+        json.dump(data, f, indent=2, allow_nan=False)
+        f.write("\n")
+
+
+def manifest_document(target: OutputDir, files: dict, *, complete: bool, extra: dict | None = None,
+                      replaced: dict | None = None) -> dict:
+    """files: {name: {"size", "sha256"}, or None while it is being written}."""
     return {"qcsim_manifest": MANIFEST_FORMAT, "command": target.command, "complete": complete,
-            "versions": versions(), "files": sorted(files), **(extra or {})}
+            "versions": versions(), "files": dict(sorted(files.items())), "replaced": dict(sorted((replaced or {}).items())),
+            **(extra or {})}
+
+
+def write_manifest(target: OutputDir, doc: dict) -> None:
+    """The folder's manifest, replaced whole (a reader sees the old or the new one), and remembered
+    as what the folder must still hold when the command commits."""
+    replace_file(target, MANIFEST, lambda tmp: write_json(tmp, doc))
+    target.manifest = read_manifest(target.path, target.flag)
+
+
+def replace_file(target: OutputDir, name: str, write) -> None:
+    """Write one file of qcsim's in place in a locked folder: `write(tmp)` fills a new temporary
+    file beside it, which then replaces `name` (a file qcsim owns, or a new name; never a link)."""
+    final = target.path / name
+    if os.path.islink(final) or (os.path.lexists(final) and not final.is_file()):
+        raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} (it is a link "
+                                                             "or a folder); nothing was changed")
+    tmp = _temporary_file(target.path)
+    try:
+        write(tmp)
+        os.replace(tmp, final)
+        target.wrote = True
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def open_append(target: OutputDir, name: str):
+    """A file of qcsim's in a locked folder opened to append (made if missing), never through a link."""
+    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(target.path / name, flags, 0o666)
+    except OSError as e:
+        raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} "
+                                                             f"({e.strerror or e}); nothing was changed") from None
+    target.wrote = True
+    return os.fdopen(fd, "a", newline="")
 
 
 @contextlib.contextmanager
-def output_dir(target: OutputDir, *, extra: dict | None = None):
-    """Yield a temporary folder beside `target.path`; when the block completes, its files replace
-    qcsim's files in the target (see the module docstring). On error nothing in the target changes."""
-    made = _make_parents(target.path)
+def output_dir(target: OutputDir, *, extra: dict | None = None, kept=()):
+    """Yield a temporary folder inside `target.path`; when the block completes, its files replace
+    qcsim's files in the target (see the module docstring). On error nothing in the target changes.
+    kept: files the command wrote in place itself (a sweep's results.csv), listed with their hashes.
+    The folder's lock is given back at the end."""
     try:
-        tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{target.path.name}.tmp-", dir=target.path.parent))
-    except BaseException:
-        _remove_made(made)
-        raise
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
-        yield tmp
-        files = _files_under(tmp)
-        if MANIFEST in files:
-            raise QcsimInputError(target.flag, str(target.path), f"outputs that do not include {MANIFEST}")
-        with _interrupts_held():
-            _commit(target, tmp, files, extra)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        _remove_made(made)
-        raise
+        tmp = _make_temporary_dir(target.path)
+        try:
+            yield tmp
+            files = _files_under(tmp)
+            if MANIFEST in files or LOCK in files:
+                raise QcsimInputError(target.flag, str(target.path), f"outputs that do not include {MANIFEST}")
+            with _interrupts_held():
+                _commit(target, tmp, files, extra, kept)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    finally:
+        target.release()
 
 
-def _commit(target: OutputDir, tmp: pathlib.Path, files, extra) -> None:
+def _commit(target: OutputDir, tmp: pathlib.Path, files, extra, kept) -> None:
+    """Move `files` from `tmp` into the locked target; every step undone if one fails."""
     path = target.path
-    if not path.exists() or (path.is_dir() and not any(path.iterdir())):
-        write_json(tmp / MANIFEST, manifest_document(target, files, complete=True, extra=extra))
-        os.replace(tmp, path)  # a new folder, or onto an empty one: one atomic rename
-        return
-    current = read_manifest(path)
-    if current is None or tuple(current["files"]) != target.previous:
-        raise QcsimInputError(target.flag, str(path), "a folder that did not change while qcsim ran")
-    previous = set(target.previous)
+    if _link_below(path) is not None or read_manifest(path, target.flag) != target.manifest:
+        raise QcsimInputError(target.flag, str(path), "a folder that did not change while qcsim ran (its manifest "
+                                                      "or links changed); nothing was changed")
+    owned = _owned(path, target.manifest)  # again: a file changed during the run is the user's now
+    new = {name: digest(tmp / name) for name in files}
     for name in files:  # a file or folder of the user's in the way: stop before anything moves
         rel = pathlib.PurePosixPath(name)
-        for part in [*reversed(rel.parents[:-1]), rel]:
-            p = path / part
-            in_the_way = p.is_file() and (part != rel or name not in previous) or (part == rel and p.is_dir())
-            if in_the_way:
+        for part in rel.parents[:-1][::-1]:
+            if os.path.lexists(path / part) and not (path / part).is_dir():
                 raise QcsimInputError(target.flag, str(path), f"a folder where qcsim can write {name} "
-                                                              f"({p} is not qcsim's); nothing was changed")
-    write_json_atomic(path / MANIFEST, manifest_document(target, previous | set(files), complete=False, extra=extra))
-    for name in files:
-        (path / name).parent.mkdir(parents=True, exist_ok=True)
-        os.replace(tmp / name, path / name)
-    for name in sorted(previous - set(files)):
-        with contextlib.suppress(FileNotFoundError):
-            (path / name).unlink()
+                                                              f"({path / part} is not qcsim's); nothing was changed")
+        if os.path.lexists(path / rel) and name not in owned:
+            raise QcsimInputError(target.flag, str(path), f"a folder where qcsim can write {name} "
+                                                          f"({path / rel} is not qcsim's); nothing was changed")
+    kept_records = {name: digest(path / name) for name in kept}
+    old_doc, wrote_before = target.manifest, target.wrote
+    old_bytes = (path / MANIFEST).read_bytes() if old_doc is not None else None
+    set_aside = sorted(set(owned) - set(kept))  # every old file of qcsim's: replaced or removed
+    write_manifest(target, manifest_document(target, {**owned, **new, **kept_records}, complete=False,
+                                             extra=extra, replaced={n: owned[n] for n in files if n in owned}))
+    backup = tmp / ".replaced"
+    moved_old, moved_new, made = [], [], []
+    try:
+        for name in set_aside:
+            (backup / name).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(path / name, backup / name)
+            moved_old.append(name)
+        for name in files:
+            for parent in pathlib.PurePosixPath(name).parents[:-1][::-1]:
+                if not (path / parent).is_dir():
+                    (path / parent).mkdir()
+                    made.append(path / parent)
+            os.replace(tmp / name, path / name)
+            moved_new.append(name)
+    except BaseException:
+        for name in reversed(moved_new):
+            with contextlib.suppress(OSError):
+                os.replace(path / name, tmp / name)
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        for name in moved_old:
+            with contextlib.suppress(OSError):
+                (path / name).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(backup / name, path / name)
+        with contextlib.suppress(OSError, QcsimInputError):
+            if old_bytes is None:
+                (path / MANIFEST).unlink()
+            else:  # the manifest as it was, byte for byte
+                replace_file(target, MANIFEST, lambda tmp: tmp.write_bytes(old_bytes))
+        target.manifest, target.wrote = old_doc, wrote_before
+        raise
+    for name in set_aside:  # folders left empty by qcsim's own files, deepest first
+        if name in new:
+            continue
         for parent in pathlib.PurePosixPath(name).parents[:-1]:
             with contextlib.suppress(OSError):
-                (path / parent).rmdir()  # only folders left empty by qcsim's own files
-    write_json_atomic(path / MANIFEST, manifest_document(target, files, complete=True, extra=extra))
-    shutil.rmtree(tmp, ignore_errors=True)
+                (path / parent).rmdir()
+    write_manifest(target, manifest_document(target, {**new, **kept_records}, complete=True, extra=extra))
 
 
 @contextlib.contextmanager
@@ -287,17 +635,18 @@ def output_file(target: OutputFile | None):
         yield None, lambda: None
         return
     made = _make_parents(target.path)
-    fd, name = tempfile.mkstemp(prefix=f".{target.path.name}.tmp-", suffix=target.path.suffix,
-                                dir=target.path.parent)
-    os.close(fd)
-    tmp = pathlib.Path(name)
+    remove_stale_temporaries(target.path.parent)
+    tmp = _temporary_file(target.path.parent, target.path.suffix)
     done = []
 
     def commit():
+        if target.path.is_symlink() or (target.path.exists() and not is_qcsim_recording(target.path)):
+            raise QcsimInputError(target.flag, str(target.path), "a new file, or a recording qcsim wrote (it "
+                                                                 "changed while qcsim ran); nothing was changed")
         with _interrupts_held():
             umask = os.umask(0)
             os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private
+            os.chmod(tmp, 0o666 & ~umask)
             os.replace(tmp, target.path)
         done.append(True)
 
@@ -307,12 +656,6 @@ def output_file(target: OutputFile | None):
         if not done:
             tmp.unlink(missing_ok=True)
             _remove_made(made)
-
-
-def write_json(path, data) -> None:
-    with open(path, "w") as f:
-        json.dump(data, f, indent=2, allow_nan=False)
-        f.write("\n")
 
 
 def write_columns_csv(path, columns: dict) -> None:

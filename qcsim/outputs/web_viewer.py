@@ -20,9 +20,23 @@ import time
 import urllib.parse
 
 from qcsim.errors import MissingViewer, QcsimInputError
+from qcsim.lifetime import signal_on_parent_death
 
 HOST = "127.0.0.1"
 START_TIMEOUT_S = 30.0
+
+
+def rerun_command() -> list[str]:
+    """The Rerun viewer's program: rerun-sdk's binary itself where it ships one (so that the server
+    is qcsim's own child, not a wrapper's), else `python -m rerun`."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin and "RERUN_CLI_PATH" not in os.environ:
+        binary = os.path.join(os.path.dirname(spec.origin), "rerun.exe" if sys.platform.startswith("win") else "rerun")
+        if os.access(binary, os.X_OK):
+            return [binary]
+    return [sys.executable, "-m", "rerun"]
 
 
 def free_port() -> int:
@@ -84,15 +98,16 @@ class WebViewer:
         return f"ssh -L {self.web_port}:{HOST}:{self.web_port} -L {self.grpc_port}:{HOST}:{self.grpc_port} HOST"
 
     def start(self) -> "WebViewer":
-        command = [sys.executable, "-m", "rerun", "--serve-web", "--bind", HOST, "--port", str(self.grpc_port),
+        command = [*rerun_command(), "--serve-web", "--bind", HOST, "--port", str(self.grpc_port),
                    "--web-viewer-port", str(self.web_port)]
         if self.rrd is not None:
             command.append(str(self.rrd))
         # Its log goes to a file, not a pipe: a pipe nobody reads would stall a server that runs for days.
         self._log = tempfile.TemporaryFile()
-        # Its own process group: `python -m rerun` runs the viewer binary as a child, and both must end.
+        # Its own process group (a wrapper's child ends with it), and a signal from the kernel should
+        # qcsim die without a word (kill -9): the server never outlives qcsim.
         self.process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
-                                        start_new_session=True)
+                                        start_new_session=True, preexec_fn=signal_on_parent_death)
         deadline = time.monotonic() + START_TIMEOUT_S
         while not (_listening(self.web_port) and _listening(self.grpc_port)):
             if self.process.poll() is not None:

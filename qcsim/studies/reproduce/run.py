@@ -83,14 +83,6 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
     """
-    with _side_process() as side:
-        return _reproduce(out_dir, side, duration_s=duration_s, transient_s=transient_s, tune_evals=tune_evals,
-                          command_line=command_line, controllers=controllers, explain=explain,
-                          fit_iterations=fit_iterations)
-
-
-def _reproduce(out_dir, side, *, duration_s, transient_s, tune_evals, command_line, controllers, explain,
-               fit_iterations) -> dict:
     from qcsim.errors import QcsimInputError
     from qcsim.sim.plugins import label, spec_of
 
@@ -100,6 +92,17 @@ def _reproduce(out_dir, side, *, duration_s, transient_s, tune_evals, command_li
         raise QcsimInputError("--controller", ",".join(names), "controllers whose names differ from each other "
                                                                "and from A, B, C, D (one table column each)")
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
+    try:
+        with _side_process() as side:
+            return _reproduce(target, specs, side, duration_s=duration_s, transient_s=transient_s,
+                              tune_evals=tune_evals, command_line=command_line, explain=explain,
+                              fit_iterations=fit_iterations)
+    finally:
+        target.release()
+
+
+def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, command_line, explain,
+               fit_iterations) -> dict:
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
     with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred

@@ -10,7 +10,8 @@ import pathlib
 import sys
 
 from qcsim.errors import QcsimInputError
-from qcsim.outputs.folders import MANIFEST, OutputDir, check_output_dir, manifest_document, write_json_atomic
+from qcsim.outputs.folders import (OutputDir, check_output_dir, manifest_document, open_append, output_dir, replace_file,
+                                   write_json, write_manifest)
 from qcsim.sim.metrics import RMS_COLUMNS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for
 from qcsim.studies.sweep.summary import _write_parquet, plot_distributions, summarise, valid_rows
@@ -39,24 +40,36 @@ def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> 
     return {int(r["row"]) for r in valid_rows(results_csv, plan)[1]}
 
 def prepare_sweep(plan: SweepPlan, out_dir, *, resume: bool = False) -> OutputDir:
-    """Check the sweep's folder before any run: new, empty, or this sweep's own (module docstring)."""
+    """Check the sweep's folder before any run and take its lock: new, empty, or this sweep's own
+    (module docstring); to resume, its results.csv must be as the sweep left it."""
     if isinstance(out_dir, OutputDir):
         return out_dir
     target = check_output_dir(out_dir, command="sweep", names=OUTPUT_NAMES)
+    try:
+        _check_sweep_folder(target, plan, resume)
+    except BaseException:
+        target.release()
+        raise
+    return target
+
+
+def _check_sweep_folder(target: OutputDir, plan: SweepPlan, resume: bool) -> None:
     manifest = target.manifest
     if manifest is None:
-        return target
+        return
     if manifest.get("command") != "sweep":
         raise QcsimInputError("--out", str(target.path), f"a sweep's folder (this one was written by "
                                                          f"`qcsim {manifest.get('command')}`); nothing was changed")
-    if "results.csv" in target.previous and not resume:
+    if "results.csv" in target.listed and not resume:
         raise QcsimInputError("--out", str(target.path), "a folder without a sweep's results, or --resume to "
                                                          "continue it; nothing was changed")
     if resume and manifest.get("plan_fingerprint") != plan.fingerprint:
         raise QcsimInputError("--resume", str(target.path), "the same sweep plan as the folder's (the sweep file "
                                                             "changed: other rows, settings or draws); nothing "
                                                             "was changed")
-    return target
+    if resume and "results.csv" in target.listed and not target.may_continue("results.csv"):
+        raise QcsimInputError("--resume", str(target.path), "a folder whose results.csv is as the sweep left it "
+                                                            "(it changed since); nothing was changed")
 
 def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = None, resume: bool = False,
               progress: bool = True, command_line=None) -> dict:
@@ -67,19 +80,29 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
     from tqdm import tqdm
 
     target = prepare_sweep(plan, out_dir, resume=resume)
+    try:
+        return _run_in(target, plan, executor=executor, workers=workers, progress=progress,
+                       extra={"command_line": command_line, "plan_fingerprint": plan.fingerprint})
+    finally:
+        target.release()
+
+
+def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, extra) -> dict:
+    """The sweep in its locked folder: results.csv and sweep.toml in place (a crash keeps every
+    completed row), the rest committed at the end."""
+    from tqdm import tqdm
+
     out = target.path
-    results_csv, failures_csv = out / "results.csv", out / "failures.csv"
+    results_csv = out / "results.csv"
     fields = ["row", *plan.setting_paths, *RESULT_FIELDS]
-    extra = {"command_line": command_line, "plan_fingerprint": plan.fingerprint}
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / MANIFEST, manifest_document(target, {*target.previous, "results.csv", "sweep.toml"},
-                                                        complete=False, extra=extra))
-    _write_text_atomic(out / "sweep.toml", plan.text)
+    write_manifest(target, manifest_document(target, {**target.owned, "results.csv": None, "sweep.toml": None},
+                                             complete=False, extra=extra))
+    replace_file(target, "sweep.toml", lambda tmp: tmp.write_text(plan.text))
     header, kept = valid_rows(results_csv, plan)
     if header != fields:
         kept = []
     if not results_csv.exists() or header != fields or len(kept) != _data_lines(results_csv):
-        _rewrite_csv(results_csv, fields, kept)  # drop rows cut short, keep the complete ones
+        replace_file(target, "results.csv", lambda tmp: _write_csv(tmp, fields, kept))  # drop rows cut short
     done = {int(r["row"]) for r in kept}
     todo = [r for r in plan.rows if r[0] not in done]
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
@@ -90,7 +113,7 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
     bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
     interrupted = False
     try:
-        with results_csv.open("a", newline="") as f:
+        with open_append(target, "results.csv") as f:
             writer = csv.DictWriter(f, fieldnames=fields)
             futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
             for future in concurrent.futures.as_completed(futures):
@@ -116,21 +139,16 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
                 for process in list((getattr(executor, "_processes", None) or {}).values()):
                     process.terminate()
             executor.shutdown(wait=not interrupted, cancel_futures=True)
-    if failures:
-        tmp = out / ".failures.csv.tmp"
-        with tmp.open("w", newline="") as f:
-            csv.writer(f).writerows([("row", "error"), *failures])
-        os.replace(tmp, failures_csv)
-    elif "failures.csv" in target.previous:
-        failures_csv.unlink(missing_ok=True)  # qcsim's own, from an earlier try: every row has now completed
     summary = summarise(results_csv)
     summary["failed_rows"] = [row for row, _ in failures]
-    write_json_atomic(out / "summary.json", summary)
-    _write_parquet(results_csv, out / "results.parquet")
-    plot_distributions(results_csv, out / "distribution.png")
-    files = ["results.csv", "sweep.toml", "summary.json", "results.parquet", "distribution.png"]
-    files += ["failures.csv"] if failures else []
-    write_json_atomic(out / MANIFEST, manifest_document(target, files, complete=True, extra=extra))
+    # An earlier try's failures.csv goes with the commit when every row has now completed.
+    with output_dir(target, extra=extra, kept=("results.csv", "sweep.toml")) as tmp:
+        if failures:
+            with (tmp / "failures.csv").open("w", newline="") as f:
+                csv.writer(f).writerows([("row", "error"), *failures])
+        write_json(tmp / "summary.json", summary)
+        _write_parquet(results_csv, tmp / "results.parquet")
+        plot_distributions(results_csv, tmp / "distribution.png")
     return summary
 
 def worker_signals() -> None:
@@ -138,22 +156,18 @@ def worker_signals() -> None:
     die quietly when it terminates them (not as the parent's SIGTERM-as-Ctrl-C, which forking copies)."""
     import signal
 
+    from qcsim.lifetime import end_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    end_with_parent()  # kill -9 of qcsim ends them too
 
 def _data_lines(path: pathlib.Path) -> int:
     with path.open(newline="") as f:
         return max(0, sum(1 for _ in csv.reader(f)) - 1)
 
-def _rewrite_csv(path: pathlib.Path, fields, rows) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as f:
+def _write_csv(path: pathlib.Path, fields, rows) -> None:
+    with path.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, path)
-
-def _write_text_atomic(path: pathlib.Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

@@ -1,0 +1,58 @@
+"""Child processes that end with qcsim: sweep workers, the reproduction's side process, the Rerun
+web viewer's server. Without this, `kill -9` of qcsim (which no handler can see) would leave them
+running: a worker computing for nobody, a server still serving on its port.
+
+Two mechanisms, because each covers what the other cannot:
+  * Linux's parent-death signal (`prctl(PR_SET_PDEATHSIG)`), set in the child before it runs its
+    program: the kernel signals the child the moment its parent dies; it survives `exec`, so it
+    also holds for a server binary started directly;
+  * for Python workers, a watcher thread that sees the parent go (its parent PID changes when it
+    is re-parented) and ends the worker within `WATCH_PERIOD_S`, on any POSIX system.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+import threading
+
+WATCH_PERIOD_S = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def _prctl():
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _prctl()  # loaded here, so that a child between fork and exec only makes the call
+
+
+def signal_on_parent_death(signum: int = signal.SIGTERM) -> bool:
+    """Ask the kernel to send `signum` to this process when its parent dies (Linux; elsewhere a
+    no-op returning False). Fit for `subprocess.Popen(preexec_fn=...)`: one system call."""
+    return _PRCTL is not None and _PRCTL(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0) == 0
+
+
+def end_with_parent() -> None:
+    """For a worker process (an executor's initializer): end it when its parent dies, at once on
+    Linux (SIGKILL from the kernel), else within WATCH_PERIOD_S (a daemon watcher thread)."""
+    parent = os.getppid()
+    signal_on_parent_death(signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch():
+        while True:
+            threading.Event().wait(WATCH_PERIOD_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="qcsim-parent-watch", daemon=True).start()
