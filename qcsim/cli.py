@@ -266,9 +266,9 @@ def _cmd_run(args) -> int:
     if len(set(labels)) != len(labels):
         raise QcsimInputError("--controller", ",".join(labels), "controllers with different names (each gets DIR/NAME/)")
     # Every output checked before any run: nothing runs that could not be written.
-    names = RUN_FILES if len(configs) == 1 else tuple(labels)
+    names = RUN_FILES if len(configs) == 1 else tuple(f"{label}/{name}" for label in labels for name in RUN_FILES)
     out = check_output_dir(args.out, command="run", names=names)
-    rrd = check_output_file(args.rrd, out=out, reserved=names) if args.rrd else None
+    rrd = check_output_file(args.rrd, out=out, reserved=RUN_FILES if len(configs) == 1 else labels) if args.rrd else None
     _check_viewer_flags(args)
     for config in configs:
         for warning in warnings_for(config):

@@ -143,3 +143,15 @@ def test_web_flags_are_checked_before_anything_runs(tmp_path, recording):
     proc = run_cli("view", "--web", str(tmp_path / "missing.rrd"), cwd=tmp_path)
     assert proc.returncode == 2 and "FILE" in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written
+
+
+def test_kill_9_of_qcsim_ends_its_server_too(recording, tmp_path):
+    """No handler sees SIGKILL: the server must end by itself (the kernel's parent-death signal)."""
+    with _serving(["view", "--web", str(recording)], tmp_path) as (proc, url, _):
+        web_port, grpc_port = _ports(url)
+        proc.kill()  # qcsim alone, not its group: the server is in a session of its own
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and (_listens(web_port) or _listens(grpc_port)):
+            time.sleep(0.1)
+        assert not _listens(web_port) and not _listens(grpc_port), "the server outlived qcsim by 5 s"

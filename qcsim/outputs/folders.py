@@ -136,7 +136,7 @@ def _check_parents(path: pathlib.Path, flag: str) -> None:
 
 def _check_name_lengths(path: pathlib.Path, flag: str, names=()) -> None:
     """Every name qcsim will make fits the file system (checked now, not after the simulation)."""
-    existing = next((p for p in (path, *path.parents) if p.is_dir()), pathlib.Path("/"))
+    existing = next((p for p in path.parents if p.is_dir()), pathlib.Path("/"))
     try:
         limit = os.pathconf(existing, "PC_NAME_MAX")
     except (OSError, ValueError):
@@ -193,7 +193,7 @@ def _valid_name(name) -> bool:
     if not isinstance(name, str) or not name or "\\" in name or "\x00" in name:
         return False
     parts = pathlib.PurePosixPath(name).parts
-    return (not name.startswith("/") and pathlib.PurePosixPath(name).as_posix() == name
+    return (bool(parts) and not name.startswith("/") and pathlib.PurePosixPath(name).as_posix() == name
             and all(p not in (".", "..") for p in parts) and parts[0] not in (MANIFEST, LOCK)
             and not _TEMPORARY.fullmatch(parts[0]))
 
@@ -324,11 +324,11 @@ def check_output_dir(text, *, flag: str = "--out", command: str = "run", names=(
     (made, if it is new). `names` are the paths the command will write; one that exists and is
     not qcsim's is an error now. Give the lock back with `release()` (output_dir does)."""
     path = _absolute(text, flag)
+    _check_name_lengths(path, flag, names)
     cwd = pathlib.Path.cwd().resolve()
     if str(text).strip() in (".", "./") or path.resolve() == cwd or path.resolve() in cwd.parents:
         raise QcsimInputError(flag, str(text), "a folder of its own, not the working folder or one of its parents")
     _check_parents(path, flag)
-    _check_name_lengths(path, flag, names)
     if path.is_symlink():
         raise QcsimInputError(flag, str(path), "a folder, not a symbolic link")
     if path.exists():
@@ -366,12 +366,24 @@ def _inspect(target: OutputDir, names) -> None:
         raise QcsimInputError(flag, str(path), "a new or empty folder, or one qcsim wrote (it holds files that "
                                                f"are not qcsim's and has no {MANIFEST}); nothing was changed")
     target.owned = _owned(path, target.manifest)
-    ours = {pathlib.PurePosixPath(f).parts[0] for f in target.listed if target.may_continue(f)} | {MANIFEST}
     for name in names:
-        top = pathlib.PurePosixPath(name).parts[0]
-        if top not in ours and os.path.lexists(path / top):
-            raise QcsimInputError(flag, str(path), f"a folder where qcsim can write {name} (it exists and "
-                                                   "is not qcsim's, or changed since qcsim wrote it); nothing was changed")
+        _check_way(target, name, lambda n: target.may_continue(n))
+
+
+_IN_THE_WAY = "(it exists and is not qcsim's, or changed since qcsim wrote it); nothing was changed"
+
+
+def _check_way(target: OutputDir, name: str, ours) -> None:
+    """`name` (a file, or a folder of files) can be written: every folder on its way is a folder,
+    and a file already there is qcsim's (`ours(name)`)."""
+    rel = pathlib.PurePosixPath(name)
+    for part in (*rel.parents[:-1][::-1], rel):
+        p = target.path / part
+        if not os.path.lexists(p) or (p.is_dir() and not p.is_symlink()):
+            continue
+        if part != rel or not ours(name):
+            raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} "
+                                                                 f"({part} {_IN_THE_WAY})")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -403,8 +415,8 @@ def check_output_file(text, *, flag: str = "--rrd", out: OutputDir | None = None
     """Check a recording path before anything runs. `reserved` are names the command writes into
     `out` itself (a recording may not take one of them)."""
     path = _absolute(text, flag)
-    _check_parents(path, flag)
     _check_name_lengths(path, flag)
+    _check_parents(path, flag)
     if path.is_dir() and not path.is_symlink():
         raise QcsimInputError(flag, str(path), "a file (this is a folder)")
     if suffix and path.suffix != suffix:
@@ -572,14 +584,9 @@ def _commit(target: OutputDir, tmp: pathlib.Path, files, extra, kept) -> None:
     owned = _owned(path, target.manifest)  # again: a file changed during the run is the user's now
     new = {name: digest(tmp / name) for name in files}
     for name in files:  # a file or folder of the user's in the way: stop before anything moves
-        rel = pathlib.PurePosixPath(name)
-        for part in rel.parents[:-1][::-1]:
-            if os.path.lexists(path / part) and not (path / part).is_dir():
-                raise QcsimInputError(target.flag, str(path), f"a folder where qcsim can write {name} "
-                                                              f"({path / part} is not qcsim's); nothing was changed")
-        if os.path.lexists(path / rel) and name not in owned:
-            raise QcsimInputError(target.flag, str(path), f"a folder where qcsim can write {name} "
-                                                          f"({path / rel} is not qcsim's); nothing was changed")
+        _check_way(target, name, lambda n: n in owned)
+        if (path / name).is_dir():
+            raise QcsimInputError(target.flag, str(path), f"a folder where qcsim can write {name} ({name} {_IN_THE_WAY})")
     kept_records = {name: digest(path / name) for name in kept}
     old_doc, wrote_before = target.manifest, target.wrote
     old_bytes = (path / MANIFEST).read_bytes() if old_doc is not None else None
