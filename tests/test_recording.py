@@ -123,7 +123,7 @@ def test_cli_rrd_headless_and_multi_method(tmp_path):
                   "--rrd", str(tmp_path / "r.rrd"), cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "r.rrd"]  # no temporary left behind
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["B", "C", "qcsim-manifest.json"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [".qcsim.lock", "B", "C", "qcsim-manifest.json"]
     paths = {chunk.entity_path for chunk in RrdReader(tmp_path / "r.rrd").stream()}
     assert {"/B/series/acc_z1", "/C/series/acc_z1", "/B/rig/car_body", "/C/rig/car_body"} <= paths
 

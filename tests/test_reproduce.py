@@ -24,7 +24,7 @@ EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "tabl
                   *[f"fig{n}.svg" for n in ("2_sine_acceleration", "3_sine_spectral_density", "4_sine_road_estimate",
                                             "5_random_acceleration", "6_random_spectral_density",
                                             "7_random_road_estimate")],
-                  "summary.json", "settings", "qcsim-manifest.json"}
+                  "summary.json", "settings", "qcsim-manifest.json", ".qcsim.lock"}
 
 
 EXPLAIN_FILES = {"explain.json", "frequency_response.csv", "frequency_response.json"}
