@@ -4,17 +4,23 @@ Settings are given as the tables of a `qcsim run --config` file (a dict such as
 {"run": {"method": "B"}, "road": {"kind": "sine"}}), a path to such a TOML file, or a
 `RunConfig`. A run through the API and `qcsim run` with the same settings give the same numbers,
 bit for bit: both go through `qcsim.sim.experiments.run`.
+
+Every function checks all its arguments before it runs or writes anything, the settings through
+the one check of the command line (`qcsim.sim.config.build_config` and `RunConfig`): a bad one is
+a `qcsim.errors.QcsimInputError` naming it, with the command line's message.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import pathlib
 
 import numpy as np
 
-from qcsim.sim.config import RunConfig, build_config, load_toml, to_toml
-from qcsim.sim.plugins import spec_of
+from qcsim.errors import QcsimInputError
+from qcsim.sim.config import RunConfig, build_config, load_toml
+from qcsim.sim.plugins import normalise, spec_of
 
 
 @dataclasses.dataclass
@@ -67,30 +73,39 @@ class Result:
 
 
 def config(settings=None, *, controller=None) -> RunConfig:
-    """A validated RunConfig from settings tables (dict), a TOML file path, or a RunConfig.
+    """A validated RunConfig from settings tables (dict), a TOML file path, or a RunConfig: a dict
+    and a file are checked by the same code (`build_config`), a RunConfig by its own construction.
 
     controller: a user's factory (class or function, called as factory(plant, **options) with the
     `qcsim.controllers.design_model.PlantDescription`) or a SPEC string (qcsim.sim.plugins); it
     replaces the method.
     """
+    method = None if controller is None else {"run": {"method": spec_of(controller)}}
     if isinstance(settings, RunConfig):
-        cfg = settings
-        if controller is not None:
-            cfg = dataclasses.replace(cfg, method=spec_of(controller))
-        return cfg
+        return settings if method is None else dataclasses.replace(settings, **method["run"])
     if isinstance(settings, (str, pathlib.Path)):
-        tables = load_toml(settings)
-    elif settings is None:
-        tables = {}
-    elif isinstance(settings, dict):
-        tables = {k: dict(v) for k, v in settings.items()}
-    else:
-        from qcsim.errors import QcsimInputError
+        return build_config(load_toml(settings), method)
+    if settings is None or isinstance(settings, dict):
+        return build_config(settings, method)
+    raise QcsimInputError("settings", settings, "a dict of settings tables, a TOML file's path or a RunConfig")
 
-        raise QcsimInputError("settings", type(settings).__name__, "a dict of settings tables, a TOML path or a RunConfig")
-    if controller is not None:
-        tables.setdefault("run", {})["method"] = spec_of(controller)
-    return build_config(tables)
+
+def _settings_list(settings_list, name: str) -> list:
+    """A list (or tuple) of settings, each as `config` takes it: not one dict, path or text."""
+    if not isinstance(settings_list, (list, tuple)):
+        raise QcsimInputError(name, settings_list, "a list of settings: dicts of tables, TOML file paths or RunConfigs")
+    return list(settings_list)
+
+
+def _require_count(name: str, value, low: int) -> None:
+    """A whole number >= low (not a bool): thread, worker and evaluation counts."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        raise QcsimInputError(name, value, f"a whole number >= {low}")
+
+
+def _require_flag(name: str, value) -> None:
+    if not isinstance(value, bool):
+        raise QcsimInputError(name, value, "True or False")
 
 
 def run(settings=None, *, controller=None) -> Result:
@@ -108,9 +123,12 @@ def run_batch(settings_list, *, controller=None, nthread: int = 2, record: bool 
     """Several runs stepped together on the MuJoCo rig (one duration, timestep, control period and
     delay for all; rigs, roads, methods and controllers may differ), bit for bit the single runs.
     record=False keeps only the metrics (no trajectories, much less memory)."""
-    from qcsim.sim.batch import run_batch as run_many
+    from qcsim.sim.batch import check_batchable, run_batch as run_many
 
-    configs = [config(s, controller=controller) for s in settings_list]
+    configs = [config(s, controller=controller) for s in _settings_list(settings_list, "settings_list")]
+    check_batchable(configs, name="settings_list")
+    _require_count("nthread", nthread, 0)
+    _require_flag("record", record)
     return [Result(r) for r in run_many(configs, nthread=nthread, record=record)]
 
 
@@ -119,10 +137,14 @@ def sweep(plan, out_dir, *, workers: int = 2, resume: bool = False) -> dict:
     its summary (summary.json). plan: a path to a sweep TOML file, or its tables as a dict."""
     from qcsim.studies.sweep import load_plan, plan_from_tables, run_sweep
 
+    _require_count("workers", workers, 1)
+    _require_flag("resume", resume)
     if isinstance(plan, dict):
-        sweep_plan = plan_from_tables(plan, to_toml(plan))
-    else:
+        sweep_plan = plan_from_tables(plan)  # every row checked (the same code as a sweep file's)
+    elif isinstance(plan, (str, pathlib.Path)):
         sweep_plan = load_plan(plan)
+    else:
+        raise QcsimInputError("plan", plan, "a sweep TOML file's path, or its tables as a dict")
     return run_sweep(sweep_plan, out_dir, workers=workers, resume=resume, progress=False)
 
 
@@ -134,16 +156,24 @@ def reproduce(out_dir, *, controllers=(), duration_s: float = 25.0, transient_s:
     from qcsim.studies.reproduce import reproduce as run_reproduction
 
     RunConfig(duration_s=duration_s, transient_s=transient_s)  # both checked before anything runs
+    _require_count("tune_evals", tune_evals, 1)
+    if not isinstance(controllers, (list, tuple)):
+        raise QcsimInputError("controllers", controllers, "a list of factories or SPECs")
+    specs = [normalise(spec_of(c)) for c in controllers]  # each loads, before anything runs
     return run_reproduction(out_dir, duration_s=duration_s, transient_s=transient_s, tune_evals=tune_evals,
-                            controllers=controllers)
+                            controllers=specs)
 
 
 def record(results, path) -> pathlib.Path:
-    """Save runs side by side as one Rerun recording (.rrd), as `qcsim run --rrd` does."""
+    """Save runs (a Result or a list of them) side by side as one Rerun recording (.rrd), as `qcsim
+    run --rrd` does."""
     from qcsim.outputs.folders import check_output_file, output_file
     from qcsim.outputs.recording import Recording
     from qcsim.sim.experiments import record as record_runs
 
+    results = [results] if isinstance(results, Result) else results
+    if not isinstance(results, (list, tuple)) or not results or not all(isinstance(r, Result) for r in results):
+        raise QcsimInputError("results", results, "a Result or a non-empty list of Results (of qcsim.run, run_batch)")
     target = check_output_file(path, flag="path")
     with output_file(target) as (tmp, commit):
         recording = Recording(rrd_path=tmp)

@@ -1,10 +1,15 @@
 """Gymnasium environments of the rig: `import qcsim.gym` registers "qcsim/QuarterCar-v0".
 
 The agent is the controller: every control period Δt it sees what the rig's sensors report and
-commands the pneumatic force, which the rig applies after the delay d, exactly as in `qcsim run`
-(the same MuJoCo engine, `qcsim.rig.simulators.MujocoRigs`, and the same divergence rules).
+commands the pneumatic force, which the rig applies after the delay d, exactly as in `qcsim run`:
+the same pieces of its loop (qcsim.sim.simulation.run_loop): the MuJoCo engine
+(`qcsim.rig.simulators.MujocoRigs`, with its valve lag and pole friction), the sensor noise of the
+settings' [noise] table (`Noise`, seeded by its seed, the same stream every episode), the
+divergence checks, and the settings' one check (`qcsim.config`). An episode with a given sequence
+of actions observes, bit for bit, what a controller commanding them would measure in `qcsim.run`.
 
-Observation (float64, SI units), what the `Measurement` of a controller holds:
+Observation (float64, SI units), what the `Measurement` of a controller holds (with the sensor
+noise; the reward is of the true signals):
 
 | index | name               | sensor                                      | unit   |
 |-------|--------------------|---------------------------------------------|--------|
@@ -15,30 +20,38 @@ Observation (float64, SI units), what the `Measurement` of a controller holds:
 | 4     | z2_m               | S5 wheel displacement from equilibrium      | m      |
 | 5     | u_applied_N        | force the actuator applies now (delayed u)  | N      |
 
-Action: the commanded force u in newtons, shape (1,), within ±(the rig's force limit, or
-`max_force_N` if it has none); actions outside are clipped.
+Action: the commanded force u in newtons, shape (1,) (or one number), within ±(the rig's force
+limit, or `max_force_N` if it has none); actions outside are clipped. An action that is not
+finite numbers of that shape (text, None, NaN, a list of two) is refused with a one-line
+QcsimInputError (a ValueError) naming it; so is stepping before reset() or after the episode
+ended (gymnasium.error.ResetNeeded: call reset() first).
 Reward: by default −(q1ż1² + q2(z1 − z2)² + q3ż2² + q4(z2 − w)² + r u²), the negative integrand of
-J (eq. 8) at the new sample with the weights of the settings' [controller] table, so that the
-mean reward over the window is −J; or `reward(observation_row: dict, u_N) -> float` of your own.
+J (eq. 8) at the new true sample with the weights of the settings' [controller] table, so that the
+mean reward over the window is −J; or `reward(true_row: dict, u_N) -> float` of your own.
 terminated: the run diverged (info["diverged_reason"] says why); truncated: the run's duration.
-`reset(seed=...)` seeds the road (random and ISO 8608 roads; a sine has nothing to seed).
+`reset(seed=...)` seeds the road (random and ISO 8608 roads; a sine has nothing to seed), not the
+sensor noise (its seed is the settings' [noise] seed).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from qcsim.api import config as make_config
+from qcsim.errors import QcsimInputError, require_finite, require_seed
 from qcsim.rig.equations import cost_integrand
 from qcsim.rig.model import build_model
-from qcsim.rig.simulators import COL, MujocoRigs
+from qcsim.rig.simulators import COL, ROAD_BLOCK_PERIODS, MujocoRigs
+from qcsim.sim.batch import check_batchable
 from qcsim.sim.metrics import J_COLUMNS
-from qcsim.sim.simulation import divergence
+from qcsim.sim.simulation import MAX_FORCE_N, Noise, divergence
 
 OBSERVATION = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "u_applied_N")
 DEFAULT_MAX_FORCE_N = 500.0  # the action bound for a rig without a force limit
@@ -48,26 +61,47 @@ _J = [COL[c] for c in J_COLUMNS]
 
 
 class _Rigs:
-    """N rigs in lockstep for the environments: reset, then one control period per step."""
+    """N rigs in lockstep for the environments: reset, then one control period per step, through
+    the pieces of `qcsim run`'s loop (the plant, its divergence checks, the sensor noise)."""
 
     def __init__(self, configs, nthread: int):
+        for c in configs:
+            if c.plant != "3dof":
+                raise QcsimInputError("run.plant", c.plant, "3dof: the environments step the MuJoCo rig")
+        check_batchable(configs, name="settings")  # one duration, timestep, Δt and delay
         self.configs, self.nthread = configs, nthread
         self.ticks = round(configs[0].duration_s / configs[0].rig.control_period_s)
         weights = [c.control.weights for c in configs]
         self.weights = dataclasses.replace(weights[0], **{f.name: np.array([getattr(w, f.name) for w in weights])
                                                           for f in dataclasses.fields(weights[0])})
         self.models = [build_model(c.rig) for c in configs]
+        self.plant = None
+        self.running = False  # an episode is under way: step() may be called
 
     def reset(self, roads):
+        if self.plant is not None:
+            self.plant.close()
         self.plant = MujocoRigs(None, roads, nthread=self.nthread, models=self.models)
         self.plant.reset(self.ticks)
+        self.noise = Noise([c.noise for c in self.configs], min(ROAD_BLOCK_PERIODS, self.ticks + 1))  # as run_configs
         self.tick = 0
         self.alive = np.ones(len(self.configs), dtype=bool)
         self.sample = self.plant.sample(True)
+        self.running = True
         return self.sample
+
+    def measured(self):
+        """(N, 6) what the rigs' controllers would measure now: the true signals with the sensor noise."""
+        return self.noise.measure(self.tick, self.sample[:, _OBS], self.alive)
+
+    def require_running(self) -> None:
+        if not self.running:
+            raise ResetNeeded("no episode is running (before the first reset, or after the episode ended): "
+                              "call reset() first")
 
     def step(self, u):
         """Advance one Δt with commands u (N,); returns the new sample and who diverged, with why."""
+        self.require_running()
         self.plant.advance(np.where(self.alive, u, 0.0))
         self.tick += 1
         self.sample = self.plant.sample(True)
@@ -76,10 +110,51 @@ class _Rigs:
             self.alive[k] = False
         if self.tick >= self.ticks or not self.alive.any():
             self.plant.close()
+            self.running = False
         return self.sample, sick
 
     def rewards(self, sample):
         return -cost_integrand(*sample[:, _J].T, self.weights)
+
+    def close(self):
+        if self.plant is not None:
+            self.plant.close()
+        self.running = False
+
+
+def _forces(action, shapes, low, high, allowed: str) -> np.ndarray:
+    """The action as commanded forces (flat), clipped to [low, high]; an action of another shape, of
+    values that are not numbers (text, None, booleans) or not finite: a one-line QcsimInputError."""
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError):  # a ragged list
+        a = np.asarray(None)
+    if a.dtype.kind not in "iuf":
+        got = "text" if a.dtype.kind in "US" else "booleans" if a.dtype.kind == "b" else f"a {type(action).__name__}"
+        raise QcsimInputError("action", _shown(action), f"{allowed} (got {got})")
+    if a.shape not in shapes:
+        raise QcsimInputError("action", _shown(action), f"{allowed} (got shape {a.shape})")
+    u = a.astype(float).reshape(-1)
+    if not np.isfinite(u).all():
+        raise QcsimInputError("action", _shown(action), f"{allowed} (got NaN or infinity)")
+    return np.clip(u, low, high)
+
+
+def _shown(action):
+    """The action as an error message shows it: itself if short, else its type and shape (one line)."""
+    text = repr(action)
+    if "\n" not in text and len(text) <= 60:
+        return action
+    return f"<{type(action).__name__} of shape {getattr(action, 'shape', '?')}>"
+
+
+def _check_options(max_force_N, reward, nthread) -> None:
+    require_finite("max_force_N", max_force_N, f"a finite force > 0 and <= {MAX_FORCE_N:g} N (beyond it MuJoCo "
+                                               "discards the command)", lambda v: 0 < v <= MAX_FORCE_N)
+    if reward is not None and not callable(reward):
+        raise QcsimInputError("reward", reward, "None (the integrand of J) or a function reward(row, u_N) -> float")
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 0:
+        raise QcsimInputError("nthread", nthread, "a whole number >= 0")
 
 
 def _roads(configs, seeds):
@@ -103,6 +178,13 @@ def _bound(config, max_force_N):
     return float(limit if limit is not None else max_force_N)
 
 
+def _noise_seeds(configs):
+    """One settings for N rigs: rig k's sensor noise from [noise] seed + k (as its road from seed + k)."""
+    return [c if not c.noise.active else
+            dataclasses.replace(c, noise=dataclasses.replace(c.noise, seed=c.noise.seed + k))
+            for k, c in enumerate(configs)]
+
+
 class QuarterCarEnv(gymnasium.Env):
     """One rig (module docstring). settings: as for `qcsim.run` (dict, TOML path or RunConfig;
     its run.method is ignored: the agent controls). reward: None (−integrand of J) or a callable."""
@@ -110,6 +192,7 @@ class QuarterCarEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, settings=None, *, reward=None, max_force_N: float = DEFAULT_MAX_FORCE_N):
+        _check_options(max_force_N, reward, 0)
         self.config = make_config(settings)
         self._rigs = _Rigs([self.config], nthread=0)
         bound = _bound(self.config, max_force_N)
@@ -119,27 +202,33 @@ class QuarterCarEnv(gymnasium.Env):
         self._seed = None
 
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
         if seed is not None:
-            self._seed = seed
-        sample = self._rigs.reset(_roads([self.config], [self._seed]))
-        return sample[0, _OBS].copy(), {"t_s": 0.0}
+            require_seed("seed", seed)
+            seed = self._seed = int(seed)  # numpy's integers too
+        super().reset(seed=seed)
+        self._rigs.reset(_roads([self.config], [self._seed]))
+        return self._rigs.measured()[0], {"t_s": 0.0}
 
     def step(self, action):
-        u = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], self.action_space.low[0],
-                          self.action_space.high[0]))
         rigs = self._rigs
-        sample, sick = rigs.step(np.array([u]))
+        rigs.require_running()
+        u = _forces(action, ((1,), ()), self.action_space.low, self.action_space.high,
+                    "a finite force in N: an array of shape (1,), or one number")
+        sample, sick = rigs.step(u)
         row = sample[0]
-        info = {"t_s": rigs.tick * self.config.rig.control_period_s, "u_command_N": u}
+        info = {"t_s": rigs.tick * self.config.rig.control_period_s, "u_command_N": float(u[0])}
+        observation = rigs.measured()[0]
         if sick:
             info["diverged_reason"] = sick[0]
-            return np.nan_to_num(row[_OBS], posinf=0.0, neginf=0.0), 0.0, True, False, info
+            return np.nan_to_num(observation, posinf=0.0, neginf=0.0), 0.0, True, False, info
         if self.reward_fn is None:
             reward = float(rigs.rewards(sample)[0])
         else:
-            reward = _user_reward(self.reward_fn, row, u)
-        return row[_OBS].copy(), reward, False, rigs.tick >= rigs.ticks, info
+            reward = _user_reward(self.reward_fn, row, float(u[0]))
+        return observation, reward, False, rigs.tick >= rigs.ticks, info
+
+    def close(self):
+        self._rigs.close()
 
 
 class QuarterCarVectorEnv(VectorEnv):
@@ -147,25 +236,32 @@ class QuarterCarVectorEnv(VectorEnv):
     threads), each with its own road seed (seed + k). All N episodes run in lockstep: every rig is
     truncated at the run's duration and the next step resets them all (autoreset "next step"); a
     rig that diverges is terminated there, and until that reset its observation stays frozen and
-    its reward is 0. settings: one for all rigs, or a list of N (one duration, Δt and delay)."""
+    its reward is 0. settings: one for all rigs (rig k's sensor noise then from [noise] seed + k),
+    or a list of num_envs (one duration, Δt and delay). Actions: shape (num_envs, 1) or (num_envs,),
+    finite numbers; reset(seed=...): a whole number (rig k's road from seed + k) or a list of
+    num_envs of them (None: the settings' road seed)."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, settings=None, *, nthread: int = 2, reward=None,
+    def __init__(self, num_envs: int | None = None, settings=None, *, nthread: int = 2, reward=None,
                  max_force_N: float = DEFAULT_MAX_FORCE_N):
-        if isinstance(settings, list):
+        _check_options(max_force_N, reward, nthread)
+        many = isinstance(settings, (list, tuple))
+        if num_envs is not None and (isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or num_envs < 1
+                                     or (many and num_envs != len(settings))):
+            raise QcsimInputError("num_envs", num_envs, "a whole number >= 1" + (f", the length of the settings "
+                                                                                 f"list ({len(settings)})" if many else ""))
+        if many:
             self.configs = [make_config(s) for s in settings]
         else:
-            self.configs = [make_config(settings)] * num_envs
-        from qcsim.sim.batch import check_batchable
-
-        check_batchable(self.configs, name="settings")
+            self.configs = _noise_seeds([make_config(settings)] * int(num_envs or 1))
         self.num_envs = len(self.configs)
         self._rigs = _Rigs(self.configs, nthread=nthread)
         bounds = np.array([_bound(c, max_force_N) for c in self.configs])
         self.single_action_space = spaces.Box(-bounds.min(), bounds.min(), shape=(1,), dtype=np.float64)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBSERVATION),), dtype=np.float64)
         self.action_space = spaces.Box(-bounds[:, None], bounds[:, None], dtype=np.float64)
+        self._low, self._high = -bounds, bounds
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, len(OBSERVATION)), dtype=np.float64)
         self.reward_fn = reward
         self._seeds = [None] * self.num_envs
@@ -173,11 +269,24 @@ class QuarterCarVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         if seed is not None:
-            self._seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + k for k in range(self.num_envs)]
-        sample = self._rigs.reset(_roads(self.configs, self._seeds))
+            self._seeds = self._seed_list(seed)
+        self._rigs.reset(_roads(self.configs, self._seeds))
         self._needs_reset = False
-        self._obs = sample[:, _OBS].copy()
+        self._obs = self._rigs.measured().copy()
         return self._obs.copy(), {}
+
+    def _seed_list(self, seed) -> list:
+        """Each rig's road seed: `seed` + k, or the list's k-th entry (exactly num_envs of them)."""
+        allowed = f"a whole number >= 0, or a list of {self.num_envs} (num_envs) whole numbers >= 0 (or None)"
+        if isinstance(seed, np.ndarray):
+            seed = seed.tolist()
+        if not isinstance(seed, (list, tuple)):
+            require_seed("seed", seed)
+            return [int(seed) + k for k in range(self.num_envs)]
+        if len(seed) != self.num_envs or not all(s is None or (isinstance(s, numbers.Integral) and not isinstance(s, bool)
+                                                              and s >= 0) for s in seed):
+            raise QcsimInputError("seed", seed, allowed)
+        return list(seed)
 
     def step(self, actions):
         if self._needs_reset:
@@ -185,8 +294,10 @@ class QuarterCarVectorEnv(VectorEnv):
             zeros = np.zeros(self.num_envs)
             return obs, zeros, np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool), info
         rigs = self._rigs
-        u = np.clip(np.asarray(actions, dtype=float).reshape(self.num_envs), self.action_space.low[:, 0],
-                    self.action_space.high[:, 0])
+        rigs.require_running()
+        n = self.num_envs
+        u = _forces(actions, ((n, 1), (n,)), self._low, self._high,
+                    f"finite forces in N: an array of shape ({n}, 1), or ({n},)")
         was_alive = rigs.alive.copy()
         sample, sick = rigs.step(u)
         terminated = np.zeros(self.num_envs, bool)
@@ -196,13 +307,16 @@ class QuarterCarVectorEnv(VectorEnv):
         else:
             rewards = np.array([_user_reward(self.reward_fn, sample[k], u[k]) if rigs.alive[k] else 0.0
                                 for k in range(self.num_envs)])
-        self._obs[rigs.alive] = sample[rigs.alive][:, _OBS]
+        self._obs[rigs.alive] = rigs.measured()[rigs.alive]
         truncated = np.full(self.num_envs, rigs.tick >= rigs.ticks) & was_alive & ~terminated
         self._needs_reset = rigs.tick >= rigs.ticks or not rigs.alive.any()
         info = {"t_s": rigs.tick * self.configs[0].rig.control_period_s}
         if sick:
             info["diverged_reason"] = np.array([sick.get(k, "") for k in range(self.num_envs)], dtype=object)
         return self._obs.copy(), rewards, terminated, truncated, info
+
+    def close(self, **kwargs):
+        self._rigs.close()
 
 
 if ENV_ID not in gymnasium.registry:

@@ -33,7 +33,7 @@ from qcsim.controllers.laws import METHOD_CODES, ControlSettings
 from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
 from qcsim.sim import metrics as metrics_mod
 from qcsim.sim import plugins
-from qcsim.sim.config import EVENT_ROADS
+from qcsim.sim.config import EVENT_ROADS, RunConfig
 from qcsim.errors import QcsimInputError
 from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
 from qcsim.rig.model import build_model, rig_geometry
@@ -44,8 +44,11 @@ PASSIVE = METHOD_CODES["C"]  # u = 0
 
 
 def check_batchable(configs, *, name: str = "configs") -> None:
-    """What can run as one batch (the one check, for run_batch and for sweep plans): at least one
-    run, all on the 3-DOF rig, with one duration, timestep, control period and delay."""
+    """What can run as one batch (the one check, for run_batch, sweep plans and the vector
+    environment): a list of RunConfigs, at least one, all on the 3-DOF rig, with one duration,
+    timestep, control period and delay."""
+    if not isinstance(configs, (list, tuple)) or not all(isinstance(c, RunConfig) for c in configs):
+        raise QcsimInputError(name, configs, "a list of RunConfigs (qcsim.config makes them from settings)")
     if not configs:
         raise QcsimInputError(name, [], "at least one run")
     timing = lambda c: (c.duration_s, c.rig.timestep_s, c.rig.control_period_s, c.rig.delay_periods)

@@ -26,9 +26,11 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
 from __future__ import annotations
 
 import dataclasses
-import functools
+import math
 import pathlib
 import tomllib
+
+import numpy as np
 
 from qcsim.controllers.laws import ControlSettings
 from qcsim.controllers.lq import DESIGNS
@@ -36,7 +38,7 @@ from qcsim.controllers.predictor import PREDICTORS
 from qcsim.rig.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite, require_text
 from qcsim.rig.params import RigParameters
-from qcsim.rig.roads import ROADS, make_road
+from qcsim.rig.roads import ROADS, BumpRoad, make_road
 from qcsim.sim import plugins
 from qcsim.sim.simulation import SensorNoise
 
@@ -46,6 +48,52 @@ EVENT_ROADS = ("bump", "csv")
 # The suspension "lives beyond the gap" when its RMS exceeds this many gaps a (a warning, ISO 8608).
 GAP_WARNING_FACTOR = 2.0
 PLANTS = ("3dof", "2dof")
+# The tables of a settings file (and of a settings dict), in the order settings.toml writes them.
+TABLES = ("run", "road", "rig", "noise", "controller")
+TABLE_WORDS = "[run], [road], [rig], [noise], [controller]"
+
+
+def plain_value(value):
+    """numpy scalars and arrays as the Python numbers and lists they hold, tuples as lists, tables
+    likewise all the way down: what TOML and JSON write."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [plain_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: plain_value(v) for k, v in value.items()}
+    return value
+
+
+def _holds_numpy(value) -> bool:
+    if isinstance(value, (np.generic, np.ndarray)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_holds_numpy(v) for v in value)
+    if isinstance(value, dict):
+        return any(_holds_numpy(v) for v in value.values())
+    return False
+
+
+def _plain_dataclass(obj):
+    """A settings dataclass with the numpy values of its fields made plain (a tuple stays a tuple;
+    checked again by its own __post_init__); `obj` itself when it holds none."""
+    changes = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if _holds_numpy(getattr(obj, f.name))}
+    changes = {k: tuple(plain_value(v)) if isinstance(v, tuple) else plain_value(v) for k, v in changes.items()}
+    return dataclasses.replace(obj, **changes) if changes else obj
+
+
+def toml_writable(value) -> bool:
+    """Whether `to_toml` has a form for `value` (TOML has no None, and only text keys)."""
+    if isinstance(value, (bool, int, float, str)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return all(toml_writable(v) for v in value)
+    if isinstance(value, dict):
+        return all(isinstance(k, str) and toml_writable(v) for k, v in value.items())
+    return False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +119,10 @@ class ControlConfig:
 
     def __post_init__(self):
         require_text("controller.design", self.design, DESIGNS)
+        for name, value, cls in (("weights", self.weights, CostWeights), ("settings", self.settings, ControlSettings)):
+            if not isinstance(value, cls):
+                raise QcsimInputError(f"controller.{name}", value, f"a {cls.__module__}.{cls.__name__}")
+            object.__setattr__(self, name, _plain_dataclass(value))
         w = self.weights
         for name in ("q1", "q2", "q3", "q4", "r"):
             require_finite(f"controller.{name}", getattr(w, name), "a finite number > 0", lambda v: v > 0)
@@ -88,6 +140,11 @@ class ControlConfig:
         require_text("controller.predictor", st.predictor, PREDICTORS)
         if not isinstance(self.options, dict) or not all(isinstance(k, str) and k.isidentifier() for k in self.options):
             raise QcsimInputError("controller.options", self.options, "a table of keyword arguments for the factory")
+        object.__setattr__(self, "options", plain_value(self.options))
+        for key, value in self.options.items():  # settings.toml keeps them: TOML's values only
+            if not toml_writable(value):
+                raise QcsimInputError(f"controller.options.{key}", value, "numbers, text, booleans, lists or tables "
+                                                                           "(what a TOML file holds; it has no None)")
 
     @classmethod
     def from_table(cls, values: dict) -> "ControlConfig":
@@ -114,10 +171,19 @@ DEFAULT_TRANSIENT_S = 5.0
 
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
-    """Everything one run needs. `road` is the road's kind plus its settings.
+    """Everything one run needs, checked as a whole however it was made (build_config's tables or
+    RunConfig(...) directly): each refusal a QcsimInputError naming the setting. `road` is the
+    road's kind plus its settings; the road is built (and a CSV road read) here, once.
+
+    Checked beyond each part's own checks: duration_s a whole number of control periods (to 1e-9
+    relative) and at most MAX_RUN_PERIODS of them; the delay shorter than the run; pole friction
+    and valve lag on the 3-DOF plant only; the road within the physics' Nyquist frequency, a CSV
+    road at least as long as the run, a bump inside the run and the metrics window. numpy scalars
+    and arrays anywhere in the settings are taken as the Python numbers and lists they hold.
 
     transient_s: start of the metrics window; None (the default) takes the first quarter of the
-    run, at most DEFAULT_TRANSIENT_S (5 s).
+    run, at most DEFAULT_TRANSIENT_S (5 s), or 0 on an event road. Any start in [0, duration_s)
+    is taken as given: the window holds the samples t_i >= transient_s.
     """
 
     method: str = "C"   # A, B, C, D, or a user controller's SPEC (qcsim.sim.plugins)
@@ -133,28 +199,68 @@ class RunConfig:
         if not (isinstance(self.method, str) and plugins.is_builtin(self.method)):
             object.__setattr__(self, "method", _method_or_spec(self.method))
         require_text("run.plant", self.plant, PLANTS)
+        self._check_parts()
+        self._check_duration()
+        self._check_road_table()
+        self._check_window()
+        self._check_road()
+
+    def _check_parts(self) -> None:
+        """rig, noise and control of their dataclasses, numpy values made plain."""
+        for name, cls in (("rig", RigParameters), ("noise", SensorNoise), ("control", ControlConfig)):
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                raise QcsimInputError(name, value, f"a {cls.__module__}.{cls.__name__} (or a [{name}] table "
+                                                   "through qcsim.config)")
+            object.__setattr__(self, name, _plain_dataclass(value))
+
+    def _check_duration(self) -> None:
+        object.__setattr__(self, "duration_s", plain_value(self.duration_s))
         require_finite("run.duration_s", self.duration_s, "a finite number of seconds > 0", lambda v: v > 0)
-        periods = self.duration_s / self.rig.control_period_s
+        dt = self.rig.control_period_s
+        periods = self.duration_s / dt
         if periods > MAX_RUN_PERIODS:
-            limit = MAX_RUN_PERIODS * self.rig.control_period_s
+            limit = MAX_RUN_PERIODS * dt
             raise QcsimInputError("run.duration_s", self.duration_s,
                                   f"at most {limit:g} s ({MAX_RUN_PERIODS} control periods of "
-                                  f"{self.rig.control_period_s:g} s: the samples of a longer run would take "
+                                  f"{dt:g} s: the samples of a longer run would take "
                                   f"{periods * 160 / 1e9:.3g} GB of memory)")
+        _require_whole_periods(self.duration_s, dt)
         if self.plant != "3dof" and (self.rig.has_pole_friction or self.rig.valve_time_constant_s > 0):
             raise QcsimInputError("run.plant", self.plant, "3dof for pole friction or valve lag (the MuJoCo rig models "
                                                           "them; the analytic 2-DOF model does not)")
         if self.rig.delay_s >= self.duration_s:
             raise QcsimInputError("rig.delay_s", self.rig.delay_s, f"a delay shorter than the run ({self.duration_s} s)")
+
+    def _check_road_table(self) -> None:
+        if not isinstance(self.road, dict):
+            raise QcsimInputError("road", self.road, "a table of road settings")
+        for key in self.road:
+            if not isinstance(key, str):
+                raise QcsimInputError(f"road.{key!r}", self.road[key], "road settings named by text (str keys)")
+        object.__setattr__(self, "road", plain_value(self.road))  # a copy: the caller's dict may change later
+        require_text("road.kind", self.road.get("kind", "sine"), tuple(ROADS))
+
+    def _check_window(self) -> None:
         if self.transient_s is None:  # an event road's window holds the event: it starts at 0
-            default = 0.0 if self.road.get("kind") in EVENT_ROADS else min(DEFAULT_TRANSIENT_S, self.duration_s / 4)
+            default = 0.0 if self.road.get("kind", "sine") in EVENT_ROADS else min(DEFAULT_TRANSIENT_S, self.duration_s / 4)
             object.__setattr__(self, "transient_s", default)
+        object.__setattr__(self, "transient_s", plain_value(self.transient_s))
         require_finite("run.transient_s", self.transient_s, "a finite number of seconds")
         if not 0 <= self.transient_s < self.duration_s:
             raise QcsimInputError("run.transient_s", self.transient_s,
                                   f"0 <= transient < duration ({self.duration_s} s)")
-        if not isinstance(self.road, dict):
-            raise QcsimInputError("road", self.road, "a table of road settings")
+
+    def _check_road(self) -> None:
+        """Build the road now, before any run starts, and check it against the run."""
+        settings = dict(self.road)
+        road = make_road(settings.pop("kind", "sine"), **settings)
+        road_rate_warnings(road, self.rig)  # refuses content beyond the physics' Nyquist frequency
+        if self.duration_s > road.end_s + 1e-12:
+            raise QcsimInputError("run.duration_s", self.duration_s, f"at most the road file's length, {road.end_s} s")
+        if isinstance(road, BumpRoad):
+            _check_bump(road, self.window_s)
+        object.__setattr__(self, "_road", road)
 
     @property
     def label(self) -> str:
@@ -167,18 +273,36 @@ class RunConfig:
         return plugins.is_builtin(self.method)
 
     def make_road(self):
-        """The road of these settings, built once per config (a CSV road is read once)."""
+        """The road of these settings, built once per config, when it was checked (a CSV road is read once)."""
         return self._road
-
-    @functools.cached_property
-    def _road(self):
-        settings = dict(self.road)
-        kind = settings.pop("kind", "sine")
-        return make_road(kind, **settings)
 
     @property
     def window_s(self) -> tuple[float, float]:
         return (float(self.transient_s), float(self.duration_s))
+
+
+def _require_whole_periods(duration_s: float, dt: float) -> None:
+    """A run is a whole number of control periods Δt (to 1e-9 relative, floating point's slack):
+    another duration would run to the nearest whole one while its metrics said otherwise."""
+    periods = duration_s / dt
+    if round(periods) >= 1 and abs(periods - round(periods)) <= 1e-9 * periods:
+        return
+    nearest = " or ".join(f"{n * dt:.10g} s" for n in (math.floor(periods), math.ceil(periods)) if n >= 1)
+    raise QcsimInputError("run.duration_s", duration_s,
+                          f"a whole number of control periods of {dt:g} s (the nearest: {nearest})")
+
+
+def _check_bump(road: BumpRoad, window_s) -> None:
+    """A bump's event metrics describe the bump: it must start before the run ends, and end after
+    the metrics window starts (else every event metric is 0, or misses the bump)."""
+    t0, t1 = window_s
+    if road.start_s >= t1:
+        raise QcsimInputError("road.start_s", road.start_s, f"a bump that starts before the run ends ({t1:g} s); "
+                                                            "after it, every event metric would be 0")
+    end = road.start_s + road.duration_s
+    if end <= t0:
+        raise QcsimInputError("run.transient_s", t0, f"a metrics window that starts before the bump ends ({end:g} s); "
+                                                     "after it, the event metrics would miss the bump")
 
 
 def _method_or_spec(method) -> str:
@@ -272,23 +396,40 @@ def parse_toml(path: pathlib.Path, name: str) -> dict:
 
 
 def load_toml(path: str | pathlib.Path) -> dict:
+    """A settings file's tables, read and checked as `checked_tables` checks a dict (the same code)."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise QcsimInputError("config", str(path), "an existing TOML file")
-    data = parse_toml(path, "config")
-    allowed = {"run", "road", "rig", "noise", "controller"}
-    for key in data:
-        if key not in allowed or not isinstance(data[key], dict):
-            raise QcsimInputError(f"config.{key}", data[key], "tables [run], [road], [rig], [noise], [controller]")
-    return data
+    return checked_tables(parse_toml(path, "config"))
+
+
+def checked_tables(data, name: str = "config") -> dict:
+    """Settings tables (a TOML file's, or a dict from Python), checked and copied: a table whose
+    keys are among TABLES, each holding a table keyed by text. numpy scalars and arrays become the
+    Python numbers and lists they hold (so settings.toml and metrics.json are plain), tuples lists.
+    Each value is checked where it is used (build_config, then RunConfig and its parts)."""
+    if not isinstance(data, dict):
+        raise QcsimInputError(name, data, f"a table of the tables {TABLE_WORDS}")
+    out = {}
+    for table, values in data.items():
+        if table not in TABLES or not isinstance(values, dict):
+            raise QcsimInputError(f"{name}.{table}", values, f"tables {TABLE_WORDS}")
+        for key, value in values.items():
+            if not isinstance(key, str):
+                raise QcsimInputError(f"{table}.{key!r}", value, f"{table} settings named by text (str keys)")
+        out[str(table)] = plain_value(values)
+    return out
 
 
 def build_config(file_data: dict | None = None, overrides: dict | None = None) -> RunConfig:
-    """Merge TOML data and flag overrides (same nested layout) into a validated RunConfig."""
-    merged: dict = {"run": {}, "road": {}, "rig": {}, "noise": {}, "controller": {}}
-    for source in (file_data or {}, overrides or {}):
-        for table, values in source.items():
-            merged.setdefault(table, {}).update(values)
+    """The one way settings tables become a validated RunConfig, for every door: `qcsim run
+    --config` and its flags, the Python API's dicts and files, sweep rows, the Gymnasium
+    environments. file_data, overrides: tables in the TOML layout (overrides win), each checked by
+    `checked_tables`; every setting is then checked by its dataclass and the run by RunConfig."""
+    merged: dict = {table: {} for table in TABLES}
+    for source in (file_data, overrides):
+        for table, values in checked_tables({} if source is None else source).items():
+            merged[table].update(values)
     run = merged["run"]
     controller = dict(merged["controller"])
     if "factory" in controller:  # `[controller] factory = SPEC` is the run's method
@@ -304,18 +445,11 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     for key in run:
         if key not in run_fields:
             raise QcsimInputError(f"run.{key}", run[key], "run settings are " + ", ".join(sorted(run_fields)))
-    road = dict(merged["road"])
-    road.setdefault("kind", "sine")
-    require_text("road.kind", road["kind"], tuple(ROADS))
+    road = {"kind": "sine", **merged["road"]}
     rig = RigParameters.default().replace(**_known("rig", RigParameters, merged["rig"]))
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
     control = ControlConfig.from_table(controller)
-    config = RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
-    road = config.make_road()  # built and checked now, before any run starts
-    road_rate_warnings(road, config.rig)
-    if config.duration_s > road.end_s + 1e-12:
-        raise QcsimInputError("run.duration_s", config.duration_s, f"at most the road file's length, {road.end_s} s")
-    return config
+    return RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
 
 
 def warnings_for(config: RunConfig) -> list[str]:

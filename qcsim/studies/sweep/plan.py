@@ -37,10 +37,11 @@ import pathlib
 
 import numpy as np
 
-from qcsim.errors import QcsimInputError
-from qcsim.sim.config import build_config, parse_toml
+from qcsim.errors import QcsimInputError, require_seed
+from qcsim.sim.config import TABLES, build_config, checked_tables, parse_toml, plain_value, to_toml, toml_writable
 
-TABLES = ("run", "road", "rig", "controller", "noise")
+SECTIONS = ("base", "grid", "random", "sweep")
+SWEEP_SETTINGS = {"batch_size": 1, "nthread": 0}  # each a whole number >= this
 
 @dataclasses.dataclass(frozen=True)
 class SweepPlan:
@@ -58,6 +59,8 @@ class SweepPlan:
         return hashlib.sha256(doc.encode()).hexdigest()
 
 def _split(path: str):
+    if not isinstance(path, str):
+        raise QcsimInputError("setting", path, "TABLE.FIELD in quotes, with TABLE one of " + ", ".join(TABLES))
     table, _, field = path.partition(".")
     if table not in TABLES or not field:
         raise QcsimInputError("setting", path, "TABLE.FIELD with TABLE one of " + ", ".join(TABLES))
@@ -78,40 +81,54 @@ def load_plan(path) -> SweepPlan:
     return plan_from_tables(parse_toml(path, "config"), path.read_text())
 
 
-def plan_from_tables(data: dict, text: str = "") -> SweepPlan:
-    """A sweep plan from the tables of a sweep file (as `tomllib` reads them), validated completely.
-    text: the file as written (kept as sweep.toml); from Python, a TOML rendering of `data`."""
+def plan_from_tables(data: dict, text: str | None = None) -> SweepPlan:
+    """A sweep plan from the tables of a sweep file (as `tomllib` reads them, or a dict from Python),
+    validated completely before anything runs or is written: the sections and their keys, every
+    grid value and draw, and every row's run through `build_config` (the one check of settings).
+    numpy values are taken as the Python numbers and lists they hold.
+    text: the file as written (kept as sweep.toml); None renders the checked tables as TOML."""
+    if not isinstance(data, dict):
+        raise QcsimInputError("sweep", data, "tables [base], [grid], [random], [sweep]")
+    data = plain_value(data)
     for key in data:
-        if key not in ("base", "grid", "random", "sweep"):
+        if key not in SECTIONS:
             raise QcsimInputError(f"sweep.{key}", data[key], "tables [base], [grid], [random], [sweep]")
-    base = data.get("base", {})
+    for name in SECTIONS:
+        if not isinstance(data.get(name, {}), dict):
+            raise QcsimInputError(f"sweep.{name}", data[name], f"a table [{name}]")
+    base = checked_tables(data.get("base", {}), "base")
     grid = data.get("grid", {})
-    for name, table in (("base", base), ("grid", grid), ("random", data.get("random", {})),
-                        ("sweep", data.get("sweep", {}))):
-        if not isinstance(table, dict):
-            raise QcsimInputError(f"sweep.{name}", table, f"a table [{name}]")
-    for table, values in base.items():
-        if table not in TABLES or not isinstance(values, dict):
-            raise QcsimInputError(f"base.{table}", values, "tables " + ", ".join(TABLES))
     for setting, values in grid.items():
         _split(setting)
         if not isinstance(values, list) or not values:
             raise QcsimInputError(f"grid.{setting}", values, "a non-empty list of values")
+        for value in values:
+            if not toml_writable(value):  # sweep.toml and results.csv keep every value
+                raise QcsimInputError(f"grid.{setting}", value, "numbers, text or booleans (a TOML file has no "
+                                                                "None: leave a setting out for its default)")
     random_table = dict(data.get("random", {}))
     samples = random_table.pop("samples", 1 if not random_table or random_table.keys() <= {"seed"} else None)
     seed = random_table.pop("seed", 0)
     if samples is None or isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise QcsimInputError("random.samples", samples, "a whole number >= 1")
+    require_seed("random.seed", seed)
+    for setting in random_table:
+        if setting in grid:
+            raise QcsimInputError(f"random.{setting}", random_table[setting], "a setting of [grid] or of [random], "
+                                                                              "not both")
     rng = np.random.default_rng(seed)
     base_config = _config_for(base, {})
     draws = {}
     for setting, spec in random_table.items():
         draws[setting] = _draw(setting, spec, samples, rng, _base_value(base_config, *_split(setting)))
     sweep = data.get("sweep", {})
+    for name, value in sweep.items():
+        if name not in SWEEP_SETTINGS:
+            raise QcsimInputError(f"sweep.{name}", value, "sweep settings are " + ", ".join(SWEEP_SETTINGS))
     batch_size, nthread = sweep.get("batch_size", 100), sweep.get("nthread", 1)
-    for name, value in (("sweep.batch_size", batch_size), ("sweep.nthread", nthread)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < (1 if "batch" in name else 0):
-            raise QcsimInputError(name, value, "a whole number >= 1" if "batch" in name else "a whole number >= 0")
+    for name, value in (("batch_size", batch_size), ("nthread", nthread)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < SWEEP_SETTINGS[name]:
+            raise QcsimInputError(f"sweep.{name}", value, f"a whole number >= {SWEEP_SETTINGS[name]}")
     paths = tuple(grid) + tuple(draws)
     rows = []
     for point in itertools.product(*grid.values()) if grid else [()]:
@@ -122,7 +139,7 @@ def plan_from_tables(data: dict, text: str = "") -> SweepPlan:
     from qcsim.sim.batch import check_batchable
 
     check_batchable([_config_for(base, settings) for _, settings in rows], name="sweep")  # every row valid and batchable
-    return SweepPlan(base, rows, paths, batch_size, nthread, text)
+    return SweepPlan(base, rows, paths, batch_size, nthread, to_toml(data) if text is None else text)
 
 def _base_value(config, table, field):
     """The base run's value of a setting (given in [base] or a default), for relative draws."""
@@ -143,8 +160,10 @@ def _draw(setting, spec, n, rng, base_value):
     kind = next(k for k in spec if k != "relative")
     bounds = spec[kind]
     if (kind not in ("uniform", "integers") or not isinstance(bounds, list) or len(bounds) != 2
-            or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds) or not bounds[0] < bounds[1]):
-        raise QcsimInputError(f"random.{setting}", spec, "uniform or integers with [low, high], low < high, finite")
+            or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) for b in bounds)
+            or not bounds[0] < bounds[1] or not isinstance(spec.get("relative", False), bool)):
+        raise QcsimInputError(f"random.{setting}", spec, "uniform or integers with [low, high], low < high, finite; "
+                                                         "relative = true or false")
     if kind == "integers":
         return [int(v) for v in rng.integers(int(bounds[0]), int(bounds[1]), n)]
     values = rng.uniform(bounds[0], bounds[1], n)
