@@ -268,11 +268,16 @@ class MujocoRigs:
             self._control[:, :, self._pneu] = applied[:, None]  # a chunk > 1 only in open loop, u = 0 throughout
         if span == self.chunk:
             control, out_state, out_sensor = self._control, self._out_state, self._out_sensor
-        else:
+        else:  # a shorter last chunk: rollout without checks reads and writes C-contiguous arrays, which
+            # a slice of the rigs' buffers is not for N > 1 (their states came back wrong: a false reset)
             n = span * steps
-            control, out_state, out_sensor = self._control[:, :n], self._out_state[:, :n], self._out_sensor[:, :n]
+            control = np.ascontiguousarray(self._control[:, :n])
+            out_state = np.empty((self.n, n, self._nstate))
+            out_sensor = np.empty((self.n, n, self._out_sensor.shape[2]))
         self._roller.rollout(self.models, self.datas, self.state, control, nstep=span * steps,
                              state=out_state, sensordata=out_sensor, skip_checks=True)
+        if span != self.chunk:
+            self._out_state[:, :n], self._out_sensor[:, :n] = out_state, out_sensor
 
     def sample_chunk(self) -> tuple[np.ndarray, list]:
         """Open loop (chunk > 1: every command 0, no valve lag): step the next chunk of periods in one
