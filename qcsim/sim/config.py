@@ -207,10 +207,11 @@ class RunConfig:
 
     def _check_parts(self) -> None:
         """rig, noise and control of their dataclasses, numpy values made plain."""
-        for name, cls in (("rig", RigParameters), ("noise", SensorNoise), ("control", ControlConfig)):
+        for name, cls, table in (("rig", RigParameters, "rig"), ("noise", SensorNoise, "noise"),
+                                 ("control", ControlConfig, "controller")):
             value = getattr(self, name)
             if not isinstance(value, cls):
-                raise QcsimInputError(name, value, f"a {cls.__module__}.{cls.__name__} (or a [{name}] table "
+                raise QcsimInputError(name, value, f"a {cls.__module__}.{cls.__name__} (or a [{table}] table "
                                                    "through qcsim.config)")
             object.__setattr__(self, name, _plain_dataclass(value))
 
