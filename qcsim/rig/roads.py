@@ -17,7 +17,6 @@ by a step at t = 0; the metrics window starts after it.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 import pathlib
@@ -25,6 +24,7 @@ import pathlib
 import numpy as np
 
 from qcsim.errors import QcsimInputError, require_finite as _finite, require_seed
+from qcsim.rig.csv_input import read_csv
 
 ISO8608_CLASSES = "ABCDEFGH"
 # The rig's travel is centimetres: a road displacement beyond this is a unit mistake, not a road.
@@ -259,7 +259,8 @@ class BumpRoad(_Road):
 class CsvRoad(_Road):
     """A measured profile from a CSV file of (t in s, w in m), linearly interpolated.
 
-    An optional header row is skipped; times must be finite and strictly increasing, from 0.
+    Read by qcsim.rig.csv_input (plain decimal numbers only; a byte-order mark dropped); an optional
+    header row of distinct names is skipped; times strictly increasing from 0, |w| <= MAX_ROAD_M.
     """
 
     path: str
@@ -285,40 +286,21 @@ class CsvRoad(_Road):
 
 
 def _read_road_csv(path: pathlib.Path):
+    """(t, w) of a road file: two columns of plain numbers (qcsim.rig.csv_input), an optional header,
+    w within ±MAX_ROAD_M, times strictly increasing from 0."""
     name = "road_file"
-    if not path.is_file():
-        raise QcsimInputError(name, str(path), "an existing CSV file of t_s,w_m rows")
-    rows = []
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError:
-        raise QcsimInputError(name, str(path), "a CSV text file of t_s,w_m rows (this one is not UTF-8 text)") from None
-    if "\0" in text:
-        raise QcsimInputError(name, str(path), "a CSV text file of t_s,w_m rows (this one holds NUL bytes)")
-    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
-        if not row or all(not cell.strip() for cell in row):
-            continue
-        if len(row) != 2:
-            raise QcsimInputError(name, f"{path}:{lineno}", "two columns per row: t_s, w_m")
-        try:
-            values = [float(cell) for cell in row]
-        except ValueError:
-            if not rows and lineno == 1:
-                continue  # a header row
-            raise QcsimInputError(name, f"{path}:{lineno}", "numbers in both columns") from None
-        if not all(math.isfinite(v) for v in values):
-            raise QcsimInputError(name, f"{path}:{lineno}", "finite numbers (no NaN or inf)")
-        if abs(values[1]) > MAX_ROAD_M:
-            raise QcsimInputError(name, f"{path}:{lineno}", f"road displacements w_m within ±{MAX_ROAD_M} m "
-                                                            f"(got {values[1]:g}; the column is metres)")
-        rows.append(values)
-    if len(rows) < 2:
+    table = read_csv(path, name, "t_s, w_m rows", header="optional", columns=2)
+    if len(table.rows) < 2:
         raise QcsimInputError(name, str(path), "at least two rows of t_s, w_m")
-    data = np.array(rows)
+    data = table.numbers()
+    beyond = np.flatnonzero(np.abs(data[:, 1]) > MAX_ROAD_M)
+    if len(beyond):
+        raise table.refuse(beyond[0], 1, f"road displacements w_m within ±{MAX_ROAD_M} m (the column is metres)")
     if np.any(np.diff(data[:, 0]) <= 0):
-        raise QcsimInputError(name, str(path), "strictly increasing times in the first column")
+        first = int(np.flatnonzero(np.diff(data[:, 0]) <= 0)[0]) + 1
+        raise QcsimInputError(name, table.where(first), "strictly increasing times in the first column")
     if data[0, 0] != 0:
-        raise QcsimInputError(name, str(path), f"times starting at 0 s (first is {data[0, 0]} s)")
+        raise QcsimInputError(name, table.where(0), f"times starting at 0 s (first is {data[0, 0]} s)")
     return data[:, 0].copy(), data[:, 1].copy()
 
 
