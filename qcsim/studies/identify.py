@@ -21,11 +21,8 @@ a run that never moves) is reported as not identifiable, without a number.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import math
-import pathlib
 
 import numpy as np
 
@@ -40,6 +37,12 @@ FITTABLE = (*CONTINUOUS, "delay_s")
 DIVERGED_RESIDUAL = 1e3  # per sample, in units of the signal's RMS: a candidate that blows up
 IDENTIFIABLE_COLUMN = 1e-9  # a Jacobian column below this fraction of the largest: not identifiable
 OUTPUT_NAMES = ("identify.json", "fit.csv", "identify.png")
+MIN_ROWS = 20
+POOR_FIT_RATIO = 1.0  # a residual RMS beyond the signal's own RMS: the fit explains less than a zero line
+TIME_JITTER = 1e-6  # of Δt: the replay puts row i at i·Δt, so a time base off by more is not these data
+# A body acceleration beyond this (100 000 g) is no measurement of a rig; with DIVERGENCE_LIMIT_M
+# and MAX_FORCE_N it keeps the fit's squares finite.
+MAX_ACCELERATION_M_PER_S2 = 1e6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,39 +51,61 @@ class Measured:
     road_w_m: np.ndarray
     u_command_N: np.ndarray
     signals: dict  # name -> (n,) measured values
+    source: str = "the data"  # where they came from, for messages
+
+
+def measured_limits() -> dict:
+    """{column: largest magnitude a rig can produce}: beyond these the loop calls a run diverged
+    (qcsim.sim.simulation) or a road a unit mistake (qcsim.rig.roads), so a measurement beyond them
+    is a wrong unit or a broken sensor, and the fit would overflow on it."""
+    from qcsim.rig.roads import MAX_ROAD_M
+    from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, MAX_FORCE_N
+
+    return {"road_w_m": (MAX_ROAD_M, "m"), "u_command_N": (MAX_FORCE_N, "N"), "z1_m": (DIVERGENCE_LIMIT_M, "m"),
+            "z2_m": (DIVERGENCE_LIMIT_M, "m"), "w_prime_m": (DIVERGENCE_LIMIT_M, "m"),
+            "acc_z1_m_per_s2": (MAX_ACCELERATION_M_PER_S2, "m/s²")}
 
 
 def read_data(path) -> Measured:
-    """The measured run; a missing column, a non-uniform time base or a non-number is one line."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise QcsimInputError("--data", str(path), "an existing CSV file with the columns of trajectory.csv")
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError:
-        raise QcsimInputError("--data", str(path), "a CSV text file (this one is not UTF-8 text)") from None
-    reader = csv.DictReader(io.StringIO(text))
-    columns = reader.fieldnames or []
+    """The measured run, read by qcsim.rig.csv_input (plain decimal numbers, a header of distinct
+    names, no ragged rows; FILE:LINE and the column in every message). Also one line: a missing
+    column, fewer than MIN_ROWS rows, a time base other than t_i = i·Δt from 0, a value beyond
+    measured_limits()."""
+    from qcsim.rig.csv_input import read_csv
+
+    table = read_csv(path, "--data", "the columns of trajectory.csv", header="required")
+    columns = table.names
     missing = [c for c in REQUIRED if c not in columns]
     if missing:
-        raise QcsimInputError("--data", str(path), f"a CSV with the columns {', '.join(REQUIRED)} "
-                                                   f"(missing: {', '.join(missing)})")
+        raise QcsimInputError("--data", str(table.path), f"a CSV with the columns {', '.join(REQUIRED)} "
+                                                         f"(missing: {', '.join(missing)})")
     wanted = [*REQUIRED, *(c for c in OPTIONAL_SIGNALS if c in columns)]
-    values = {c: [] for c in wanted}
-    for lineno, row in enumerate(reader, start=2):
-        for c in wanted:
-            try:
-                values[c].append(float(row[c]))
-            except (TypeError, ValueError):
-                raise QcsimInputError("--data", f"{path}:{lineno}", f"a number in column {c}") from None
-    arrays = {c: np.array(v) for c, v in values.items()}
-    t = arrays["time_s"]
-    if len(t) < 20 or not np.all(np.isfinite(np.stack(list(arrays.values())))):
-        raise QcsimInputError("--data", str(path), "at least 20 rows of finite numbers")
-    if abs(t[0]) > 1e-12 or not np.allclose(np.diff(t), t[1] - t[0], rtol=1e-6, atol=1e-12):
-        raise QcsimInputError("--data", str(path), "rows every control period Δt from t = 0 (time_s uniform)")
+    if len(table.rows) < MIN_ROWS:
+        raise QcsimInputError("--data", str(table.path), f"at least {MIN_ROWS} rows (this file has {len(table.rows)})")
+    numbers = table.numbers(wanted)
+    for j, name in enumerate(wanted):
+        limit, unit = measured_limits().get(name, (None, None))
+        beyond = np.flatnonzero(np.abs(numbers[:, j]) > limit) if limit is not None else ()
+        if len(beyond):
+            raise table.refuse(int(beyond[0]), columns.index(name), f"values within ±{limit:g} {unit} (what a rig "
+                                                                    "can produce; check the unit)")
+    arrays = dict(zip(wanted, numbers.T))
+    _check_time_base(table, arrays["time_s"])
     signals = {c: arrays[c] for c in ("z1_m", "z2_m", *OPTIONAL_SIGNALS) if c in arrays}
-    return Measured(t, arrays["road_w_m"], arrays["u_command_N"], signals)
+    return Measured(arrays["time_s"], arrays["road_w_m"], arrays["u_command_N"], signals, source=str(table.path))
+
+
+def _check_time_base(table, t) -> None:
+    """t_i = i·Δt from 0, Δt = t_1 − t_0 > 0, within TIME_JITTER·Δt at every row (not only between
+    neighbours: a drift adds up)."""
+    dt = t[1] - t[0]
+    with np.errstate(over="ignore", invalid="ignore"):  # times near 1e308 overflow: they are refused below
+        off = np.abs(t - dt * np.arange(len(t))) if dt > 0 else None
+    if off is None or np.max(off) > TIME_JITTER * dt:
+        row = 1 if off is None else int(np.argmax(off))
+        raise QcsimInputError("--data", table.where(row), f"rows every control period Δt from t = 0 (time_s "
+                                                          f"uniform within {TIME_JITTER:g}·Δt; this row's time "
+                                                          f"is {t[row]:g} s)")
 
 
 class SampledRoad:
@@ -157,6 +182,7 @@ class Identification:
     iterations: int
     fitted: np.ndarray       # (signals, n) at the estimates
     delay_profile: dict | None = None  # delay periods -> cost, when delay_s is fitted
+    warnings: list = dataclasses.field(default_factory=list)  # signals the fit does not follow
 
     def as_dict(self) -> dict:
         doc = dataclasses.asdict(self)
@@ -178,14 +204,56 @@ def check_fit(names) -> tuple:
 
 def identify(data: Measured, names, *, base: RigParameters | None = None, max_iter: int = 50, nthread: int = 2,
              max_delay_periods: int | None = None) -> Identification:
-    """Fit `names` (module docstring) starting from `base` (default: the MJCF's rig)."""
-    from mujoco import minimize
+    """Fit `names` (module docstring) starting from `base` (default: the MJCF's rig).
 
+    Checked, each one QcsimInputError naming the data: rows every control period of `base`; no
+    numeric failure inside the fit (an overflow, a singular matrix, a solver refusing a number);
+    a fitted rig that follows the data to their end (one that diverges on them is no answer); every
+    number of the result finite. A signal the fit does not follow (residual RMS beyond
+    POOR_FIT_RATIO times the signal's own RMS) is named in `warnings`."""
     names = check_fit(list(names))
     base = base or RigParameters.default()
     dt = float(data.time_s[1] - data.time_s[0])
     if abs(dt - base.control_period_s) > 1e-9:
-        raise QcsimInputError("--data", f"Δt = {dt:g} s", f"rows every control period of the rig ({base.control_period_s:g} s)")
+        raise QcsimInputError("--data", data.source, f"rows every control period of the rig ({base.control_period_s:g} s; "
+                                                     f"these are {dt:g} s apart)")
+    try:
+        result = _fit(data, names, base, max_iter, nthread, max_delay_periods)
+    except QcsimInputError:
+        raise
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as e:  # numpy, scipy and mujoco.minimize's refusals
+        raise QcsimInputError("--data", data.source, f"data the least-squares fit can use (it failed: "
+                                                     f"{type(e).__name__}: {e})") from None
+    _check_result(data, result)
+    return result
+
+
+def _check_result(data: Measured, result: Identification) -> None:
+    """The fitted rig follows the data to their end, every reported number is finite (JSON has no
+    NaN), and a signal the fit does not follow is named in result.warnings."""
+    lost = ~np.isfinite(result.fitted).all(axis=0)
+    if lost.any():
+        at = float(data.time_s[int(np.argmax(lost))])
+        raise QcsimInputError("--data", data.source, f"data a rig can follow: the best-fitting rig diverges on them "
+                                                     f"at t = {at:.3f} s")
+    numbers = [result.cost, *result.residual_rms.values(), *result.relative_residual.values(),
+               *(v for v in result.estimates.values() if v is not None),
+               *(v for pair in result.intervals.values() if pair is not None for v in pair)]
+    if not np.all(np.isfinite(numbers)):
+        raise QcsimInputError("--data", data.source, "data the least-squares fit can use (it gave numbers that are "
+                                                     "not finite)")
+    for name, ratio in result.relative_residual.items():
+        if ratio > POOR_FIT_RATIO:
+            constant = " (the measured column is constant)" if np.ptp(data.signals[name]) == 0 else ""
+            result.warnings.append(f"the fit does not follow {name}{constant}: its residual RMS is {ratio:.3g} times "
+                                   "the signal's RMS, so the estimates mean little")
+
+
+def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int,
+         max_delay_periods: int | None) -> Identification:
+    """The fit itself (module docstring), on checked data."""
+    from mujoco import minimize
+
     scale = np.array([max(float(np.sqrt(np.mean(np.square(v)))), 1e-15) for v in data.signals.values()])
     continuous = [n for n in names if n != "delay_s"]
     x0 = np.array([getattr(base, n) for n in continuous], dtype=float)
