@@ -34,15 +34,13 @@ MODEL_METHODS = ("B", "C")
 CURVE_HZ = np.geomspace(0.5, 20.0, 240)  # the model's curves in figures
 
 
-def model_response(params, config, frequencies_hz) -> dict:
-    """{output: (n,) complex gain per metre of road} of the linear sampled loop of `config`'s method
-    (B or C) on the 3-DOF rig `params` (module docstring)."""
+def _sampled_loop(params, config):
+    """(A, b, Φ, b_w, M, applied_row) of the sampled loop of `config`'s method (B or C) on `params`."""
     from qcsim.sim.experiments import plant_description, solve_design
 
     A, b, C = linear_3dof_matrices(params)
     b_w = np.zeros(len(A))
     b_w[4] = params.K_support_N_per_m / params.m3_kg  # f_e = K·w on m3
-    ratio = params.tire_deflection_ratio
     dt = params.control_period_s
     Phi, _ = zoh(A, b[:, None], dt)
     n_p = len(A)
@@ -53,7 +51,26 @@ def model_response(params, config, frequencies_hz) -> dict:
         M, applied_row = closed_loop(A, b, C, description, g, T=st.T, predictor=st.predictor, observer="on")
     else:  # passive: the plant alone
         M, applied_row = Phi, np.zeros(n_p)
+    return A, b, Phi, b_w, M, applied_row
+
+
+def spectral_radius(params, config) -> float:
+    """The largest |eigenvalue| of the sampled loop's map over one period: below 1 the loop settles
+    and its model response is the steady state; at or above 1 there is no steady state to show."""
+    return float(np.max(np.abs(np.linalg.eigvals(_sampled_loop(params, config)[4]))))
+
+
+def model_response(params, config, frequencies_hz) -> dict:
+    """{output: (n,) complex gain per metre of road} of the linear sampled loop of `config`'s method
+    (B or C) on the 3-DOF rig `params` (module docstring). NaN if that loop is unstable
+    (spectral_radius >= 1): a linear solve would still give numbers, but no run settles to them."""
+    A, b, Phi, b_w, M, applied_row = _sampled_loop(params, config)
+    ratio = params.tire_deflection_ratio
+    dt = params.control_period_s
+    n_p = len(A)
     n = len(M)
+    if np.max(np.abs(np.linalg.eigvals(M))) >= 1.0:
+        return {k: np.full(len(frequencies_hz), np.nan + 0j) for k in OUTPUTS}
     result = {k: np.empty(len(frequencies_hz), dtype=complex) for k in OUTPUTS}
     for i, f in enumerate(frequencies_hz):
         jw = 2j * np.pi * f
@@ -77,6 +94,29 @@ def _phasor(t, x, frequency_hz):
     return s + 1j * c  # the complex amplitude against w = sin(ωt)
 
 
+def parse_frequencies(text: str, nyquist_hz: float) -> tuple:
+    """`--frequencies`: comma-separated plain decimal numbers (qcsim.rig.csv_input), each > 0 and
+    below the controller's Nyquist frequency `nyquist_hz`, none twice, at least one; returned in
+    increasing order (the rows of the outputs). Anything else is a QcsimInputError."""
+    from qcsim.errors import QcsimInputError
+    from qcsim.rig.csv_input import parse_number
+
+    allowed = f"frequencies in hertz, comma-separated, each > 0 and below the controller's Nyquist frequency " \
+              f"{nyquist_hz:g} Hz, none twice"
+    items = text.split(",")
+    values = [parse_number(item) for item in items]
+    for item, value in zip(items, values):
+        if value is None:
+            problem = "an empty item" if not item.strip() else f"{item.strip()!r} is not a plain decimal number"
+            raise QcsimInputError("--frequencies", text, f"{allowed} ({problem})")
+        if not 0 < value < nyquist_hz:
+            raise QcsimInputError("--frequencies", text, f"{allowed} ({item.strip()} Hz is not)")
+    repeated = sorted({v for v in values if values.count(v) > 1})
+    if repeated:
+        raise QcsimInputError("--frequencies", text, f"{allowed} ({', '.join(f'{v:g}' for v in repeated)} Hz twice)")
+    return tuple(sorted(values))
+
+
 def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M):
     """One stepped-sine config per frequency (the tables of `base_tables` otherwise)."""
     from qcsim.sim.config import build_config
@@ -88,8 +128,15 @@ def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGIN
             for f in frequencies_hz]
 
 
+def engine_divergences(results, frequencies_hz) -> list[dict]:
+    """The stepped-sine runs that diverged: [{"frequency_hz", "diverged_at_s", "reason"}]."""
+    return [{"frequency_hz": float(f), "diverged_at_s": r.trajectory.diverged_at_s, "reason": r.trajectory.diverged_reason}
+            for f, r in zip(frequencies_hz, results) if r.trajectory.diverged]
+
+
 def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M) -> dict:
-    """{output: complex gain per metre} fitted from the stepped-sine runs (NaN where one diverged)."""
+    """{output: complex gain per metre} fitted from the stepped-sine runs (NaN where one diverged:
+    engine_divergences says where, when and why)."""
     out = {k: np.full(len(frequencies_hz), np.nan + 0j) for k in OUTPUTS}
     for i, (f, r) in enumerate(zip(frequencies_hz, results)):
         if r.trajectory.diverged:
@@ -103,8 +150,9 @@ def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITU
 
 def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_HZ,
                        amplitude_m: float = ENGINE_AMPLITUDE_M, nthread: int = 2) -> dict:
-    """{"frequencies_hz", "engine": {label: {output: gains}}, "model": {label: ...}} for `methods`
-    (letters or controller SPECs): every method × frequency one rig of one batch."""
+    """{"frequencies_hz", "engine": {label: {output: gains}}, "model": {label: ...}, "diverged":
+    {label: engine_divergences}, "unstable_model": {label: spectral radius}} for `methods` (letters
+    or controller SPECs): every method × frequency one rig of one batch."""
     from qcsim.sim.batch import run_batch
 
     base_tables = base_tables or {}
@@ -117,10 +165,15 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
     results = run_batch(configs, nthread=nthread)
     n = len(frequencies_hz)
     doc = {"frequencies_hz": list(map(float, frequencies_hz)), "amplitude_m": amplitude_m, "engine": {}, "model": {},
-           "curves": {}}
+           "curves": {}, "diverged": {}, "unstable_model": {}}
     for j, (label, config) in enumerate(owners):
-        doc["engine"][label] = engine_response(results[j * n:(j + 1) * n], frequencies_hz, amplitude_m)
+        mine = results[j * n:(j + 1) * n]
+        doc["engine"][label] = engine_response(mine, frequencies_hz, amplitude_m)
+        doc["diverged"][label] = engine_divergences(mine, frequencies_hz)
         if config.method in MODEL_METHODS:
+            radius = spectral_radius(config.rig, config)
+            if radius >= 1.0:
+                doc["unstable_model"][label] = radius
             doc["model"][label] = model_response(config.rig, config, frequencies_hz)
             doc["curves"][label] = model_response(config.rig, config, CURVE_HZ)
     return doc
@@ -128,12 +181,16 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
 
 def agreement(doc: dict) -> dict:
     """{method: {output: {"gain_rel": max |engine/model| − 1, "phase_deg": max phase difference}}} over
-    the stepped-sine frequencies, for each method with both sources (B and C)."""
+    the stepped-sine frequencies where both sources have a number (not a diverged run, not an
+    unstable loop), for each method with both sources (B and C) at one such frequency at least."""
     out = {}
     for method, model in doc["model"].items():
+        both = np.isfinite(doc["engine"][method]["acc_z1"]) & np.isfinite(model["acc_z1"])
+        if not both.any():
+            continue
         out[method] = {}
         for y in OUTPUTS:
-            ratio = doc["engine"][method][y] / model[y]
+            ratio = doc["engine"][method][y][both] / model[y][both]
             out[method][y] = {"gain_rel": float(np.max(np.abs(np.abs(ratio) - 1))),
                               "phase_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
     return out
@@ -141,12 +198,29 @@ def agreement(doc: dict) -> dict:
 
 def model_curves(configs) -> dict:
     """A document with the model's curves only (no runs), for configs of methods B and C."""
-    return {"frequencies_hz": [], "amplitude_m": None, "engine": {}, "model": {},
+    return {"frequencies_hz": [], "amplitude_m": None, "engine": {}, "model": {}, "diverged": {}, "unstable_model": {},
             "curves": {c.label: model_response(c.rig, c, CURVE_HZ) for c in configs if c.method in MODEL_METHODS}}
 
 
+def _cells(doc: dict, source: str, method: str, output: str, i: int) -> list:
+    """The gain and phase cells of one CSV row: numbers; `diverged` where that engine run diverged,
+    `unstable` where the model's loop is; empty where the method has no such source."""
+    h = doc[source].get(method, {}).get(output)
+    if h is None:
+        return ["", ""]
+    if source == "engine" and doc["frequencies_hz"][i] in {d["frequency_hz"] for d in doc.get("diverged", {}).get(method, [])}:
+        return ["diverged", "diverged"]
+    if source == "model" and method in doc.get("unstable_model", {}):
+        return ["unstable", "unstable"]
+    if not np.isfinite(h[i]):
+        return ["", ""]
+    return [abs(h[i]), float(np.degrees(np.angle(h[i])))]
+
+
 def write_outputs(folder, doc: dict, figure: str = "frequency_response.png") -> None:
-    """frequency_response.csv (a `source` column: model or engine) and .json, and the figure (PNG and SVG)."""
+    """frequency_response.csv (a `source` column: model or engine; `diverged` or `unstable` in the
+    cells of a diverged run or an unstable model, never NaN) and .json (the same as null, and lists
+    of the divergences and unstable models), and the figure (PNG and SVG)."""
     import csv
 
     from qcsim.outputs.folders import write_json
@@ -163,9 +237,7 @@ def write_outputs(folder, doc: dict, figure: str = "frequency_response.png") -> 
                 row = [freq, source]
                 for m in labels:
                     for y in OUTPUTS:
-                        h = doc[source].get(m, {}).get(y)
-                        row += ["", ""] if h is None or not np.isfinite(h[i]) else \
-                            [abs(h[i]), float(np.degrees(np.angle(h[i])))]
+                        row += _cells(doc, source, m, y, i)
                 writer.writerow(row)
     write_json(folder / "frequency_response.json", as_document(doc))
     plot(doc, folder / figure)
@@ -180,13 +252,18 @@ def plot(doc: dict, path=None):
     f = np.array(doc["frequencies_hz"])
     styles = _styles(list(dict.fromkeys([*doc["engine"], *doc["curves"]])))
     fig, axes = plt.subplots(1, len(OUTPUTS), figsize=(13, 3.8))
+    unstable, diverged = doc.get("unstable_model", {}), doc.get("diverged", {})
     for ax, y in zip(axes, OUTPUTS):
         for m, st in styles.items():
             if m in doc["curves"]:
+                note = f": unstable loop, spectral radius {unstable[m]:.4g}" if m in unstable else ""
                 ax.loglog(CURVE_HZ, np.abs(doc["curves"][m][y]), "-", color=st["color"], lw=1.2,
-                          label=f"{st['label']} (model)")
+                          label=f"{st['label']} (model{note})")
             if m in doc["engine"]:
-                ax.loglog(f, np.abs(doc["engine"][m][y]), "o", color=st["color"], ms=3.5, label=f"{st['label']} (engine)")
+                lost = ", ".join(f"{d['frequency_hz']:g}" for d in diverged.get(m, []))
+                note = f"; diverged at {lost} Hz" if lost else ""
+                ax.loglog(f, np.abs(doc["engine"][m][y]), "o", color=st["color"], ms=3.5,
+                          label=f"{st['label']} (engine{note})")
         ax.set(title=f"road → {y}", xlabel="frequency [Hz]", ylabel=f"gain [{UNITS[y]}]")
         ax.grid(True, which="both", alpha=0.3)
     axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
@@ -201,11 +278,13 @@ def plot(doc: dict, path=None):
 
 
 def as_document(doc: dict) -> dict:
-    """frequency_response.json: gains and phases (degrees) as numbers, NaN as null."""
+    """frequency_response.json: gains and phases (degrees) as numbers, NaN as null; `diverged`:
+    {method: [{frequency_hz, diverged_at_s, reason}]}, `unstable_model`: {method: spectral radius}."""
     def parts(h):
         return {"gain": [None if not np.isfinite(v) else float(abs(v)) for v in h],
                 "phase_deg": [None if not np.isfinite(v) else float(np.degrees(np.angle(v))) for v in h]}
 
     return {"frequencies_hz": doc["frequencies_hz"], "amplitude_m": doc["amplitude_m"],
             **{source: {m: {y: parts(h) for y, h in outputs.items()} for m, outputs in doc[source].items()}
-               for source in ("engine", "model")}}
+               for source in ("engine", "model")},
+            "diverged": doc.get("diverged", {}), "unstable_model": doc.get("unstable_model", {})}
