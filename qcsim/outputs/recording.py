@@ -313,21 +313,80 @@ def record_runs(rec, runs, geometry, *, prefix: str = "", send_blueprint: bool =
         rec.send_blueprint(blueprint([(prefix, [r[0] for r in runs])]))
 
 
+# Run in a child Python by check_recording_file: Rerun's reader (rerun_bindings.RrdReaderInternal,
+# the engine of rerun.chunk.RrdReader, without the 0.4 s import of the whole SDK) decodes every
+# message of every store. It runs apart because a corrupt payload can make its Rust code panic and
+# abort the whole process, which no `except` would catch. Exit 3 with the reason on stdout: refused.
+_VERIFY_RECORDING = """
+import sys, warnings
+sys.path = [p for p in sys.path if p not in ('', '.')]
+warnings.simplefilter('ignore')
+from rerun_bindings import RrdReaderInternal
+try:
+    reader = RrdReaderInternal(sys.argv[1])
+    entries = reader.store_entries()
+    if not any(e.kind == 'recording' for e in entries):
+        print('it holds no recording')
+        sys.exit(3)
+    for entry in entries:
+        reader.store(store=entry)  # its footer and manifest: the file was written to its end
+        for chunk in reader.stream(store=entry):  # every chunk decoded
+            pass
+except Exception as e:
+    print((str(e).splitlines() or [type(e).__name__])[0])
+    sys.exit(3)
+"""
+VERIFY_TIMEOUT_S = 120.0
+
+
 def check_recording_file(path) -> pathlib.Path:
-    """FILE of `qcsim view`: an existing Rerun recording."""
+    """FILE of `qcsim view`: an existing, complete Rerun recording, read to its end by Rerun's own
+    reader before any viewer sees it (_VERIFY_RECORDING; about 0.05 s for a small recording, 0.09 s
+    for the reproduction's 7 MB). Refused, as one QcsimInputError: a missing file or a folder, a
+    file that is not a recording, a truncated one (no footer, or a message cut off), one whose
+    messages do not decode (corrupt bytes: most, not all, are caught, as the format has no
+    checksum over every byte), one without a recording store. Returns the path made absolute, so
+    that no program reads it as an option (a file named `--version`)."""
+    import subprocess
+    import sys
+
     from qcsim.errors import QcsimInputError
 
     path = pathlib.Path(path)
     if not path.is_file():
         raise QcsimInputError("FILE", str(path), "an existing .rrd recording")
-    with open(path, "rb") as f:
+    absolute = path.resolve()
+    with open(absolute, "rb") as f:
         if f.read(4) != b"RRF2":
             raise QcsimInputError("FILE", str(path), "a Rerun recording (.rrd); this file is not one")
-    return path
+    try:
+        check = subprocess.run([sys.executable, "-c", _VERIFY_RECORDING, str(absolute)], capture_output=True,
+                               text=True, errors="replace", timeout=VERIFY_TIMEOUT_S, stdin=subprocess.DEVNULL,
+                               env={**os.environ, "RUST_BACKTRACE": "0"})
+    except subprocess.TimeoutExpired:
+        raise QcsimInputError("FILE", str(path), f"a Rerun recording its reader checks within {VERIFY_TIMEOUT_S:g} s")
+    if check.returncode != 0:
+        said = check.stdout.strip() or _panic_message(check.stderr) or f"its reader ended with code {check.returncode}"
+        said = said.replace(f"Failed to read RRD file at {absolute}: ", "")
+        if "without footer" in said:  # the reader's own words suggest an API call; say what it means
+            said = "it ends without its footer (cut short, or written by an older Rerun)"
+        raise QcsimInputError("FILE", str(path), f"a complete, readable Rerun recording (.rrd); Rerun's reader "
+                                                 f"refuses this one: {said}")
+    return absolute
+
+
+def _panic_message(stderr: str) -> str:
+    """The line after Rust's "thread ... panicked at FILE:" line: what went wrong."""
+    lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    for i, line in enumerate(lines[:-1]):
+        if " panicked at " in line:
+            return f"it panicked: {lines[i + 1]}"
+    return lines[-1] if lines else ""
 
 
 def view(path) -> int:
-    """Open a saved recording in the native viewer (needs a display); returns the viewer's exit code."""
+    """Open a saved recording in the native viewer (needs a display); returns the viewer's exit code.
+    The recording is checked first (check_recording_file) and passed as an absolute path."""
     import subprocess
     import sys
 

@@ -86,8 +86,8 @@ class WebViewer:
     def start(self) -> "WebViewer":
         command = [sys.executable, "-m", "rerun", "--serve-web", "--bind", HOST, "--port", str(self.grpc_port),
                    "--web-viewer-port", str(self.web_port)]
-        if self.rrd is not None:
-            command.append(str(self.rrd))
+        if self.rrd is not None:  # absolute: a file named `--version` is a file, not an option
+            command.append(os.path.abspath(self.rrd))
         # Its log goes to a file, not a pipe: a pipe nobody reads would stall a server that runs for days.
         self._log = tempfile.TemporaryFile()
         # Its own process group: `python -m rerun` runs the viewer binary as a child, and both must end.
