@@ -438,6 +438,8 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_frequency_response(args) -> int:
+    """Every input checked before any run; a stepped sine that diverges is named with its method,
+    frequency, time and reason (the outputs mark it `diverged`), exit 1."""
     import numpy as np
 
     from qcsim.errors import require_finite
@@ -447,20 +449,14 @@ def _cmd_frequency_response(args) -> int:
 
     require_finite("--amplitude", args.amplitude, "a finite road amplitude > 0 and <= 0.5 m", lambda v: 0 < v <= 0.5)
     methods = _methods(args.method) + list(args.controller)
-    freqs = frequency.FREQUENCIES_HZ
-    if args.frequencies:
-        try:
-            freqs = tuple(float(v) for v in args.frequencies.split(","))
-        except ValueError:
-            raise QcsimInputError("--frequencies", args.frequencies, "numbers in hertz, comma-separated") from None
-        for f in freqs:
-            require_finite("--frequencies", f, "frequencies > 0 and below the controller's Nyquist frequency",
-                           lambda v: 0 < v < 50.0)
     file_data = load_toml(args.config) if args.config else {}
     base = {k: v for k, v in file_data.items() if k in ("rig", "controller", "noise")}
     names = ("frequency_response.csv", "frequency_response.png", "frequency_response.svg", "frequency_response.json")
-    for method in methods:  # every setting checked before any run
-        frequency.engine_configs({**base, "run": {"method": method}}, frequency.FREQUENCIES_HZ[:1], args.amplitude)
+    configs = [frequency.engine_configs({**base, "run": {"method": method}}, frequency.FREQUENCIES_HZ[:1],
+                                        args.amplitude)[0] for method in methods]  # every setting checked before any run
+    freqs = frequency.FREQUENCIES_HZ
+    if args.frequencies is not None:  # given, even empty: '' is a mistake, not "the defaults"
+        freqs = frequency.parse_frequencies(args.frequencies, 0.5 / configs[0].rig.control_period_s)
     out = check_output_dir(args.out, command="frequency-response", names=names)
     doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs)
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
@@ -468,14 +464,25 @@ def _cmd_frequency_response(args) -> int:
     at = int(np.argmin(np.abs(np.array(freqs) - 4.0)))
     for label, gains in doc["engine"].items():
         model = doc["model"].get(label)
-        print(f"{label}: |z̈1/w| at {freqs[at]:g} Hz {abs(gains['acc_z1'][at]):.4g} (m/s²)/m on the engine"
-              + (f", {abs(model['acc_z1'][at]):.4g} in the sampled-loop model" if model else ""))
+        engine = abs(gains["acc_z1"][at])
+        line = f"{label}: |z̈1/w| at {freqs[at]:g} Hz " + (f"{engine:.4g} (m/s²)/m on the engine" if np.isfinite(engine)
+                                                           else "not measured on the engine (the run diverged)")
+        if label in doc["unstable_model"]:
+            line += f"; the sampled-loop model is unstable (spectral radius {doc['unstable_model'][label]:.4g})"
+        elif model:
+            line += f", {abs(model['acc_z1'][at]):.4g} in the sampled-loop model"
+        print(line)
     for label, outputs in frequency.agreement(doc).items():
         print(f"{label}: engine against model, worst over outputs and frequencies: gain "
               f"{100 * max(v['gain_rel'] for v in outputs.values()):.2g} %, phase "
               f"{max(v['phase_deg'] for v in outputs.values()):.2g}°")
     print(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
-    return 0
+    for label, runs in doc["diverged"].items():
+        if runs:
+            print(f"qcsim: method {label} DIVERGED at " + "; ".join(
+                f"{d['frequency_hz']:g} Hz (t = {d['diverged_at_s']:.3f} s: {d['reason']})"
+                for d in runs), file=sys.stderr)
+    return 1 if any(doc["diverged"].values()) else 0
 
 
 def _cmd_identify(args) -> int:
@@ -500,6 +507,8 @@ def _cmd_identify(args) -> int:
             print(f"{name} = {result.estimates[name]:.6g}  (95 % interval {low:.6g} to {high:.6g})")
     print("residual RMS: " + ", ".join(f"{k} {v:.3g} ({100 * result.relative_residual[k]:.2g} % of its RMS)"
                                        for k, v in result.residual_rms.items()))
+    for warning in result.warnings:
+        print(f"qcsim: warning: {warning}", file=sys.stderr)
     print(f"wrote {out.path}: identify.json, fit.csv, identify.png")
     return 0
 
