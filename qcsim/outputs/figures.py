@@ -130,8 +130,8 @@ def spectral_density(results: dict, path=None, *, figure: str = "Fig. 3", road: 
     for method, run in runs.items():
         st = styles[method]
         if not len(run.psd):  # diverged: no spectrum, but a legend entry that says why
-            ax.semilogy([], [], lw=1.2, color=st["color"], label=st["label"] + suffix[method] + _diverged(run)
-                        + ": no spectrum")
+            ax.plot([], [], lw=1.2, color=st["color"], label=st["label"] + suffix[method] + _diverged(run)
+                    + ": no spectrum")  # plot, not semilogy: a log axis with no data warns
             continue
         freq, psd = run.psd
         keep = (freq > 0) & (freq <= max_hz)

@@ -94,27 +94,45 @@ def _phasor(t, x, frequency_hz):
     return s + 1j * c  # the complex amplitude against w = sin(ωt)
 
 
+def _frequency_rule(nyquist_hz: float) -> str:
+    return f"frequencies in hertz, each > 0 and below the controller's Nyquist frequency {nyquist_hz:g} Hz, none twice"
+
+
 def parse_frequencies(text: str, nyquist_hz: float) -> tuple:
-    """`--frequencies`: comma-separated plain decimal numbers (qcsim.rig.csv_input), each > 0 and
-    below the controller's Nyquist frequency `nyquist_hz`, none twice, at least one; returned in
-    increasing order (the rows of the outputs). Anything else is a QcsimInputError."""
+    """`--frequencies`: comma-separated plain decimal numbers (qcsim.rig.csv_input), then
+    check_frequencies. Anything else, an empty item or '' included, is a QcsimInputError."""
     from qcsim.errors import QcsimInputError
     from qcsim.rig.csv_input import parse_number
 
-    allowed = f"frequencies in hertz, comma-separated, each > 0 and below the controller's Nyquist frequency " \
-              f"{nyquist_hz:g} Hz, none twice"
     items = text.split(",")
     values = [parse_number(item) for item in items]
     for item, value in zip(items, values):
         if value is None:
             problem = "an empty item" if not item.strip() else f"{item.strip()!r} is not a plain decimal number"
-            raise QcsimInputError("--frequencies", text, f"{allowed} ({problem})")
-        if not 0 < value < nyquist_hz:
-            raise QcsimInputError("--frequencies", text, f"{allowed} ({item.strip()} Hz is not)")
-    repeated = sorted({v for v in values if values.count(v) > 1})
+            raise QcsimInputError("--frequencies", text, f"{_frequency_rule(nyquist_hz)}, comma-separated ({problem})")
+    return check_frequencies(values, nyquist_hz, name="--frequencies", shown=text)
+
+
+def check_frequencies(values, nyquist_hz: float, *, name: str = "frequencies_hz", shown=None) -> tuple:
+    """Stepped-sine frequencies: at least one, each a finite number > 0 and below `nyquist_hz`, none
+    twice; returned in increasing order (the rows of the outputs)."""
+    from qcsim.errors import QcsimInputError, require_finite
+
+    shown = values if shown is None else shown
+    rule = _frequency_rule(nyquist_hz)
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__") or not len(values):
+        raise QcsimInputError(name, shown, f"{rule} (at least one)")
+    for value in values:
+        try:
+            require_finite(name, value, f"{rule} ({value!r} is not)", lambda v: 0 < v < nyquist_hz)
+        except QcsimInputError:
+            if shown is values:
+                raise
+            raise QcsimInputError(name, shown, f"{rule} ({value:g} Hz is not)") from None
+    repeated = sorted({float(v) for v in values if list(values).count(v) > 1})
     if repeated:
-        raise QcsimInputError("--frequencies", text, f"{allowed} ({', '.join(f'{v:g}' for v in repeated)} Hz twice)")
-    return tuple(sorted(values))
+        raise QcsimInputError(name, shown, f"{rule} ({', '.join(f'{v:g}' for v in repeated)} Hz twice)")
+    return tuple(sorted(float(v) for v in values))
 
 
 def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M):
@@ -152,13 +170,16 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
                        amplitude_m: float = ENGINE_AMPLITUDE_M, nthread: int = 2) -> dict:
     """{"frequencies_hz", "engine": {label: {output: gains}}, "model": {label: ...}, "diverged":
     {label: engine_divergences}, "unstable_model": {label: spectral radius}} for `methods` (letters
-    or controller SPECs): every method × frequency one rig of one batch."""
+    or controller SPECs): every method × frequency one rig of one batch. `frequencies_hz` are
+    checked (check_frequencies) and run in increasing order, as doc["frequencies_hz"] lists them."""
     from qcsim.sim.batch import run_batch
 
     base_tables = base_tables or {}
     configs, owners = [], []
     for method in methods:
         tables = {**base_tables, "run": {**base_tables.get("run", {}), "method": method}}
+        mine = engine_configs(tables, FREQUENCIES_HZ[:1], amplitude_m)  # its settings checked
+        frequencies_hz = check_frequencies(frequencies_hz, 0.5 / mine[0].rig.control_period_s)
         mine = engine_configs(tables, frequencies_hz, amplitude_m)
         configs += mine
         owners.append((mine[0].label, mine[0]))

@@ -68,9 +68,8 @@ def measured_limits() -> dict:
 
 def read_data(path) -> Measured:
     """The measured run, read by qcsim.rig.csv_input (plain decimal numbers, a header of distinct
-    names, no ragged rows; FILE:LINE and the column in every message). Also one line: a missing
-    column, fewer than MIN_ROWS rows, a time base other than t_i = i·Δt from 0, a value beyond
-    measured_limits()."""
+    names, no ragged rows; FILE:LINE and the column in every message), then check_measured; also
+    one line: a missing column."""
     from qcsim.rig.csv_input import read_csv
 
     table = read_csv(path, "--data", "the columns of trajectory.csv", header="required")
@@ -82,30 +81,56 @@ def read_data(path) -> Measured:
     wanted = [*REQUIRED, *(c for c in OPTIONAL_SIGNALS if c in columns)]
     if len(table.rows) < MIN_ROWS:
         raise QcsimInputError("--data", str(table.path), f"at least {MIN_ROWS} rows (this file has {len(table.rows)})")
-    numbers = table.numbers(wanted)
-    for j, name in enumerate(wanted):
-        limit, unit = measured_limits().get(name, (None, None))
-        beyond = np.flatnonzero(np.abs(numbers[:, j]) > limit) if limit is not None else ()
-        if len(beyond):
-            raise table.refuse(int(beyond[0]), columns.index(name), f"values within ±{limit:g} {unit} (what a rig "
-                                                                    "can produce; check the unit)")
-    arrays = dict(zip(wanted, numbers.T))
-    _check_time_base(table, arrays["time_s"])
+    arrays = dict(zip(wanted, table.numbers(wanted).T))
     signals = {c: arrays[c] for c in ("z1_m", "z2_m", *OPTIONAL_SIGNALS) if c in arrays}
-    return Measured(arrays["time_s"], arrays["road_w_m"], arrays["u_command_N"], signals, source=str(table.path))
+    data = Measured(arrays["time_s"], arrays["road_w_m"], arrays["u_command_N"], signals, source=str(table.path))
+    check_measured(data, where=table.where)
+    return data
 
 
-def _check_time_base(table, t) -> None:
+def check_measured(data: Measured, where=None) -> None:
+    """Measured data a fit can use, wherever they came from (read_data, or built in Python): at
+    least MIN_ROWS rows, every column as long, finite, within measured_limits(), and a time base
+    t_i = i·Δt from 0. `where(row)` names a row in messages (FILE:LINE for a file)."""
+    where = where or (lambda row: f"{data.source}, row {row}")
+    columns = {"time_s": data.time_s, "road_w_m": data.road_w_m, "u_command_N": data.u_command_N, **data.signals}
+    n = len(np.asarray(data.time_s))
+    if n < MIN_ROWS:
+        raise QcsimInputError("--data", data.source, f"at least {MIN_ROWS} rows (these data have {n})")
+    limits = measured_limits()
+    for name, values in columns.items():
+        try:
+            values = np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            raise QcsimInputError("--data", data.source, f"numbers in column {name}") from None
+        if values.shape != (n,):
+            raise QcsimInputError("--data", data.source, f"{n} values in every column, as in time_s "
+                                                         f"({name} has shape {values.shape})")
+        limit, unit = limits.get(name, (np.inf, ""))
+        bad = np.flatnonzero(~(np.abs(values) <= limit))  # NaN compares false: refused too
+        if len(bad):
+            row = int(bad[0])
+            allowed = "finite values" if not np.isfinite(values[row]) else \
+                f"values within ±{limit:g} {unit} (what a rig can produce; check the unit)"
+            raise QcsimInputError("--data", where(row), f"{allowed} in column {name} (got {values[row]:g})")
+    _check_time_base(np.asarray(data.time_s, dtype=float), where)
+
+
+def _check_time_base(t, where) -> None:
     """t_i = i·Δt from 0, Δt = t_1 − t_0 > 0, within TIME_JITTER·Δt at every row (not only between
-    neighbours: a drift adds up)."""
+    neighbours: a drift adds up); the first row off is named."""
     dt = t[1] - t[0]
-    with np.errstate(over="ignore", invalid="ignore"):  # times near 1e308 overflow: they are refused below
-        off = np.abs(t - dt * np.arange(len(t))) if dt > 0 else None
-    if off is None or np.max(off) > TIME_JITTER * dt:
-        row = 1 if off is None else int(np.argmax(off))
-        raise QcsimInputError("--data", table.where(row), f"rows every control period Δt from t = 0 (time_s "
-                                                          f"uniform within {TIME_JITTER:g}·Δt; this row's time "
-                                                          f"is {t[row]:g} s)")
+    if abs(t[0]) > 1e-12 or not dt > 0:
+        row = 0 if abs(t[0]) > 1e-12 else 1
+    else:
+        with np.errstate(over="ignore", invalid="ignore"):  # times near 1e308 overflow: refused below
+            off = np.abs(t - dt * np.arange(len(t)))
+        beyond = np.flatnonzero(~(off <= TIME_JITTER * dt))
+        if not len(beyond):
+            return
+        row = int(beyond[0])
+    raise QcsimInputError("--data", where(row), f"rows every control period Δt from t = 0 (time_s uniform within "
+                                                f"{TIME_JITTER:g}·Δt; this row's time is {t[row]:g} s)")
 
 
 class SampledRoad:
@@ -206,12 +231,13 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
              max_delay_periods: int | None = None) -> Identification:
     """Fit `names` (module docstring) starting from `base` (default: the MJCF's rig).
 
-    Checked, each one QcsimInputError naming the data: rows every control period of `base`; no
-    numeric failure inside the fit (an overflow, a singular matrix, a solver refusing a number);
-    a fitted rig that follows the data to their end (one that diverges on them is no answer); every
-    number of the result finite. A signal the fit does not follow (residual RMS beyond
+    Checked, each one QcsimInputError naming the data: check_measured(data); rows every control
+    period of `base`; no numeric failure inside the fit (an overflow, a singular matrix, a solver
+    refusing a number); a fitted rig that follows the data to their end (one that diverges on them
+    is no answer); every number of the result finite. A signal the fit does not follow (residual RMS beyond
     POOR_FIT_RATIO times the signal's own RMS) is named in `warnings`."""
     names = check_fit(list(names))
+    check_measured(data)
     base = base or RigParameters.default()
     dt = float(data.time_s[1] - data.time_s[0])
     if abs(dt - base.control_period_s) > 1e-9:
