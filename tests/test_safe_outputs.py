@@ -184,7 +184,9 @@ def test_view_reports_a_failing_viewer(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert _run(capsys, "run", *SHORT, "--out", "out", "--rrd", "out/r.rrd")[0] == 0
     monkeypatch.setattr(recording, "has_display", lambda: True)
-    monkeypatch.setattr(subprocess, "run", lambda *a, **k: subprocess.CompletedProcess(a, 3))
+    real_run = subprocess.run  # the recording's check (a child reading it) runs; the viewer fails
+    monkeypatch.setattr(subprocess, "run", lambda argv, **k: subprocess.CompletedProcess(argv, 3)
+                        if argv[1:3] == ["-m", "rerun"] else real_run(argv, **k))
     code, cap = _run(capsys, "view", "out/r.rrd")
     assert code == 1 and "exited with code 3" in cap.err
 
