@@ -615,14 +615,15 @@ def _main(argv) -> int:
     from qcsim.errors import MissingViewer
 
     try:
-        args = _parser().parse_args(argv)
+        try:
+            args = _parser().parse_args(argv)
+        except SystemExit as e:  # argparse's --help and --version, and only theirs
+            return e.code if isinstance(e.code, int) else 0
         args.argv = argv
         commands = {"run": _cmd_run, "reproduce": _cmd_reproduce, "tune": _cmd_tune, "sweep": _cmd_sweep,
                     "bench": _cmd_bench, "view": _cmd_view, "identify": _cmd_identify,
                     "frequency-response": _cmd_frequency_response}
         return commands[args.command](args)
-    except SystemExit as e:  # --help and --version
-        return e.code if isinstance(e.code, int) else 0
     except (QcsimInputError, UsageError, MissingViewer) as e:
         print(f"qcsim: error: {e}", file=sys.stderr)
         return 2
@@ -633,11 +634,13 @@ def _main(argv) -> int:
         where = f" {e.filename}" if e.filename else ""
         print(f"qcsim: error: cannot write or read{where}: {e.strerror or e}", file=sys.stderr)
         return 2
-    except Exception as e:  # noqa: BLE001 - the last line of defence against a traceback
+    except (Exception, SystemExit, GeneratorExit) as e:  # noqa: BLE001 - the last line of defence against a traceback
+        # (a SystemExit here is no --help: qcsim never exits by one, and users' code is caught where it runs)
         if os.environ.get("QCSIM_DEBUG"):
             raise
-        print(f"qcsim: internal error: {type(e).__name__}: {e} (QCSIM_DEBUG=1 shows the traceback)",
-              file=sys.stderr)
+        from qcsim.sim.plugins import describe_exception
+
+        print(f"qcsim: internal error: {describe_exception(e, 1000)} (QCSIM_DEBUG=1 shows the traceback)", file=sys.stderr)
         return 70
 
 

@@ -14,6 +14,9 @@ class QcsimInputError(ValueError):
         self.name, self.value, self.allowed = name, value, allowed
         super().__init__(f"{name}={value!r} is invalid: {allowed}")
 
+    def __reduce__(self):  # pickled whole: a sweep's worker process hands it back to the parent
+        return type(self), (self.name, self.value, self.allowed)
+
 
 class MissingViewer(RuntimeError):
     """The Rerun viewer cannot be started here (no display, no viewer, or its server would not start)."""

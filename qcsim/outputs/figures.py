@@ -56,11 +56,10 @@ def time_response(results: dict, path=None, *, figure: str = "Fig. 2", road: str
     steps = set()
     for method, result in results.items():
         trace = result.trajectory.physics
-        if trace is not None:
-            steps.add(f"every physics step, h = {1e3 * (trace['time_s'][1] - trace['time_s'][0]):.3g} ms")
-        else:
-            trace = result.trajectory.columns
-            steps.add(f"every sample, Δt = {1e3 * (trace['time_s'][1] - trace['time_s'][0]):.3g} ms")
+        every = "every physics step, h" if trace is not None else "every sample, Δt"
+        trace = trace if trace is not None else result.trajectory.columns
+        if len(trace["time_s"]) > 1:  # a run that failed at its first sample has no step to tell
+            steps.add(f"{every} = {1e3 * (trace['time_s'][1] - trace['time_s'][0]):.3g} ms")
         keep = (trace["time_s"] >= span_s[0]) & (trace["time_s"] <= span_s[1])
         ax.plot(trace["time_s"][keep], trace["acc_z1_m_per_s2"][keep], lw=1.0, **styles[method])
     for method, value in (paper_rms or {}).items():

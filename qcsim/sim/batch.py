@@ -93,17 +93,15 @@ class PipelineControllers:
 
 def _loop_controller(configs, params):
     """The loop's controller for runs of one kind: the built-in pipeline for paper methods, or the
-    users' controllers of one SPEC (one object per rig, built by its factory). Also each run's LQ
-    design (None for a user's controller)."""
+    users' controllers of one SPEC (one object per rig, built by its factory; a factory that fails
+    or a controller whose interface is wrong is a QcsimInputError naming the SPEC, before the run).
+    Also each run's LQ design (None for a user's controller)."""
     if configs[0].builtin:
         arrays, designs = zip(*[_arrays(c, p) for c, p in zip(configs, params)])
         return PipelineControllers(PipelineArrays.stack(list(arrays)), params[0].delay_periods), designs
     objects = [plugins.make_controller(c.method, plant_description(p, c.control.design_weights), c.control.options)
                for c, p in zip(configs, params)]
-    names = {tuple(o.signal_names) for o in objects}
-    if len(names) > 1:
-        raise QcsimInputError("controller", configs[0].method, "a factory whose controllers all have the same "
-                              f"signal_names (got {sorted(names)})")
+    # PerRigControllers checks their interfaces (one set of signal_names for all) before the run.
     return PerRigControllers(objects, names=[c.method for c in configs]), [None] * len(configs)
 
 

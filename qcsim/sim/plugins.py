@@ -8,12 +8,18 @@ A SPEC is one of
 The factory (a class or a function) is called once per run as `factory(plant, **options)` with
 the run's `qcsim.controllers.design_model.PlantDescription` (A, b, Q, r, Δt, delay periods,
 masses, force limit; SI units) and the `[controller] options` table, and returns a controller of
-the `qcsim.controllers.base` interface. Every failure names the SPEC: a module that cannot be
-imported, a missing name, a factory that raises or returns something that is not a controller.
+the `qcsim.controllers.base` interface. Every failure names the SPEC, in one line: a module that
+cannot be imported, a missing name, a factory that raises (any exception, `sys.exit()` included;
+Ctrl-C stays Ctrl-C) or returns something that is not a controller, or a controller whose
+`signal_names` are not distinct column names of their own (`check_interface`).
+
+A file SPEC's module is run again when the file has changed (a Python session sees the edit); it
+is compiled in memory, so nothing (no `__pycache__`) is written beside it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import importlib
@@ -29,6 +35,12 @@ ENTRY_POINT_GROUP = "qcsim.controllers"
 _REGISTERED: dict[str, object] = {}
 BUILTIN_METHODS = ("A", "B", "C", "D")
 CONTROLLER_METHODS = ("reset", "__call__", "signals")  # and the attribute signal_names
+# The trajectory's own columns (qcsim.sim.simulation.trajectory_of): time_s, the rig's signals
+# (qcsim.rig.simulators.PLANT_COLUMNS) and u_command_N. A controller's signal may not take one.
+TRAJECTORY_COLUMNS = ("time_s", "u_command_N")
+SIGNAL_NAME_MAX_CHARS = 100
+# A file SPEC's module, by resolved path: (sha256 of the source it ran, module).
+_FILE_MODULES: dict[pathlib.Path, tuple[str, object]] = {}
 
 
 def is_builtin(method: str) -> bool:
@@ -68,27 +80,40 @@ def spec_of(factory) -> str:
 
 
 def load_factory(spec: str):
-    """The factory a SPEC names: a registered object, or imported (once per process)."""
+    """The factory a SPEC names: a registered object as it is; a file's, from the file as it is now
+    (run again if it changed); a module's or an entry point's, imported once per process."""
     if spec in _REGISTERED:
         return _REGISTERED[spec]
+    target, sep, name = spec.rpartition(":")
+    if sep and not name.isidentifier():
+        raise QcsimInputError("controller", spec, "a SPEC ending in :NAME, NAME a Python identifier")
+    if sep and target.endswith(".py"):
+        return _factory_in(_module_from_file(spec, target), spec)
     return _import_factory(spec)
 
 
 @functools.lru_cache(maxsize=None)
 def _import_factory(spec: str):
-    target, sep, name = spec.rpartition(":")
+    target, sep, _ = spec.rpartition(":")
     if not sep:
         return _entry_point(spec)
-    if not name.isidentifier():
-        raise QcsimInputError("controller", spec, "a SPEC ending in :NAME, NAME a Python identifier")
-    if target.endswith(".py"):
-        module = _module_from_file(spec, target)
-    else:
-        try:
-            module = importlib.import_module(target)
-        except Exception as e:  # noqa: BLE001 - any import failure is the user's module's
-            raise QcsimInputError("controller", spec, f"an importable module ({type(e).__name__}: {e})") from None
-    factory = getattr(module, name, None)
+    try:
+        module = importlib.import_module(target)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - any import failure is the user's module's, sys.exit() too
+        raise QcsimInputError("controller", spec, f"an importable module ({describe_exception(e)})") from None
+    return _factory_in(module, spec)
+
+
+def _factory_in(module, spec: str):
+    target, _, name = spec.rpartition(":")
+    try:
+        factory = getattr(module, name, None)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - a module __getattr__ of the user's
+        raise QcsimInputError("controller", spec, f"a module offering NAME ({describe_exception(e)})") from None
     if not callable(factory):
         what = "is missing" if factory is None else "is not callable"
         raise QcsimInputError("controller", spec, f"a factory (class or function) NAME in {target}; {name} {what}")
@@ -96,21 +121,42 @@ def _import_factory(spec: str):
 
 
 def _module_from_file(spec: str, path: str):
+    """The module of a Python file, run once per content: an edited file is run again (a fresh module
+    under the same name); an unchanged one is not. Compiled from the bytes read, never from a
+    `__pycache__` (nor writing one)."""
     file = pathlib.Path(path)
-    if not file.is_file():
-        raise QcsimInputError("controller", spec, f"an existing Python file ({path} is not one)")
-    key = "qcsim_user_" + hashlib.sha256(str(file.resolve()).encode()).hexdigest()[:12]
-    if key in sys.modules:
-        return sys.modules[key]
-    module_spec = importlib.util.spec_from_file_location(key, file)
-    module = importlib.util.module_from_spec(module_spec)
-    sys.modules[key] = module
     try:
-        module_spec.loader.exec_module(module)
-    except Exception as e:  # noqa: BLE001
-        del sys.modules[key]
-        raise QcsimInputError("controller", spec, f"a Python file that runs ({type(e).__name__}: {e})") from None
+        source = file.read_bytes()
+    except OSError as e:
+        raise QcsimInputError("controller", spec, f"an existing Python file ({path} is not one: "
+                              f"{e.strerror or type(e).__name__})") from None
+    resolved = file.resolve()
+    digest = hashlib.sha256(source).hexdigest()
+    cached = _FILE_MODULES.get(resolved)
+    if cached is not None and cached[0] == digest:
+        return cached[1]
+    key = "qcsim_user_" + hashlib.sha256(str(resolved).encode()).hexdigest()[:12]
+    module = importlib.util.module_from_spec(importlib.util.spec_from_file_location(key, resolved))
+    previous = sys.modules.get(key)
+    sys.modules[key] = module  # while it runs: dataclasses and pickling look their module up by name
+    try:
+        exec(compile(source, str(resolved), "exec", dont_inherit=True), module.__dict__)  # noqa: S102 - the user's file
+    except KeyboardInterrupt:
+        _restore_module(key, previous)
+        raise
+    except BaseException as e:  # noqa: BLE001 - its failure, sys.exit() included, is the user's file's
+        _restore_module(key, previous)
+        _FILE_MODULES.pop(resolved, None)
+        raise QcsimInputError("controller", spec, f"a Python file that runs ({describe_exception(e)})") from None
+    _FILE_MODULES[resolved] = (digest, module)
     return module
+
+
+def _restore_module(key: str, previous) -> None:
+    if previous is None:
+        sys.modules.pop(key, None)
+    else:
+        sys.modules[key] = previous
 
 
 def _entry_point(name: str):
@@ -121,22 +167,103 @@ def _entry_point(name: str):
                               f"group {ENTRY_POINT_GROUP} (installed: {', '.join(offered) or 'none'})")
     try:
         return found[0].load()
-    except Exception as e:  # noqa: BLE001
-        raise QcsimInputError("controller", name, f"an entry point that loads ({type(e).__name__}: {e})") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001
+        raise QcsimInputError("controller", name, f"an entry point that loads ({describe_exception(e)})") from None
 
 
 def make_controller(spec: str, plant, options: dict | None = None):
-    """factory(plant, **options), checked to be a controller; failures are one line naming SPEC."""
+    """factory(plant, **options), checked to be a controller (`check_interface`); failures are one
+    line naming SPEC."""
     factory = load_factory(spec)
     try:
         controller = factory(plant, **(options or {}))
-    except Exception as e:  # noqa: BLE001 - the user's code: report it, never a traceback
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - the user's code, sys.exit() too: report it, never a traceback
         raise QcsimInputError("controller", spec, f"a factory that builds a controller; it raised "
-                              f"{type(e).__name__}: {e}") from None
-    missing = [m for m in CONTROLLER_METHODS if not callable(getattr(controller, m, None))]
-    if missing or not hasattr(controller, "signal_names"):
-        missing += [] if hasattr(controller, "signal_names") else ["signal_names"]
-        raise QcsimInputError("controller", spec, "a factory returning a controller with reset(), __call__"
-                              f"(measurement), signal_names and signals() (qcsim.controllers.base); missing: "
-                              f"{', '.join(missing)}")
+                              f"{describe_exception(e)}") from None
+    check_interface(controller, spec)
     return controller
+
+
+@dataclasses.dataclass(frozen=True)
+class Interface:
+    """What the loop reads of a controller once, before a run (`check_interface`)."""
+
+    signal_names: tuple[str, ...]
+    uses_acceleration: bool
+
+
+def check_interface(controller, who: str) -> Interface:
+    """The controller's interface, checked (QcsimInputError naming `who`, its SPEC, if not):
+    callable reset, __call__ and signals; `signal_names` a tuple or list of distinct names that can
+    head a CSV column (text, printable, no comma or quote, no outer spaces, at most
+    SIGNAL_NAME_MAX_CHARS characters) and none of the trajectory's own columns (they would overwrite
+    the rig's data); `uses_acceleration`, if given, True or False."""
+    def fail(allowed: str):
+        raise QcsimInputError("controller", who, allowed)
+
+    interface = "a controller with reset(), __call__(measurement), signal_names and signals() (qcsim.controllers.base)"
+    try:
+        missing = [m for m in CONTROLLER_METHODS if not callable(getattr(controller, m, None))]
+        missing += [] if hasattr(controller, "signal_names") else ["signal_names"]
+        names = getattr(controller, "signal_names", ())
+        uses_acceleration = getattr(controller, "uses_acceleration", True)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - a property of the user's that raises
+        fail(f"{interface}; reading them raised {describe_exception(e)}")
+    if missing:
+        fail(f"a factory returning {interface}; missing: {', '.join(missing)}")
+    if not isinstance(names, (tuple, list)):
+        fail(f"a controller whose signal_names is a tuple or list of names (got {type(names).__name__})")
+    names = tuple(names)
+    for name in names:
+        problem = _signal_name_problem(name)
+        if problem:
+            fail(f"a controller whose signal_names are names for trajectory.csv columns: {problem}")
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        fail(f"a controller whose signal_names differ from each other ({', '.join(twice)} given twice)")
+    if not isinstance(uses_acceleration, bool):
+        fail(f"a controller whose uses_acceleration is True or False (got {type(uses_acceleration).__name__})")
+    return Interface(names, uses_acceleration)
+
+
+def _signal_name_problem(name) -> str:
+    """Why `name` cannot be a controller's signal column ("" if it can)."""
+    from qcsim.rig.simulators import PLANT_COLUMNS
+
+    if not isinstance(name, str):
+        return f"{one_line(name, 40, repr)} ({type(name).__name__}) is not text"
+    if not name or len(name) > SIGNAL_NAME_MAX_CHARS:
+        return f"{name[:20]!r}… is not 1 to {SIGNAL_NAME_MAX_CHARS} characters long" if name else "'' is empty"
+    if not name.isprintable() or name != name.strip() or any(c in name for c in ',"'):
+        return f"{name!r} has a comma, a quote, a line break or outer spaces"
+    if name in TRAJECTORY_COLUMNS or name in PLANT_COLUMNS:
+        return f"{name} is one of the rig's own columns (time_s, the plant's signals, u_command_N)"
+    return ""
+
+
+def describe_exception(error: BaseException, limit: int = 300) -> str:
+    """`Type: message` of a user's exception, on one line and at most `limit` characters, whatever
+    its str() does (it may raise, or span lines)."""
+    message = one_line(error, limit)
+    return f"{type(error).__name__}: {message}" if message else type(error).__name__
+
+
+def one_line(value, limit: int = 300, text=str) -> str:
+    """text(value) (str or repr) on one line (whitespace runs become one space), cut at `limit`
+    characters; a text() that raises reads as "<unprintable>"."""
+    try:
+        words = text(value)
+        if not isinstance(words, str):
+            raise TypeError
+    except KeyboardInterrupt:
+        raise
+    except BaseException:  # noqa: BLE001 - the user's __str__ / __repr__
+        return "<unprintable>"
+    words = " ".join(words.split())
+    return words if len(words) <= limit else words[:limit - 1] + "…"

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import threading
 
 import numpy as np
 
 from qcsim.controllers.base import Measurement
 from qcsim.errors import QcsimInputError, require_finite, require_seed
+from qcsim.sim.plugins import check_interface, describe_exception, one_line
 from qcsim.rig.simulators import COL, PLANT_COLUMNS, ROAD_BLOCK_PERIODS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
@@ -137,37 +139,115 @@ class PerRigControllers:
     """Controller objects of the `controllers.base` interface, one per rig, behind the loop's
     interface: each sees a Measurement of its own rig (S1-S5 and the applied force).
 
-    names: what failure messages call each rig's controller (a user factory's SPEC). A controller
-    that raises, or returns something that is not a number, ends its rig's run (`errors`), never
-    the others'."""
+    names: what messages call each rig's controller (a user factory's SPEC; else its class name).
+    Checked here, before any run (qcsim.sim.plugins.check_interface, QcsimInputError naming it): the
+    interface, signal_names (distinct text, none of the rig's columns; the same for every rig),
+    uses_acceleration. During the run, a controller whose reset() or __call__ raises (any exception,
+    sys.exit() too; KeyboardInterrupt stays Ctrl-C), whose __call__ returns something other than a
+    real number (int, float, a numpy real scalar or 0-d array; never bool, text, complex or None),
+    or whose signals() are not len(signal_names) real numbers (a tuple, list or 1-d array) ends its
+    rig's run (`errors`, naming it), never the others'."""
 
     def __init__(self, controllers, names=None):
         self.controllers = list(controllers)
         self.names = list(names) if names is not None else ["" for _ in self.controllers]
-        self.needs_acceleration = any(getattr(c, "uses_acceleration", True) for c in self.controllers)
-        self.signal_names = tuple(self.controllers[0].signal_names)
+        self._who = [n or type(c).__name__ for c, n in zip(self.controllers, self.names)]
+        interfaces = [check_interface(c, who) for c, who in zip(self.controllers, self._who)]
+        signal_names = {i.signal_names for i in interfaces}
+        if len(signal_names) > 1:
+            raise QcsimInputError("controller", self._who[0], "a factory whose controllers all have the same "
+                                  f"signal_names (got {sorted(signal_names)})")
+        self.needs_acceleration = any(i.uses_acceleration for i in interfaces)
+        self.signal_names = interfaces[0].signal_names
         self.signals = np.zeros((len(self.controllers), len(self.signal_names)))
         self.errors: dict[int, str] = {}
 
     def reset(self) -> None:
+        """Reset every controller; one that fails has its run end at its first tick (`errors`)."""
         self.errors.clear()
-        for c in self.controllers:
-            c.reset()
+        for k, c in enumerate(self.controllers):
+            try:
+                c.reset()
+            except KeyboardInterrupt:
+                raise
+            except BaseException as e:  # noqa: BLE001 - a user's controller: its run fails, reported
+                self.errors[k] = self._said(k, f"reset() raised {describe_exception(e)}")
 
     def command(self, t_s: float, measured, w_true, alive):
         u = np.zeros(len(self.controllers))
+        width = len(self.signal_names)
         for k in np.flatnonzero(alive):
+            if self.errors and k in self.errors:  # its reset() failed: its run ends now
+                u[k] = math.nan
+                continue
+            controller = self.controllers[k]
             try:
-                u[k] = float(self.controllers[k](Measurement(t_s, *measured[k].tolist(), float(w_true[k]))))
-                self.signals[k] = self.controllers[k].signals()
-            except Exception as e:  # noqa: BLE001 - a user's controller: its run fails, reported
-                self.errors[k] = f"the controller {self.names[k]} raised {type(e).__name__}: {e}".replace("  ", " ")
+                value = controller(Measurement(t_s, *measured[k].tolist(), float(w_true[k])))
+                u[k] = value if type(value) is float else _real_command(value)  # float(value), checked
+                row = controller.signals()
+                if type(row) is not tuple or len(row) != width or not all(type(v) is float for v in row):
+                    row = _signal_row(row, width)  # the common case, a tuple of floats, costs no call
+                self.signals[k] = row
+            except KeyboardInterrupt:
+                raise
+            except _Refused as e:
+                self.errors[k] = self._said(k, str(e))
+                u[k] = math.nan
+            except BaseException as e:  # noqa: BLE001 - a user's controller, sys.exit() too: its run fails, reported
+                self.errors[k] = self._said(k, f"raised {describe_exception(e)}")
                 u[k] = math.nan
         return u
+
+    def _said(self, k: int, what: str) -> str:
+        return f"the controller {self.names[k]} {what}".replace("  ", " ")
 
     def failure(self, k: int, u: float) -> str:
         """Why rig k's command ends its run."""
         return self.errors.get(k) or command_failure(u, self.names[k])
+
+
+class _Refused(Exception):
+    """A controller's value qcsim will not take (its message says what and why)."""
+
+
+def _is_real(value) -> bool:
+    """An int, a float or a numpy real scalar (or 0-d array), not a bool: what float() may read as a
+    number of the controller's. Text, complex, None and bools are not (float("250") would be 250)."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, (numbers.Real, np.integer, np.floating)):
+        return True
+    return isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+
+
+def _real_command(value) -> float:
+    """float(value) of a controller's command that `_is_real`; else _Refused naming its type."""
+    if not _is_real(value):
+        raise _Refused(f"returned {_value_text(value)}, not a real number of newtons (int or float)")
+    return float(value)
+
+
+def _signal_row(values, width: int):
+    """A controller's signals(), checked: `width` real numbers, as a tuple, list or 1-d array (never
+    stretched to fit, nor read from text); else _Refused saying what it returned."""
+    if type(values) in (tuple, list):
+        if len(values) == width and all(type(v) is float or _is_real(v) for v in values):
+            return values
+        problem = (f"{len(values)} values" if len(values) != width
+                   else "a value " + next(_value_text(v) for v in values if not (type(v) is float or _is_real(v))))
+    elif isinstance(values, np.ndarray) and values.ndim == 1 and values.dtype.kind in "iuf":
+        if len(values) == width:
+            return values
+        problem = f"{len(values)} values"
+    else:
+        problem = _value_text(values)
+    raise _Refused(f"signals() returned {problem}: a tuple, list or 1-d array of real numbers is needed, one for "
+                   f"each of its {width} signal_names")
+
+
+def _value_text(value) -> str:
+    """A user's value in a message: its type, and its repr cut short on one line."""
+    return f"{type(value).__name__} {one_line(value, 40, repr)}"
 
 
 def command_failure(u_N: float, name: str = "") -> str:
@@ -197,7 +277,10 @@ class _ControlThread:
     MuJoCo's rollout releases Python's lock, so with the pneumatic delay (the period's force was
     commanded l ticks ago: MujocoRigs.can_step_ahead) physics and control overlap on two cores.
     The hand-off is two locks used as binary semaphores; the worker wakes while the physics runs,
-    so its wake-up costs the loop little. result() re-raises the job's exception.
+    so its wake-up costs the loop little. result() re-raises the job's exception, whatever it is
+    (SystemExit and GeneratorExit too). Waiting for a result is no poll: a signal interrupts the
+    lock's wait (Ctrl-C, SIGTERM as qcsim.cli turns it into KeyboardInterrupt), and close() then
+    leaves a job that never returns (a user's controller in an endless loop) to its daemon thread.
     """
 
     def __init__(self):
@@ -205,35 +288,47 @@ class _ControlThread:
         self._go.acquire()
         self._done.acquire()
         self._job = self._result = self._error = None
+        self._busy = False  # a job started and its result not yet taken
         self._thread = threading.Thread(target=self._serve, name="qcsim-control", daemon=True)
         self._thread.start()
 
     def _serve(self) -> None:
         while True:
             self._go.acquire()
-            if self._job is None:
+            job = self._job  # read once: close() may clear it meanwhile
+            if job is None:
                 return
             try:
-                self._result = self._job()
+                self._result = job()
             except BaseException as e:  # noqa: BLE001 - handed to the loop's thread by result()
                 self._error = e
             self._done.release()
 
     def start(self, job) -> None:
         self._job = job
+        self._busy = True
         self._go.release()
 
     def result(self):
         self._done.acquire()
+        self._busy = False
         if self._error is not None:
             error, self._error = self._error, None
             raise error
         return self._result
 
     def close(self) -> None:
+        """End the worker: at once if it is idle (joined); if the loop was interrupted while a job
+        ran, the job is left to finish (or not) on its own, and the worker then ends without a word."""
         self._job = None
-        self._go.release()
-        self._thread.join()
+        if not self._busy:
+            self._go.release()
+            self._thread.join()
+            return
+        try:
+            self._go.release()  # the worker takes it after its job, sees no job and ends
+        except RuntimeError:  # not yet taken for the job: it is there already
+            pass
 
 
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
@@ -263,10 +358,11 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
         alive[k], last[k], diverged_at[k], reasons[k] = False, i - 1, i * dt, reason
 
     failure = getattr(controller, "failure", None) or (lambda k, u: command_failure(u))
-    plant.reset(ticks)
-    controller.reset()
     everyone = True  # every rig still running: the common case takes no per-rig step
+    thread = None
     try:
+        plant.reset(ticks)
+        controller.reset()
         first = 0
         thread = _ControlThread() if plant.can_step_ahead and ticks > 0 else None
         if getattr(plant, "chunk", 1) > 1:  # open loop: every tick but the last, a chunk at a time

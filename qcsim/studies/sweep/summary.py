@@ -80,7 +80,8 @@ def plot_distributions(results_csv, path) -> None:
     names = sorted(groups)
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
     for ax, key, label in ((axes[0], "rms_acc_z1", "body acceleration RMS [m/s²]"), (axes[1], "J", "J (eq. 8)")):
-        ax.boxplot([[float(r[key]) for r in groups[n]] for n in names], tick_labels=names)
+        if names:  # none when every row failed or diverged: empty axes, not an error
+            ax.boxplot([[float(r[key]) for r in groups[n]] for n in names], tick_labels=names)
         ax.set_ylabel(label)
         ax.set_xlabel("method")
         ax.grid(True, alpha=0.3)
