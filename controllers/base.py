@@ -8,6 +8,17 @@ A controller is any object with:
     values after the last call, recorded beside the plant signals (for instance s, u_E, ŵ);
   * optionally `uses_acceleration = False`: it never reads the accelerometer (S1), so the engine
     need not compute it before each call (the Measurement then carries 0.0 there).
+
+What qcsim checks (qcsim.sim.plugins.check_interface, qcsim.sim.simulation.PerRigControllers):
+before a run, that `signal_names` is a tuple or list of distinct, non-empty, printable names
+without commas, quotes or outer spaces (at most 100 characters), none of them a column of the
+rig's own (time_s, z1_m, u_applied_N, u_command_N, ...: they would overwrite its data), and
+that `uses_acceleration` is True or False; a failure is one line naming the controller. During
+a run, `__call__` must return a real number (int, float, a numpy real scalar or 0-d array; a
+bool, text, complex or None is refused, never converted) and `signals()` a tuple, list or 1-d
+array of exactly len(signal_names) real numbers; a controller that breaks this, or raises in
+reset() or __call__ (any exception, sys.exit() included), ends its run there, reported with
+the time and the reason. KeyboardInterrupt is Ctrl-C: it stops everything.
 """
 
 from __future__ import annotations

@@ -463,3 +463,32 @@ def test_ctrl_c_and_sigterm_end_a_controller_that_never_returns(tmp_path):
                 proc.kill()
                 proc.communicate()
     assert tree_snapshot(work) == before
+
+
+def test_two_factories_of_one_name_keep_their_own_specs():
+    from qcsim.sim import plugins
+
+    def constant(u):
+        return lambda plant: _Constant(u)  # every lambda is named "<lambda>"
+
+    settings = {"run": {"duration_s": 0.5}, "road": {"kind": "sine"}}
+    one, two = constant(1.0), constant(2.0)
+    results = qcsim.run_batch([qcsim.config(settings, controller=one), qcsim.config(settings, controller=two)])
+    assert [r.trajectory["u_command_N"][-1] for r in results] == [1.0, 2.0]
+    assert plugins.spec_of(one) == results[0].config.method != results[1].config.method
+
+
+class _Constant:
+    signal_names = ()
+
+    def __init__(self, u):
+        self.u = u
+
+    def reset(self):
+        pass
+
+    def __call__(self, m):
+        return self.u
+
+    def signals(self):
+        return ()

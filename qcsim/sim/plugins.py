@@ -69,12 +69,20 @@ def label(spec: str) -> str:
 
 def spec_of(factory) -> str:
     """The SPEC of a factory given as a Python object (`module:qualified name`), registered in this
-    process so that it resolves to that very object; a SPEC string is returned as it is."""
+    process so that it resolves to that very object; a SPEC string is returned as it is. Another
+    object of the same name (two lambdas, a class defined again) gets its own SPEC, `NAME#2`, ...:
+    a SPEC never changes what it runs."""
     if isinstance(factory, str):
         return factory
     if not callable(factory):
         raise QcsimInputError("controller", factory, "a factory (class or function) or a SPEC string")
-    spec = f"{getattr(factory, '__module__', 'python')}:{getattr(factory, '__qualname__', type(factory).__name__)}"
+    module, name = getattr(factory, "__module__", None), getattr(factory, "__qualname__", None)
+    base = f"{module if isinstance(module, str) else 'python'}:" \
+           f"{name if isinstance(name, str) else type(factory).__name__}"
+    spec, n = base, 1
+    while _REGISTERED.get(spec, factory) is not factory:
+        n += 1
+        spec = f"{base}#{n}"
     _REGISTERED[spec] = factory
     return spec
 
