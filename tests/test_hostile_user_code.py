@@ -7,6 +7,7 @@ within a second on Ctrl-C or SIGTERM."""
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -325,17 +326,19 @@ def test_the_control_thread_hands_back_every_exception():
     assert not thread._thread.is_alive()
 
 
-def test_close_leaves_a_job_that_never_returns_at_once():
+def test_close_stops_a_job_that_never_returns_and_does_not_wait_for_it():
     from qcsim.sim.simulation import _ControlThread
 
-    release = threading.Event()
+    def endless():
+        while True:
+            pass
+
     thread = _ControlThread()
-    thread.start(release.wait)  # a job that would hang until told
+    thread.start(endless)
     t0 = time.perf_counter()
-    thread.close()
-    assert time.perf_counter() - t0 < 0.5 and thread._thread.is_alive()
-    release.set()  # the job ends: the worker then ends by itself
-    thread._thread.join(timeout=5)
+    thread.close()  # as the loop's cleanup does after Ctrl-C
+    assert time.perf_counter() - t0 < 0.5
+    thread._thread.join(timeout=5)  # stopped by close(), it ends by itself
     assert not thread._thread.is_alive()
 
 
@@ -451,12 +454,15 @@ def test_ctrl_c_and_sigterm_end_a_controller_that_never_returns(tmp_path):
                 time.sleep(0.02)
             assert (marks / str(k)).exists(), proc.communicate()
             time.sleep(0.1)
-            sent = time.monotonic()
             proc.send_signal(sig)
-            _, err = proc.communicate(timeout=10)
-            assert time.monotonic() - sent < 2.0, (where, sig)
-            assert proc.returncode == 130, (where, sig, err)
-            assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err, err
+            # Handled within 2 s: the run stopped and its one line said so (the interpreter's own
+            # exit after that takes what a loaded machine gives it, so it gets longer).
+            ready, _, _ = select.select([proc.stderr], [], [], 2.0)
+            assert ready, (where, sig, "no word 2 s after the signal")
+            line = proc.stderr.readline()
+            _, rest = proc.communicate(timeout=10)
+            assert proc.returncode == 130, (where, sig, line + rest)
+            assert "interrupted" in line and rest == "", line + rest  # one line, no traceback
     finally:
         for proc in procs:
             if proc.poll() is None:

@@ -293,16 +293,19 @@ class _ControlThread:
         self._thread.start()
 
     def _serve(self) -> None:
-        while True:
-            self._go.acquire()
-            job = self._job  # read once: close() may clear it meanwhile
-            if job is None:
-                return
-            try:
-                self._result = job()
-            except BaseException as e:  # noqa: BLE001 - handed to the loop's thread by result()
-                self._error = e
-            self._done.release()
+        try:
+            while True:
+                self._go.acquire()
+                job = self._job  # read once: close() may clear it meanwhile
+                if job is None:
+                    return
+                try:
+                    self._result = job()
+                except BaseException as e:  # noqa: BLE001 - handed to the loop's thread by result()
+                    self._error = e
+                self._done.release()
+        except _Abandoned:  # close() stopped it between jobs: nobody waits for it
+            return
 
     def start(self, job) -> None:
         self._job = job
@@ -318,8 +321,11 @@ class _ControlThread:
         return self._result
 
     def close(self) -> None:
-        """End the worker: at once if it is idle (joined); if the loop was interrupted while a job
-        ran, the job is left to finish (or not) on its own, and the worker then ends without a word."""
+        """End the worker: at once if it is idle (joined). If the loop was interrupted while a job
+        ran, nobody waits for it: the job is stopped where Python can stop it (an _Abandoned raised
+        in the worker, which ends a pure-Python endless loop, so it no longer competes for Python's
+        lock while the process exits), else left to finish on its own; the worker then ends
+        without a word."""
         self._job = None
         if not self._busy:
             self._go.release()
@@ -329,6 +335,23 @@ class _ControlThread:
             self._go.release()  # the worker takes it after its job, sees no job and ends
         except RuntimeError:  # not yet taken for the job: it is there already
             pass
+        _raise_in(self._thread, _Abandoned)
+
+
+class _Abandoned(BaseException):
+    """Raised in a control thread nobody waits for any more (_ControlThread.close)."""
+
+
+def _raise_in(thread: threading.Thread, error: type) -> None:
+    """Raise `error` in `thread` at its next Python instruction (CPython's asynchronous exception;
+    elsewhere, nothing)."""
+    try:
+        import ctypes
+
+        if thread.is_alive():
+            ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident), ctypes.py_object(error))
+    except (ImportError, AttributeError):
+        pass
 
 
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
