@@ -280,7 +280,7 @@ class _ControlThread:
     so its wake-up costs the loop little. result() re-raises the job's exception, whatever it is
     (SystemExit and GeneratorExit too). Waiting for a result is no poll: a signal interrupts the
     lock's wait (Ctrl-C, SIGTERM as qcsim.cli turns it into KeyboardInterrupt), and close() then
-    leaves a job that never returns (a user's controller in an endless loop) to its daemon thread.
+    does not wait for a job that never returns (a user's controller in an endless loop).
     """
 
     def __init__(self):
@@ -298,6 +298,9 @@ class _ControlThread:
                 self._go.acquire()
                 job = self._job  # read once: close() may clear it meanwhile
                 if job is None:
+                    # close() sent any _Abandoned before releasing _go: one not yet raised is
+                    # dropped here, so none can go off after this function, in threading's code.
+                    _raise_in(threading.current_thread(), None)
                     return
                 try:
                     self._result = job()
@@ -322,34 +325,34 @@ class _ControlThread:
 
     def close(self) -> None:
         """End the worker: at once if it is idle (joined). If the loop was interrupted while a job
-        ran, nobody waits for it: the job is stopped where Python can stop it (an _Abandoned raised
-        in the worker, which ends a pure-Python endless loop, so it no longer competes for Python's
-        lock while the process exits), else left to finish on its own; the worker then ends
-        without a word."""
+        ran, nobody waits for it: an _Abandoned raised in the worker stops the job where Python can
+        (a pure-Python endless loop ends, and no longer competes for Python's lock while the
+        process exits or a session goes on); a job that ignores it finishes, or not, on its own. The
+        worker then ends without a word."""
         self._job = None
         if not self._busy:
             self._go.release()
             self._thread.join()
             return
+        _raise_in(self._thread, _Abandoned)  # before the worker can take _go and end (see _serve)
         try:
             self._go.release()  # the worker takes it after its job, sees no job and ends
         except RuntimeError:  # not yet taken for the job: it is there already
             pass
-        _raise_in(self._thread, _Abandoned)
 
 
 class _Abandoned(BaseException):
     """Raised in a control thread nobody waits for any more (_ControlThread.close)."""
 
 
-def _raise_in(thread: threading.Thread, error: type) -> None:
-    """Raise `error` in `thread` at its next Python instruction (CPython's asynchronous exception;
-    elsewhere, nothing)."""
+def _raise_in(thread: threading.Thread, error) -> None:
+    """Have `thread` raise `error` at its next Python instruction, or drop one pending (None):
+    CPython's asynchronous exceptions; elsewhere nothing."""
     try:
         import ctypes
 
-        if thread.is_alive():
-            ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident), ctypes.py_object(error))
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident),
+                                                   None if error is None else ctypes.py_object(error))
     except (ImportError, AttributeError):
         pass
 
