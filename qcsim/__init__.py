@@ -13,19 +13,27 @@ qcsim.cli on top.
 
 __version__ = "0.1.0"
 
-from qcsim.api import Result, config, record, reproduce, run, run_batch, sweep  # noqa: E402
-from qcsim.controllers.base import Controller, Measurement  # noqa: E402
-from qcsim.controllers.design_model import PlantDescription  # noqa: E402
-from qcsim.errors import QcsimInputError  # noqa: E402
-from qcsim.sim.config import RunConfig  # noqa: E402
+# The API is loaded when first used, so that `qcsim.cli` starts (and takes Ctrl-C) at once.
+_NAMES = {"Result": "qcsim.api", "config": "qcsim.api", "record": "qcsim.api", "reproduce": "qcsim.api",
+          "run": "qcsim.api", "run_batch": "qcsim.api", "sweep": "qcsim.api",
+          "Controller": "qcsim.controllers.base", "Measurement": "qcsim.controllers.base",
+          "PlantDescription": "qcsim.controllers.design_model", "QcsimInputError": "qcsim.errors",
+          "RunConfig": "qcsim.sim.config"}
 
-__all__ = ["Controller", "Measurement", "PlantDescription", "QcsimInputError", "Result", "RunConfig", "config",
-           "figures", "record", "reproduce", "run", "run_batch", "sweep", "__version__"]
+__all__ = [*sorted(_NAMES), "figures", "__version__"]
 
 
 def __getattr__(name):
-    if name == "figures":  # matplotlib loads only when figures are wanted
-        from qcsim.outputs import figures
+    import importlib
 
-        return figures
+    if name == "figures":  # matplotlib loads only when figures are wanted
+        return importlib.import_module("qcsim.outputs.figures")
+    if name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name]), name)
+        globals()[name] = value
+        return value
     raise AttributeError(f"module 'qcsim' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

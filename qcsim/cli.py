@@ -290,6 +290,8 @@ def _cmd_run(args) -> int:
                     from qcsim.outputs.recording import Recording
 
                     path = None if rrd is None else (tmp / rrd.inside if rrd.inside else rrd_tmp)
+                    if path is not None:
+                        path.parent.mkdir(parents=True, exist_ok=True)  # a subfolder of the outputs
                     recording = Recording(rrd_path=path, spawn=args.spawn, connect_urls=urls)
                     try:
                         record({"": results}, recording)
@@ -367,7 +369,14 @@ def _cmd_reproduce(args) -> int:
         mine = [v for v in summary["verdicts"] if v.get("user_controller") == label]
         print(f"{label}: better in {sum(v['reproduced'] for v in mine)} of {len(mine)} comparisons with A, B and C "
               "(report.md, \"Verdicts\")")
-    return 0
+    code = 0
+    for label, roads in summary.get("user_controllers", {}).items():
+        for road, m in roads.items():
+            if m["diverged"]:
+                print(f"qcsim: controller {label} DIVERGED on the {road} road at t = {m['diverged_at_s']:.3f} s: "
+                      f"{m['diverged_reason']}", file=sys.stderr)
+                code = 1
+    return code
 
 
 def _cmd_tune(args) -> int:
@@ -589,38 +598,52 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+# Signals within this long of the first are ignored: they would cut its clean-up short. One after it
+# raises again (the first may have gone unseen, raised where Python drops exceptions: a fork hook).
+SIGNAL_GRACE_S = 1.0
+
+
 @contextlib.contextmanager
-def _terminate_as_interrupt():
-    """`kill PID` (SIGTERM) ends a command as Ctrl-C does: temporary outputs removed, a served web
-    viewer stopped; without this, Python would die on the spot and leave the viewer's server behind.
-    The previous handler comes back afterwards (main() may run inside another program)."""
+def _signals_as_one_interrupt():
+    """Ctrl-C (SIGINT) and `kill PID` (SIGTERM) end a command alike: a KeyboardInterrupt (temporary
+    outputs removed, workers and a served web viewer stopped, exit 130); repeats within
+    SIGNAL_GRACE_S are ignored. The previous handlers come back afterwards (main() may run inside
+    another program)."""
     import signal
     import threading
+    import time
+
+    first = []
 
     def interrupt(signum, frame):
+        now = time.monotonic()
+        if first and now - first[0] < SIGNAL_GRACE_S:
+            return
+        first[:] = [now]
         raise KeyboardInterrupt
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def main(argv=None) -> int:
     """Run one command; returns its exit code (EXIT_CODES). Never lets a traceback reach the user
     for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
-    from qcsim.outputs.folders import release_all
-
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        with _terminate_as_interrupt():
+    with _signals_as_one_interrupt():  # first, before the heavy imports: a signal during them is Ctrl-C too
+        try:
             return _main(argv)
-    finally:
-        release_all()  # a folder checked but never written (an error, Ctrl-C) is given back as it was
+        finally:
+            from qcsim.outputs.folders import release_all
+
+            release_all()  # a folder checked but never written (an error, Ctrl-C) is given back as it was
 
 
 def _main(argv) -> int:

@@ -113,7 +113,7 @@ def test_a_forged_entry_never_costs_the_user_the_file(written, tmp_path, capsys)
     (written / "C" / "kept.csv").write_text("the user's too\n")
     _edit_manifest(written, lambda d: d["files"].update({
         "mine.txt": {"size": 11, "sha256": "0" * 64},      # a forged hash
-        "C/kept.csv": None}))                               # "being written": never qcsim's to remove
+        "C/kept.csv": {"size": 15, "sha256": "1" * 64}}))
     assert _run(capsys, "run", "--method", "B", *SHORT, "--out", "r")[0] == 0  # C's files go, the user's stay
     assert (written / "mine.txt").read_text() == "the user's\n"
     assert (written / "C" / "kept.csv").read_text() == "the user's too\n"
@@ -135,7 +135,7 @@ def test_a_file_the_user_changed_is_theirs_and_stops_a_run_that_would_replace_it
     ("/etc/passwd", "not a relative path"), ("a/../b", "not a relative path"), ("C", "both as a file and as a folder"),
     (MANIFEST, "not a relative path"), ("B//x", "not a relative path")])
 def test_a_malformed_entry_is_one_line_before_anything_moves(written, tmp_path, capsys, entry, words):
-    _edit_manifest(written, lambda d: d["files"].update({entry: None}))
+    _edit_manifest(written, lambda d: d["files"].update({entry: {"size": 1, "sha256": "0" * 64}}))
     before = tree_snapshot(tmp_path)
     code, cap = _run(capsys, "run", "--method", "B,C", *SHORT, "--out", "r")
     assert code == 2
@@ -300,3 +300,155 @@ def test_two_sweeps_into_one_folder_one_gets_one_line(tmp_path):
     assert len(second.stderr.strip().splitlines()) == 1
     rows = (tmp_path / "out" / "results.csv").read_text().splitlines()[1:]
     assert sorted(int(r.split(",")[0]) for r in rows) == list(range(8))
+
+
+def test_another_commands_folder_is_refused_so_its_inputs_stay(written, tmp_path, capsys):
+    before = tree_snapshot(tmp_path)
+    code, cap = _run(capsys, "identify", "--data", "r/B/trajectory.csv", "--fit", "c_Ns_per_m", "--out", "r")
+    assert code == 2
+    _one_line(cap, "`qcsim identify`", "written by `qcsim run`", "nothing was changed")
+    assert tree_snapshot(tmp_path) == before
+
+
+def test_only_qcsims_own_leftovers_are_removed(written, outside, tmp_path, capsys):
+    dead = _dead_pid()
+    link = written / f".qcsim-{dead}-abcdefgh.tmp"
+    os.symlink(outside, link)  # a leftover's name, but a link: the user's, and refused
+    code, cap = _run(capsys, "run", "--method", "B,C", *SHORT, "--out", "r")
+    assert code == 2 and "symbolic link" in cap.err and os.path.islink(link)
+    link.unlink()
+    fifo = written / f".qcsim-{dead}-abcdefgh.tmp"
+    os.mkfifo(fifo)
+    huge = written / ".qcsim-99999999999999999999-abcdefgh.tmp"  # no PID at all
+    huge.mkdir()
+    assert _run(capsys, "run", "--method", "B,C", *SHORT, "--out", "r")[0] == 0
+    assert fifo.exists() and huge.is_dir()
+
+
+@pytest.mark.parametrize("text", ['{"qcsim_manifest": 2, "files": {"x": ' + "[" * 100000 + "]" * 100000 + "}}",
+                                  '{"qcsim_manifest": 2, "files": {"\\ud800.csv": {"size": 1, "sha256": "' + "0" * 64 + '"}}}'])
+def test_a_manifest_that_breaks_a_parser_is_one_line(written, tmp_path, capsys, text):
+    (written / MANIFEST).write_text(text)
+    code, cap = _run(capsys, "run", *SHORT, "--out", "r")
+    assert code == 2
+    _one_line(cap, MANIFEST)
+
+
+def test_a_manifest_of_deep_names_is_read_in_linear_time(written):
+    record = {"size": 1, "sha256": "0" * 64}
+    files = {"/".join(["d"] * 200 + [f"f{i}"]): record for i in range(5000)}
+    (written / MANIFEST).write_text(json.dumps({"qcsim_manifest": 2, "command": "run", "files": files}))
+    start = time.perf_counter()
+    assert len(read_manifest(written)["files"]) == 5000
+    assert time.perf_counter() - start < 10  # cubic in the depth, it took minutes
+
+
+def test_a_recording_of_another_program_is_never_replaced(tmp_path, capsys, monkeypatch):
+    import rerun as rr
+
+    monkeypatch.chdir(tmp_path)
+    stream = rr.RecordingStream("someone_else_not_qcsim_tool")
+    stream.save(str(tmp_path / "other.rrd"))
+    stream.log("notes/qcsim_comparison", rr.TextLog("qcsim in a path, not in the application id"))
+    stream.disconnect()
+    before = tree_snapshot(tmp_path)
+    code, cap = _run(capsys, "run", *SHORT, "--out", "o", "--rrd", "other.rrd")
+    assert code == 2 and "--rrd" in cap.err
+    assert tree_snapshot(tmp_path) == before
+
+
+def test_a_recording_in_a_new_subfolder_of_the_outputs(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _run(capsys, "run", *SHORT, "--out", "o", "--rrd", "o/sub/x.rrd")[0] == 0
+    assert folders.is_qcsim_recording(tmp_path / "o" / "sub" / "x.rrd")
+    assert "sub/x.rrd" in read_manifest(tmp_path / "o")["files"]
+
+
+def _killed_sweep(tmp_path):
+    """A sweep folder as kill -9 leaves it (the last batch's rows on disk, the manifest incomplete)."""
+    from qcsim.studies.sweep import load_plan, run_sweep
+
+    text = '[base]\nrun = { duration_s = 0.5 }\n[grid]\n"run.method" = ["B", "C", "A"]\n[sweep]\nbatch_size = 1\n'
+    (tmp_path / "s.toml").write_text(text)
+    plan = load_plan(tmp_path / "s.toml")
+
+    class Killed(Exception):
+        pass
+
+    class KillAfterTwo:  # an executor that dies after two batches
+        def __init__(self):
+            self.n = 0
+
+        def submit(self, fn, *args):
+            import concurrent.futures
+
+            future = concurrent.futures.Future()
+            self.n += 1
+            if self.n > 2:
+                raise Killed
+            future.set_result(fn(*args))
+            return future
+
+        def shutdown(self, **kw):
+            pass
+
+    with pytest.raises(Killed):
+        run_sweep(plan, tmp_path / "S", executor=KillAfterTwo(), progress=False)
+    return tmp_path / "S"
+
+
+def test_resume_refuses_a_results_file_that_is_not_the_sweeps(tmp_path, capsys):
+    folder = _killed_sweep(tmp_path)
+    assert not read_manifest(folder)["complete"]
+    (folder / "results.csv").write_text("row,mine\n1,my own numbers\n")
+    before = tree_snapshot(tmp_path)
+    code, cap = _run(capsys, "sweep", "--config", tmp_path / "s.toml", "--out", folder, "--resume")
+    assert code == 2
+    _one_line(cap, "results.csv", "changed since qcsim wrote it")
+    assert tree_snapshot(tmp_path) == before
+
+
+def test_resume_never_writes_through_a_hard_link(tmp_path, capsys):
+    folder = _killed_sweep(tmp_path)
+    os.link(folder / "results.csv", tmp_path / "backup.csv")  # the user's second name for it
+    kept = (tmp_path / "backup.csv").read_bytes()
+    assert _run(capsys, "sweep", "--config", tmp_path / "s.toml", "--out", folder, "--resume")[0] == 0
+    assert (tmp_path / "backup.csv").read_bytes() == kept
+    rows = (folder / "results.csv").read_text().splitlines()[1:]
+    assert sorted(int(r.split(",")[0]) for r in rows) == [0, 1, 2]
+    assert read_manifest(folder)["complete"]
+
+
+@pytest.mark.parametrize("delay_s", [0.05, 0.4])
+def test_an_early_signal_is_ctrl_c_too(tmp_path, delay_s):
+    """A signal while Python is still importing qcsim's modules: exit 130, one line, no traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "qcsim.cli", "run", "--duration", "5", "--out", "o"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode != 130:  # Python itself had not started main() yet: its own default
+        assert proc.returncode == -signal.SIGTERM and err == ""
+        return
+    assert err.strip().splitlines() == ["qcsim: interrupted; nothing half-written was left"]
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_second_signal_cannot_cut_the_clean_up_short(tmp_path):
+    text = '[base]\nrun = { duration_s = 2.0 }\n[grid]\n"run.method" = ["A", "B", "C", "D"]\n[sweep]\nbatch_size = 1\n'
+    (tmp_path / "s.toml").write_text(text)
+    args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", "s.toml", "--out", "out", "--workers", "2"]
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(_children(proc.pid)) < 2:  # the workers run
+        time.sleep(0.02)
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
+        proc.send_signal(sig)
+        time.sleep(0.03)
+    _, err = proc.communicate(timeout=60)
+    # 130; or, once the clean-up is done and said, a repeat that lands as Python exits ends it by its
+    # own default (a shell shows 130 or 143 alike)
+    assert proc.returncode in (130, -signal.SIGINT, -signal.SIGTERM) and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1 and "--resume" in err
+    done = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr

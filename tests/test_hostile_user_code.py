@@ -498,3 +498,20 @@ class _Constant:
 
     def signals(self):
         return ()
+
+
+def test_reproduce_names_a_users_controller_that_failed_and_exits_1(monkeypatch, capsys):
+    """The reproduction runs on (its tables mark the run diverged); the command line says when and why."""
+    import qcsim.studies.reproduce as reproduce_mod
+    from qcsim.cli import main
+
+    failed = {"diverged": True, "diverged_at_s": 1.5, "diverged_reason": "the controller x.py:Bad raised RuntimeError: boom"}
+    summary = {"verdicts": [], "seconds": 1.0,
+               "user_controllers": {"Bad": {"sine": failed, "random": {"diverged": False, "diverged_at_s": None,
+                                                                        "diverged_reason": None}}}}
+    monkeypatch.setattr(reproduce_mod, "reproduce", lambda *a, **k: summary)
+    monkeypatch.setattr("qcsim.sim.plugins.normalise", lambda spec: spec)
+    assert main(["reproduce", "--controller", "x.py:Bad", "--out", "unused"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["qcsim: controller Bad DIVERGED on the sine road at t = 1.500 s: the controller x.py:Bad raised "
+                   "RuntimeError: boom"]

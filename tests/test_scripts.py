@@ -22,6 +22,11 @@ def test_skyhook_beside_the_paper_methods(tmp_path, capsys):
 
     assert not EXPLAIN_FILES & {p.name for p in (tmp_path / "reproduction").iterdir()}
     assert (tmp_path / "reproduction" / "fig2_sine_acceleration.png").stat().st_size > 0
+    import json
+
+    summary = json.loads((tmp_path / "reproduction" / "summary.json").read_text())
+    assert summary["user_controllers"] == {"Skyhook": {road: {"diverged": False, "diverged_at_s": None,
+                                                              "diverged_reason": None} for road in ("sine", "random")}}
     rows = list(csv.DictReader((tmp_path / "gain_scan.csv").open()))
     assert len(rows) == 6 and {r["road"] for r in rows} == {"sine", "random"}
     assert "best skyhook c_sky" in capsys.readouterr().out

@@ -61,11 +61,15 @@ def test_local_processes_and_dask_give_the_same_table(tmp_path):
         assert (tmp_path / "local" / name).stat().st_size > 0
 
 
-def _as_a_kill_leaves_it(folder):
-    """The manifest of a sweep killed while it ran: incomplete, results.csv still being written."""
+def _as_a_kill_leaves_it(folder, recorded_bytes: int):
+    """The manifest of a sweep killed while it ran: incomplete, results.csv recorded up to its last
+    complete batch (a prefix: the kill may have come after more rows were written)."""
+    import hashlib
+
     manifest = json.loads((folder / MANIFEST).read_text())
     manifest["complete"] = False
-    manifest["files"]["results.csv"] = None
+    head = (folder / "results.csv").read_bytes()[:recorded_bytes]
+    manifest["files"]["results.csv"] = {"size": len(head), "sha256": hashlib.sha256(head).hexdigest(), "prefix": True}
     (folder / MANIFEST).write_text(json.dumps(manifest))
 
 
@@ -82,7 +86,7 @@ def test_resume_skips_completed_rows(tmp_path, monkeypatch):
     shutil.copytree(tmp_path / "full", partial)
     lines = (tmp_path / "full" / "results.csv").read_text().splitlines(keepends=True)
     (partial / "results.csv").write_text("".join(lines[:3]) + lines[3][:25])
-    _as_a_kill_leaves_it(partial)
+    _as_a_kill_leaves_it(partial, len("".join(lines[:3]).encode()))
     done = {int(line.split(",")[0]) for line in lines[1:3]}
     ran = []
     real = sweep_mod._run_rows

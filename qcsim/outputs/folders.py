@@ -46,7 +46,7 @@ MANIFEST_FORMAT = 2
 LOCK = ".qcsim.lock"
 _RRD_MAGIC = b"RRF2"
 # qcsim's temporary names: its PID (a dead one marks a leftover) and 8 random characters.
-_TEMPORARY = re.compile(r"\.qcsim-(\d+)-[0-9a-z]{8}\.tmp(\.rrd)?")
+_TEMPORARY = re.compile(r"\.qcsim-(\d{1,9})-[0-9a-z]{8}\.tmp(\.rrd)?")
 _HASH = re.compile(r"[0-9a-f]{64}")
 
 
@@ -88,12 +88,6 @@ class OutputDir:
     def listed(self) -> tuple:
         """Every file the manifest names (changed ones and ones being written included)."""
         return tuple(sorted(self.manifest["files"])) if self.manifest else ()
-
-    def may_continue(self, name: str) -> bool:
-        """Whether the command that writes `name` in place (a sweep's results.csv) may go on with it:
-        it is as qcsim wrote it, or qcsim was still writing it (the manifest says so)."""
-        return name in self.owned or (self.manifest is not None and name in self.manifest["files"]
-                                      and self.manifest["files"][name] is None)
 
     def release(self) -> None:
         if self.lock is None:
@@ -163,34 +157,47 @@ def _refuse_links(folder: pathlib.Path, flag: str) -> None:
                                                  "writes through a link and makes none); nothing was changed")
 
 
-def digest(path: pathlib.Path) -> dict:
-    """{"size": bytes, "sha256": hex} of a regular file, read without following a link."""
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+def digest(path: pathlib.Path, size: int | None = None) -> dict:
+    """{"size": bytes, "sha256": hex} of a regular file (of its first `size` bytes, if given), read
+    without following a link."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     with os.fdopen(fd, "rb") as f:
         if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
             raise OSError(f"{path} is not a regular file")
-        h = hashlib.file_digest(f, "sha256")
-        return {"size": f.tell(), "sha256": h.hexdigest()}
+        if size is None:
+            return {"size": os.fstat(f.fileno()).st_size, "sha256": hashlib.file_digest(f, "sha256").hexdigest()}
+        h, left = hashlib.sha256(), size
+        while left > 0 and (block := f.read(min(left, 1 << 20))):
+            h.update(block)
+            left -= len(block)
+        return {"size": size - left, "sha256": h.hexdigest()}
 
 
 def _matches(path: pathlib.Path, records) -> dict | None:
-    """The record among `records` that the file at `path` still matches (size first, then SHA-256)."""
+    """The record among `records` that the file at `path` still matches (size first, then SHA-256;
+    a `prefix` record, of a file qcsim appends to, matches its first `size` bytes)."""
     try:
         info = os.lstat(path)
     except OSError:
         return None
-    wanted = [r for r in records if r and stat.S_ISREG(info.st_mode) and r["size"] == info.st_size]
-    if not wanted:
+    if not stat.S_ISREG(info.st_mode):
         return None
-    try:
-        now = digest(path)
-    except OSError:
-        return None
-    return next((r for r in wanted if r["sha256"] == now["sha256"]), None)
+    for r in records:
+        if r and (r["size"] == info.st_size or (r.get("prefix") and r["size"] <= info.st_size)):
+            try:
+                if digest(path, r["size"] if r.get("prefix") else None)["sha256"] == r["sha256"]:
+                    return r
+            except OSError:
+                return None
+    return None
 
 
 def _valid_name(name) -> bool:
     if not isinstance(name, str) or not name or "\\" in name or "\x00" in name:
+        return False
+    try:
+        os.fsencode(name)  # a lone surrogate names no file
+    except UnicodeError:
         return False
     parts = pathlib.PurePosixPath(name).parts
     return (bool(parts) and not name.startswith("/") and pathlib.PurePosixPath(name).as_posix() == name
@@ -199,10 +206,10 @@ def _valid_name(name) -> bool:
 
 
 def _valid_record(record) -> bool:
-    """A file's record: {"size", "sha256"} as written; None while its command is writing it."""
-    if record is None:
-        return True
-    return (isinstance(record, dict) and set(record) == {"size", "sha256"} and isinstance(record["size"], int)
+    """A file's record: {"size", "sha256"}, and "prefix": true for a file its command appends to (a
+    sweep's results.csv: a kill may have added rows after the record was written)."""
+    return (isinstance(record, dict) and set(record) - {"prefix"} == {"size", "sha256"}
+            and record.get("prefix", True) is True and isinstance(record["size"], int)
             and not isinstance(record["size"], bool) and record["size"] >= 0
             and isinstance(record["sha256"], str) and bool(_HASH.fullmatch(record["sha256"])))
 
@@ -229,8 +236,8 @@ def read_manifest(folder: pathlib.Path, flag: str = "--out") -> dict | None:
         raise bad("it is not a regular file")
     try:
         data = json.loads(path.read_bytes().decode("utf-8"), object_pairs_hook=_no_duplicate_keys)
-    except (OSError, ValueError, UnicodeDecodeError) as e:
-        raise bad(f"it is not JSON: {e}") from None
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError) as e:
+        raise bad(f"it is not JSON: {str(e)[:200]}") from None
     if not isinstance(data, dict) or data.get("qcsim_manifest") not in (1, MANIFEST_FORMAT):
         raise bad("no qcsim_manifest format")
     files = data.get("files")
@@ -241,17 +248,18 @@ def read_manifest(folder: pathlib.Path, flag: str = "--out") -> dict | None:
     for name, record in files.items():
         if not _valid_name(name):
             raise bad(f"entry {name!r} is not a relative path inside the folder")
-        if not _valid_record(record):
+        if not (record is None and data["qcsim_manifest"] == 1) and not _valid_record(record):
             raise bad(f"entry {name!r} has no valid size and sha256")
     previous = data.get("replaced", {})
     if not isinstance(previous, dict) or not all(n in files and _valid_record(r) for n, r in previous.items()):
         raise bad("replaced is not a table of listed files")
-    tops = {}
+    kinds = {}
     for name in files:
-        for depth, part in enumerate(pathlib.PurePosixPath(name).parts):
-            kind = "file" if depth == len(pathlib.PurePosixPath(name).parts) - 1 else "folder"
-            prefix = "/".join(pathlib.PurePosixPath(name).parts[:depth + 1])
-            if tops.setdefault(prefix, kind) != kind:
+        parts = name.split("/")
+        for depth in range(len(parts)):
+            prefix = "/".join(parts[:depth + 1]) if depth < len(parts) - 1 else name
+            if kinds.setdefault(prefix, "file" if depth == len(parts) - 1 else "folder") != (
+                    "file" if depth == len(parts) - 1 else "folder"):
                 raise bad(f"{prefix!r} is listed both as a file and as a folder")
     return {**data, "files": files, "replaced": previous}
 
@@ -274,7 +282,7 @@ def _is_dead(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return True
-    except PermissionError:
+    except (PermissionError, OverflowError, ValueError):
         return False
     return False
 
@@ -288,7 +296,7 @@ def remove_stale_temporaries(folder: pathlib.Path) -> None:
                 continue
             if entry.is_dir(follow_symlinks=False):
                 shutil.rmtree(entry.path, ignore_errors=True)  # never follows a link inside
-            else:
+            elif entry.is_file(follow_symlinks=False):  # a link or a FIFO of that name is not ours
                 with contextlib.suppress(OSError):
                     os.unlink(entry.path)
 
@@ -341,11 +349,13 @@ def check_output_dir(text, *, flag: str = "--out", command: str = "run", names=(
                                                    f"are not qcsim's and has no {MANIFEST}); nothing was changed")
         if os.path.islink(path / LOCK):
             _refuse_links(path, flag)
-    target = OutputDir(path, flag, command, made=_make_parents(path / LOCK))
-    target.lock_made = not os.path.lexists(path / LOCK)
+    target = OutputDir(path, flag, command)
     try:
-        target.lock = _lock(path, flag)
-        _HELD.append(target)
+        with _interrupts_held():  # milliseconds: the folder, its lock and its record of both, or none of them
+            target.made = _make_parents(path / LOCK)
+            target.lock_made = not os.path.lexists(path / LOCK)
+            target.lock = _lock(path, flag)
+            _HELD.append(target)
         _inspect(target, names)
     except BaseException:
         target.release()
@@ -365,9 +375,13 @@ def _inspect(target: OutputDir, names) -> None:
     if target.manifest is None:
         raise QcsimInputError(flag, str(path), "a new or empty folder, or one qcsim wrote (it holds files that "
                                                f"are not qcsim's and has no {MANIFEST}); nothing was changed")
+    if target.manifest.get("command") != target.command:  # its files are another command's inputs, maybe
+        raise QcsimInputError(flag, str(path), f"a new folder, or one of `qcsim {target.command}`'s own (this one "
+                                               f"was written by `qcsim {target.manifest.get('command')}`); "
+                                               "nothing was changed")
     target.owned = _owned(path, target.manifest)
     for name in names:
-        _check_way(target, name, lambda n: target.may_continue(n))
+        _check_way(target, name, lambda n: n in target.owned)
 
 
 _IN_THE_WAY = "(it exists and is not qcsim's, or changed since qcsim wrote it); nothing was changed"
@@ -397,17 +411,19 @@ class OutputFile:
 
 
 def is_qcsim_recording(path: pathlib.Path) -> bool:
-    """A Rerun recording written by qcsim: the .rrd magic, and an application id "qcsim…" in the
-    stream's first message (the store info). A link is never one."""
+    """A Rerun recording written by qcsim: a regular file (never a link) with the .rrd magic whose
+    every store's application id starts with "qcsim" (read by Rerun's reader, in a child process)."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0) | os.O_NONBLOCK)
     except OSError:
         return False
     with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode) or not f.read(4).startswith(_RRD_MAGIC):
             return False
-        head = f.read(4096)
-    return head.startswith(_RRD_MAGIC) and b"qcsim" in head
+    from qcsim.outputs.recording import application_ids
+
+    ids = application_ids(path)
+    return bool(ids) and all(i.startswith("qcsim") for i in ids)
 
 
 def check_output_file(text, *, flag: str = "--rrd", out: OutputDir | None = None,
@@ -529,9 +545,9 @@ def replace_file(target: OutputDir, name: str, write) -> None:
     """Write one file of qcsim's in place in a locked folder: `write(tmp)` fills a new temporary
     file beside it, which then replaces `name` (a file qcsim owns, or a new name; never a link)."""
     final = target.path / name
-    if os.path.islink(final) or (os.path.lexists(final) and not final.is_file()):
-        raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} (it is a link "
-                                                             "or a folder); nothing was changed")
+    if os.path.lexists(final) and (os.path.islink(final) or not final.is_file()):
+        raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} (it is not a "
+                                                             "regular file); nothing was changed")
     tmp = _temporary_file(target.path)
     try:
         write(tmp)
@@ -542,16 +558,69 @@ def replace_file(target: OutputDir, name: str, write) -> None:
             tmp.unlink()
 
 
-def open_append(target: OutputDir, name: str):
-    """A file of qcsim's in a locked folder opened to append (made if missing), never through a link."""
-    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+def start_in_place(target: OutputDir, contents: dict, *, growing=(), extra: dict | None = None) -> None:
+    """Files a command keeps in place while it runs (a sweep's results.csv and sweep.toml), written
+    as new files (new inodes: another name a user gave the old file keeps its bytes). The manifest
+    lists them before they move in, the files they replace too, so that a kill at any instant leaves
+    a folder whose every file qcsim can show it wrote. contents: {name: text}; growing: the names an
+    `Appender` will append to (their records are prefixes)."""
+    temporaries, records = {}, {}
     try:
-        fd = os.open(target.path / name, flags, 0o666)
-    except OSError as e:
-        raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} "
-                                                             f"({e.strerror or e}); nothing was changed") from None
-    target.wrote = True
-    return os.fdopen(fd, "a", newline="")
+        for name, text in contents.items():
+            final = target.path / name
+            if os.path.lexists(final) and name not in target.owned:
+                raise QcsimInputError(target.flag, str(target.path), f"a folder where qcsim can write {name} "
+                                                                     f"({name} {_IN_THE_WAY})")
+            temporaries[name] = _temporary_file(target.path)
+            temporaries[name].write_bytes(text.encode("utf-8"))
+            records[name] = {**digest(temporaries[name]), **({"prefix": True} if name in growing else {})}
+        others = {n: r for n, r in target.owned.items() if n not in contents}
+        replaced = {n: target.owned[n] for n in contents if n in target.owned}
+        write_manifest(target, manifest_document(target, {**others, **records}, complete=False, extra=extra,
+                                                 replaced=replaced))
+        target.owned = {**others, **records}
+        for name, tmp in temporaries.items():
+            os.replace(tmp, target.path / name)
+        write_manifest(target, manifest_document(target, target.owned, complete=False, extra=extra))
+    finally:
+        for tmp in temporaries.values():
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+
+
+class Appender:
+    """Text appended to a file `start_in_place` made (never through a link): each `append` is
+    written, flushed to disk, then recorded in the manifest (the file's size and SHA-256 so far, as a
+    prefix: a kill between the two leaves one batch more than the record, still qcsim's)."""
+
+    def __init__(self, target: OutputDir, name: str, *, extra: dict | None = None):
+        self.target, self.name, self.extra = target, name, extra
+        record = target.owned[name]
+        flags = os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+        self.fd = os.open(target.path / name, flags)
+        with open(target.path / name, "rb") as f:  # the file as recorded: it is ours
+            self.hash = hashlib.sha256(f.read(record["size"]))
+        self.size = record["size"]
+
+    def append(self, text: str) -> None:
+        data = text.encode("utf-8")
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self.fd, view):]
+        os.fsync(self.fd)
+        self.hash.update(data)
+        self.size += len(data)
+        self.target.owned[self.name] = {"size": self.size, "sha256": self.hash.hexdigest(), "prefix": True}
+        write_manifest(self.target, manifest_document(self.target, self.target.owned, complete=False, extra=self.extra))
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+    def __enter__(self) -> "Appender":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 @contextlib.contextmanager

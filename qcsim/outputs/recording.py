@@ -337,6 +337,30 @@ except Exception as e:
     sys.exit(3)
 """
 VERIFY_TIMEOUT_S = 120.0
+_APPLICATION_IDS = """
+import json, sys, warnings
+sys.path = [p for p in sys.path if p not in ('', '.')]
+warnings.simplefilter('ignore')
+from rerun_bindings import RrdReaderInternal
+print(json.dumps([e.application_id for e in RrdReaderInternal(sys.argv[1]).store_entries()]))
+"""
+
+
+def application_ids(path) -> list[str] | None:
+    """The application ids of the stores a recording holds, read by Rerun's own reader in a child
+    process (a corrupt file can abort the reader: never this process); None if it cannot be read."""
+    import json
+    import subprocess
+    import sys
+
+    try:
+        out = subprocess.run([sys.executable, "-c", _APPLICATION_IDS, os.path.abspath(path)], capture_output=True,
+                             text=True, errors="replace", timeout=VERIFY_TIMEOUT_S, stdin=subprocess.DEVNULL,
+                             env={**os.environ, "RUST_BACKTRACE": "0"})
+        ids = json.loads(out.stdout) if out.returncode == 0 else None
+    except (subprocess.TimeoutExpired, ValueError):
+        return None
+    return ids if isinstance(ids, list) and all(isinstance(i, str) for i in ids) else None
 
 
 def check_recording_file(path) -> pathlib.Path:

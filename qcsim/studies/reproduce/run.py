@@ -202,6 +202,10 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
                                         for (road, method, variant), m in printed.items()},
                    "observer_phase_sine": phase, "verdicts": claims,
                    "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": list(tune_window)}
+        if labels:  # a user's controller that failed: when and why, for the command line and the API
+            summary["user_controllers"] = {label: {road: {k: results[road][label].metrics[k] for k in
+                                                          ("diverged", "diverged_at_s", "diverged_reason")}
+                                                   for road in ROADS} for label in labels}
         if transmissibility is not None:
             summary["transmissibility_agreement"] = frequency.agreement(transmissibility)
         report = report_markdown(summary, tables, results)

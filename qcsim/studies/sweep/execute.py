@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import concurrent.futures
 import csv
+import io
 import os
 import pathlib
 import sys
 
 from qcsim.errors import QcsimInputError
-from qcsim.outputs.folders import (OutputDir, check_output_dir, manifest_document, open_append, output_dir, replace_file,
-                                   write_json, write_manifest)
+from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
 from qcsim.sim.metrics import RMS_COLUMNS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for
 from qcsim.studies.sweep.summary import _write_parquet, plot_distributions, summarise, valid_rows
@@ -57,9 +57,6 @@ def _check_sweep_folder(target: OutputDir, plan: SweepPlan, resume: bool) -> Non
     manifest = target.manifest
     if manifest is None:
         return
-    if manifest.get("command") != "sweep":
-        raise QcsimInputError("--out", str(target.path), f"a sweep's folder (this one was written by "
-                                                         f"`qcsim {manifest.get('command')}`); nothing was changed")
     if "results.csv" in target.listed and not resume:
         raise QcsimInputError("--out", str(target.path), "a folder without a sweep's results, or --resume to "
                                                          "continue it; nothing was changed")
@@ -67,9 +64,6 @@ def _check_sweep_folder(target: OutputDir, plan: SweepPlan, resume: bool) -> Non
         raise QcsimInputError("--resume", str(target.path), "the same sweep plan as the folder's (the sweep file "
                                                             "changed: other rows, settings or draws); nothing "
                                                             "was changed")
-    if resume and "results.csv" in target.listed and not target.may_continue("results.csv"):
-        raise QcsimInputError("--resume", str(target.path), "a folder whose results.csv is as the sweep left it "
-                                                            "(it changed since); nothing was changed")
 
 def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = None, resume: bool = False,
               progress: bool = True, command_line=None) -> dict:
@@ -77,8 +71,6 @@ def run_sweep(plan: SweepPlan, out_dir, *, executor=None, workers: int | None = 
 
     out_dir: a path (checked by `prepare_sweep`) or the OutputDir it returned.
     """
-    from tqdm import tqdm
-
     target = prepare_sweep(plan, out_dir, resume=resume)
     try:
         return _run_in(target, plan, executor=executor, workers=workers, progress=progress,
@@ -95,14 +87,12 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     out = target.path
     results_csv = out / "results.csv"
     fields = ["row", *plan.setting_paths, *RESULT_FIELDS]
-    write_manifest(target, manifest_document(target, {**target.owned, "results.csv": None, "sweep.toml": None},
-                                             complete=False, extra=extra))
-    replace_file(target, "sweep.toml", lambda tmp: tmp.write_text(plan.text))
-    header, kept = valid_rows(results_csv, plan)
+    header, kept = valid_rows(results_csv, plan) if "results.csv" in target.owned else ([], [])
     if header != fields:
         kept = []
-    if not results_csv.exists() or header != fields or len(kept) != _data_lines(results_csv):
-        replace_file(target, "results.csv", lambda tmp: _write_csv(tmp, fields, kept))  # drop rows cut short
+    # The completed rows as a new file (rows cut short by a kill dropped), appended to from here on.
+    start_in_place(target, {"results.csv": _csv_text(fields, kept, header=True), "sweep.toml": plan.text},
+                   growing=("results.csv",), extra=extra)
     done = {int(r["row"]) for r in kept}
     todo = [r for r in plan.rows if r[0] not in done]
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
@@ -113,8 +103,7 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
     interrupted = False
     try:
-        with open_append(target, "results.csv") as f:
-            writer = csv.DictWriter(f, fieldnames=fields)
+        with Appender(target, "results.csv", extra=extra) as results:
             futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
             for future in concurrent.futures.as_completed(futures):
                 batch = futures[future]
@@ -124,10 +113,8 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
                     failures += [(row_id, f"{type(e).__name__}: {e}") for row_id, _ in batch]
                     bar.update(len(batch))
                     continue
-                for row in rows:
-                    writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in fields})
-                f.flush()
-                os.fsync(f.fileno())
+                results.append(_csv_text(fields, [{k: ("" if row.get(k) is None else row.get(k)) for k in fields}
+                                                  for row in rows]))
                 bar.update(len(rows))
     except KeyboardInterrupt:
         interrupted = True
@@ -162,12 +149,10 @@ def worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     end_with_parent()  # kill -9 of qcsim ends them too
 
-def _data_lines(path: pathlib.Path) -> int:
-    with path.open(newline="") as f:
-        return max(0, sum(1 for _ in csv.reader(f)) - 1)
-
-def _write_csv(path: pathlib.Path, fields, rows) -> None:
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
+def _csv_text(fields, rows, *, header: bool = False) -> str:
+    out = io.StringIO(newline="")
+    writer = csv.DictWriter(out, fieldnames=fields)
+    if header:
         writer.writeheader()
-        writer.writerows(rows)
+    writer.writerows(rows)
+    return out.getvalue()
