@@ -1,5 +1,5 @@
 """`python -m qcsim`: the qcsim command line."""
 
-from qcsim.cli import main
+from qcsim.cli import entry
 
-raise SystemExit(main())
+entry()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import re
 import sys
 
 from qcsim.errors import QcsimInputError
@@ -26,6 +27,23 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def _number(text: str) -> float:
+    """A number flag's value: a plain decimal number (no `1_0`, no digits of other scripts, no nan)."""
+    from qcsim.rig.csv_input import NUMBER_RULE, parse_number
+
+    value = parse_number(text)
+    if value is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not one of the {NUMBER_RULE}")
+    return value
+
+
+def _whole(text: str) -> int:
+    """A count or port flag's value: ASCII digits with an optional sign."""
+    if not re.fullmatch(r"[+-]?[0-9]+", text.strip()):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number written in digits 0-9")
+    return int(text)
 
 
 # Which road field each generic flag sets, per road kind.
@@ -48,16 +66,16 @@ def _parser() -> argparse.ArgumentParser:
                      help="a controller of your own: package.module:NAME, path/to/file.py:NAME or an installed "
                           "entry point's NAME (group qcsim.controllers); repeatable, and runs beside --method's")
     run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine)")
-    run.add_argument("--amplitude", type=float, metavar="M",
+    run.add_argument("--amplitude", type=_number, metavar="M",
                      help="sine amplitude, random-road RMS or bump height, metres")
-    run.add_argument("--frequency", type=float, metavar="HZ", help="sine frequency, hertz (default 4)")
-    run.add_argument("--bandwidth", type=float, metavar="HZ", help="random-road bandwidth, hertz (default 5)")
-    run.add_argument("--seed", type=int, metavar="N", help="random or ISO 8608 road seed")
+    run.add_argument("--frequency", type=_number, metavar="HZ", help="sine frequency, hertz (default 4)")
+    run.add_argument("--bandwidth", type=_number, metavar="HZ", help="random-road bandwidth, hertz (default 5)")
+    run.add_argument("--seed", type=_whole, metavar="N", help="random or ISO 8608 road seed")
     run.add_argument("--iso-class", metavar="C", help="ISO 8608 road class A-H")
-    run.add_argument("--speed", type=float, metavar="M_PER_S", help="ISO 8608 driving speed, m/s")
+    run.add_argument("--speed", type=_number, metavar="M_PER_S", help="ISO 8608 driving speed, m/s")
     run.add_argument("--road-file", metavar="CSV", help="CSV road of t_s, w_m rows")
-    run.add_argument("--duration", type=float, metavar="S", help="simulated time, seconds (default 20)")
-    run.add_argument("--transient", type=float, metavar="S",
+    run.add_argument("--duration", type=_number, metavar="S", help="simulated time, seconds (default 20)")
+    run.add_argument("--transient", type=_number, metavar="S",
                      help="metrics window starts here, seconds (default: a quarter of the run, at most 5)")
     run.add_argument("--plant", help="3dof (MuJoCo rig, default) or 2dof (reduced model, scipy)")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -74,38 +92,38 @@ def _parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="the paper's Tables 1-2 and Figures 2-7, a report, recordings")
     rep.add_argument("--out", default="runs/reproduce", metavar="DIR", help="output directory (default runs/reproduce)")
-    rep.add_argument("--duration", type=float, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
-    rep.add_argument("--transient", type=float, default=5.0, metavar="S", help="metrics window start (default 5)")
+    rep.add_argument("--duration", type=_number, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
+    rep.add_argument("--transient", type=_number, default=5.0, metavar="S", help="metrics window start (default 5)")
     rep.add_argument("--controller", action="append", default=[], metavar="SPEC",
                      help="a controller of your own beside A-D on both roads (one more column in every table and "
                           "figure, and verdicts against A, B, C); repeatable")
     rep.add_argument("--explain", action="store_true",
                      help="also fit the rig to the paper's passive rows, run an ablation of every claim and add "
                           "\"What it would take\" to report.md (minutes, not seconds)")
-    rep.add_argument("--tune-evals", type=int, default=16, metavar="N",
+    rep.add_argument("--tune-evals", type=_whole, default=16, metavar="N",
                      help="runs for each of the two tunings, in generations of 8 (default 16)")
 
     tune = sub.add_parser("tune", help="tune u_s*, ε (min J) and the observer T (min RMS of w − ŵ) in simulation")
     tune.add_argument("--what", choices=("sliding", "observer", "both"), default="both")
     tune.add_argument("--road", default="sine", choices=("sine", "random"), help="road (default sine)")
-    tune.add_argument("--amplitude", type=float, metavar="M",
+    tune.add_argument("--amplitude", type=_number, metavar="M",
                       help="road amplitude (sine) or RMS (random), m (default: calibrated as in reproduce)")
-    tune.add_argument("--duration", type=float, metavar="S", help="seconds per run (default 12)")
-    tune.add_argument("--transient", type=float, metavar="S", help="window start (default 4)")
-    tune.add_argument("--max-evals", type=int, default=24, metavar="N", help="runs per tuning, in generations of 8 (default 24)")
+    tune.add_argument("--duration", type=_number, metavar="S", help="seconds per run (default 12)")
+    tune.add_argument("--transient", type=_number, metavar="S", help="window start (default 4)")
+    tune.add_argument("--max-evals", type=_whole, default=24, metavar="N", help="runs per tuning, in generations of 8 (default 24)")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
     sweep = sub.add_parser("sweep", help="many runs from a sweep TOML (grid and Monte Carlo), in batches")
     sweep.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (format: qcsim/studies/sweep/plan.py)")
     sweep.add_argument("--out", default="runs/sweep", metavar="DIR", help="output directory (default runs/sweep)")
-    sweep.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)")
+    sweep.add_argument("--workers", type=_whole, default=2, metavar="N", help="local worker processes (default 2)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
     sweep.add_argument("--resume", action="store_true", help="continue DIR: skip the rows already in results.csv")
 
     freq = sub.add_parser("frequency-response", help="transmissibility road → z̈1, z1 − z2, tyre: model and engine")
     freq.add_argument("--method", default="A,B,C,D", help="methods, comma-separated (default A,B,C,D)")
     freq.add_argument("--controller", action="append", default=[], metavar="SPEC", help="a controller of your own too")
-    freq.add_argument("--amplitude", type=float, default=1e-4, metavar="M",
+    freq.add_argument("--amplitude", type=_number, default=1e-4, metavar="M",
                       help="stepped-sine road amplitude, metres (default 1e-4, below the bump-spring gap)")
     freq.add_argument("--frequencies", metavar="HZ,...", help="stepped-sine frequencies, comma-separated "
                                                                "(default 16 from 0.5 to 20 Hz)")
@@ -120,7 +138,7 @@ def _parser() -> argparse.ArgumentParser:
                                                                      "e.g. c_Ns_per_m,delay_s,pole_friction_z1_N")
     ident.add_argument("--config", metavar="FILE.toml", help="the rig to start from ([rig] table; default the MJCF's)")
     ident.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a starting rig value")
-    ident.add_argument("--max-iter", type=int, default=50, metavar="N", help="least-squares iterations (default 50)")
+    ident.add_argument("--max-iter", type=_whole, default=50, metavar="N", help="least-squares iterations (default 50)")
     ident.add_argument("--out", default="runs/identify", metavar="DIR", help="output directory (default runs/identify)")
 
     view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer, or serve it to a browser")
@@ -131,16 +149,16 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="throughput of the closed loop against raw MuJoCo rollout and scipy")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
-    bench.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds (default 20)")
-    bench.add_argument("--repeats", type=int, default=3, metavar="N", help="timings per contender (default 3)")
-    bench.add_argument("--batch-rigs", type=int, default=1000, metavar="N",
+    bench.add_argument("--duration", type=_number, default=20.0, metavar="S", help="simulated seconds (default 20)")
+    bench.add_argument("--repeats", type=_whole, default=3, metavar="N", help="timings per contender (default 3)")
+    bench.add_argument("--batch-rigs", type=_whole, default=1000, metavar="N",
                        help="rigs in the batch benchmark (default 1000; 0 skips it)")
-    bench.add_argument("--batch-duration", type=float, default=10.0, metavar="S",
+    bench.add_argument("--batch-duration", type=_number, default=10.0, metavar="S",
                        help="seconds per batch run (default 10)")
-    bench.add_argument("--threads", type=int, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
-    bench.add_argument("--small-batch-rigs", type=int, default=200, metavar="N",
+    bench.add_argument("--threads", type=_whole, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
+    bench.add_argument("--small-batch-rigs", type=_whole, default=200, metavar="N",
                        help="rigs in the small batch benchmark, 5 s each (default 200; 0 skips it)")
-    bench.add_argument("--env-rigs", type=int, default=32, metavar="N",
+    bench.add_argument("--env-rigs", type=_whole, default=32, metavar="N",
                        help="rigs in the Gymnasium vector-env benchmark, 5 s each or --duration if shorter (default 32; 0 skips it; "
                             "needs the gym extra)")
     return parser
@@ -158,8 +176,8 @@ def _add_viewer_flags(parser) -> None:
 
 
 def _add_port_flags(parser) -> None:
-    parser.add_argument("--web-port", type=int, metavar="PORT", help="the web viewer's port (default: a free one)")
-    parser.add_argument("--grpc-port", type=int, metavar="PORT",
+    parser.add_argument("--web-port", type=_whole, metavar="PORT", help="the web viewer's port (default: a free one)")
+    parser.add_argument("--grpc-port", type=_whole, metavar="PORT",
                         help="the port the page loads the recording from (default: a free one)")
 
 
@@ -193,14 +211,20 @@ def _rig_overrides(items) -> dict:
         name, sep, value = item.partition("=")
         if not sep:
             raise QcsimInputError("param", item, "NAME=VALUE, e.g. m1_kg=40")
-        try:
-            rig[name] = None if value.lower() == "none" else float(value)
-        except ValueError:
-            raise QcsimInputError(f"param {name}", value, "a number") from None
+        number = None if value.lower() == "none" else _strict(value)
+        if number is None and value.lower() != "none":
+            raise QcsimInputError(f"param {name}", value, "a plain decimal number (or none)")
+        rig[name] = number
     return rig
 
 
 _TEXT_SETTINGS = {"design", "observer", "predictor"}
+
+
+def _strict(text: str) -> float | None:
+    from qcsim.rig.csv_input import parse_number
+
+    return parse_number(text)
 
 
 def _control_overrides(items) -> dict:
@@ -209,15 +233,13 @@ def _control_overrides(items) -> dict:
         name, sep, value = item.partition("=")
         if not sep:
             raise QcsimInputError("control", item, "NAME=VALUE, e.g. design=continuous")
-        try:
-            if name in _TEXT_SETTINGS:
-                out[name] = value
-            elif name == "T":
-                out[name] = [float(v) for v in value.split(",")]
-            else:
-                out[name] = float(value)
-        except ValueError:
-            raise QcsimInputError(f"control {name}", value, "a number (T: four comma-separated numbers)") from None
+        if name in _TEXT_SETTINGS:
+            out[name] = value
+            continue
+        numbers = [_strict(v) for v in value.split(",")] if name == "T" else [_strict(value)]
+        if None in numbers:
+            raise QcsimInputError(f"controller.{name}", value, "a plain decimal number (T: four comma-separated numbers)")
+        out[name] = numbers if name == "T" else numbers[0]
     return out
 
 
@@ -604,11 +626,12 @@ SIGNAL_GRACE_S = 1.0
 
 
 @contextlib.contextmanager
-def _signals_as_one_interrupt():
+def _signals_as_one_interrupt(*, exiting: bool = False):
     """Ctrl-C (SIGINT) and `kill PID` (SIGTERM) end a command alike: a KeyboardInterrupt (temporary
     outputs removed, workers and a served web viewer stopped, exit 130); repeats within
     SIGNAL_GRACE_S are ignored. The previous handlers come back afterwards (main() may run inside
-    another program)."""
+    another program), or, if the process is `exiting`, every later signal is ignored: the command's
+    work is done, and Python's own handler would only raise in its shutdown."""
     import signal
     import threading
     import time
@@ -630,14 +653,20 @@ def _signals_as_one_interrupt():
         yield
     finally:
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_IGN if exiting else handler)
 
 
-def main(argv=None) -> int:
+def entry() -> None:
+    """The `qcsim` program: main() with sys.argv, then exit with its code."""
+    sys.exit(main(exiting=True))
+
+
+def main(argv=None, *, exiting: bool = False) -> int:
     """Run one command; returns its exit code (EXIT_CODES). Never lets a traceback reach the user
-    for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error."""
+    for input they can get wrong; set QCSIM_DEBUG=1 to see the traceback of an internal error.
+    exiting: the process ends after this (the `qcsim` program; see _signals_as_one_interrupt)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    with _signals_as_one_interrupt():  # first, before the heavy imports: a signal during them is Ctrl-C too
+    with _signals_as_one_interrupt(exiting=exiting):  # first, before the heavy imports: they are Ctrl-C's too
         try:
             return _main(argv)
         finally:
@@ -682,4 +711,4 @@ def _main(argv) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

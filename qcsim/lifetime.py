@@ -12,6 +12,7 @@ Two mechanisms, because each covers what the other cannot:
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import os
@@ -56,3 +57,33 @@ def end_with_parent() -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="qcsim-parent-watch", daemon=True).start()
+
+
+_STOP = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Hold Ctrl-C and SIGTERM back in this thread while it forks workers: a fork copies the mask,
+    so a worker starts with them held until `worker_started` has set its own handlers (the parent's
+    would raise in it), and the parent's own signal cannot land inside a fork hook, where Python
+    would drop its KeyboardInterrupt. Held signals are delivered as the block ends."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def worker_started() -> None:
+    """A worker process's first step (an executor's initializer): Ctrl-C is the parent's to handle
+    (it stops its workers; no traceback from each), SIGTERM ends the worker quietly, and the worker
+    ends with its parent (end_with_parent). Signals held since the fork are let through last."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    end_with_parent()
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP)

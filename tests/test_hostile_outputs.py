@@ -440,15 +440,15 @@ def test_a_second_signal_cannot_cut_the_clean_up_short(tmp_path):
     args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", "s.toml", "--out", "out", "--workers", "2"]
     proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(_children(proc.pid)) < 2:  # the workers run
+    while time.monotonic() < deadline and not (tmp_path / "out" / "results.csv").exists():
         time.sleep(0.02)
+    while time.monotonic() < deadline and len((tmp_path / "out" / "results.csv").read_text().splitlines()) < 2:
+        time.sleep(0.02)  # a row done: the workers run (a signal during their fork: see _signals_as_one_interrupt)
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
         proc.send_signal(sig)
         time.sleep(0.03)
     _, err = proc.communicate(timeout=60)
-    # 130; or, once the clean-up is done and said, a repeat that lands as Python exits ends it by its
-    # own default (a shell shows 130 or 143 alike)
-    assert proc.returncode in (130, -signal.SIGINT, -signal.SIGTERM) and "Traceback" not in err, err
+    assert proc.returncode == 130 and "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1 and "--resume" in err
     done = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -21,6 +21,7 @@ import time
 from tqdm import tqdm
 
 from qcsim.outputs import figures
+from qcsim.lifetime import signals_held
 from qcsim.outputs.folders import check_output_dir, output_dir, write_json
 from qcsim.outputs.recording import Recording
 from qcsim.sim.batch import run_batch
@@ -51,11 +52,11 @@ def _side_process():
     import concurrent.futures
     import multiprocessing
 
-    from qcsim.studies.sweep.execute import worker_signals
+    from qcsim.lifetime import worker_started
 
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=worker_signals)
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=worker_started)
     try:
         yield pool
     except BaseException:
@@ -119,7 +120,8 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
         tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
         tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
                                   "road": road_settings["sine"]})
-        tuning = side.submit(_tune_both, tune_base, tune_evals)
+        with signals_held():  # the side process is forked here
+            tuning = side.submit(_tune_both, tune_base, tune_evals)
         # 2. Every method and every printed-settings variant on both roads: one batch.
         keys, configs = [], []
         for road_name, road in road_settings.items():

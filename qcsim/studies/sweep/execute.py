@@ -11,6 +11,7 @@ import pathlib
 import sys
 
 from qcsim.errors import QcsimInputError
+from qcsim.lifetime import signals_held, worker_started
 from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
 from qcsim.sim.metrics import RMS_COLUMNS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for
@@ -98,13 +99,14 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
     own = executor is None
     if own:
-        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=worker_signals)
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=worker_started)
     failures = []
     bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
     interrupted = False
     try:
         with Appender(target, "results.csv", extra=extra) as results:
-            futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
+            with signals_held():  # local workers are forked here
+                futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
             for future in concurrent.futures.as_completed(futures):
                 batch = futures[future]
                 try:
@@ -137,17 +139,6 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
         _write_parquet(results_csv, tmp / "results.parquet")
         plot_distributions(results_csv, tmp / "distribution.png")
     return summary
-
-def worker_signals() -> None:
-    """Worker processes leave Ctrl-C to the parent, which stops them (no traceback from each), and
-    die quietly when it terminates them (not as the parent's SIGTERM-as-Ctrl-C, which forking copies)."""
-    import signal
-
-    from qcsim.lifetime import end_with_parent
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    end_with_parent()  # kill -9 of qcsim ends them too
 
 def _csv_text(fields, rows, *, header: bool = False) -> str:
     out = io.StringIO(newline="")
