@@ -452,3 +452,14 @@ def test_a_second_signal_cannot_cut_the_clean_up_short(tmp_path):
     assert len(err.strip().splitlines()) == 1 and "--resume" in err
     done = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("spec", ["a/../b", "../../x", "/etc", "x y"])
+def test_a_controller_name_never_becomes_a_path(tmp_path, capsys, monkeypatch, spec):
+    from qcsim.sim import plugins
+
+    assert "/" not in plugins.label(spec)
+    monkeypatch.chdir(tmp_path)
+    code, cap = _run(capsys, "run", "--method", "C", "--controller", spec, *SHORT, "--out", "o")
+    assert code == 2 and "entry point name" in cap.err
+    assert os.listdir(tmp_path) == []

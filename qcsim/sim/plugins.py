@@ -26,6 +26,7 @@ import importlib
 import importlib.metadata
 import importlib.util
 import pathlib
+import re
 import sys
 
 from qcsim.errors import QcsimInputError
@@ -58,13 +59,21 @@ def normalise(spec) -> str:
         return spec
     if sep and target.endswith(".py"):
         spec = f"{pathlib.Path(target).expanduser().resolve()}:{name}"
+    if not sep and not _ENTRY_POINT_NAME.fullmatch(spec):  # its name becomes a folder's and a column's
+        raise QcsimInputError("controller", spec, "an entry point name of letters, digits, _, . and - (it names "
+                                                  "the run's folder and table column)")
     load_factory(spec)
     return spec
 
 
+_ENTRY_POINT_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
 def label(spec: str) -> str:
-    """A short name for tables, legends and folders: the letter, or the factory's NAME."""
-    return spec if is_builtin(spec) else spec.rpartition(":")[2].rpartition(".")[2] or spec
+    """A short name for tables, legends and folders: the letter, or the factory's NAME (never a
+    path: a folder separator becomes _)."""
+    name = spec if is_builtin(spec) else spec.rpartition(":")[2].rpartition(".")[2] or spec
+    return name.replace("/", "_").replace("\\", "_").replace("\x00", "_")
 
 
 def spec_of(factory) -> str:
