@@ -257,18 +257,26 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _sweep_process(tmp_path, text, workers):
+    """`qcsim sweep` of the sweep file `text` into tmp_path/out, started as a process; returns it and its argv."""
+    (tmp_path / "s.toml").write_text(text)
+    args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", "s.toml", "--out", "out", "--workers", str(workers)]
+    return subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), args
+
+
+def _wait_for(condition, timeout_s=60):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not condition():
+        time.sleep(0.02)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_kill_9_of_a_sweep_ends_its_workers_and_the_sweep_resumes(tmp_path):
     text = ('[base]\nrun = { duration_s = 2.0 }\n[grid]\n"run.method" = ["A", "B"]\n'
             '[random]\nsamples = 8\n"road.amplitude_m" = { uniform = [0.0005, 0.002] }\n[sweep]\nbatch_size = 1\n')
-    (tmp_path / "s.toml").write_text(text)
-    args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", "s.toml", "--out", "out", "--workers", "2"]
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    workers = set()
-    while time.monotonic() < deadline and len(workers) < 2:
-        workers = _children(proc.pid)
-        time.sleep(0.05)
+    proc, args = _sweep_process(tmp_path, text, workers=2)
+    _wait_for(lambda: len(_children(proc.pid)) >= 2)
+    workers = _children(proc.pid)
     assert workers, "the sweep started no workers"
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=10)
@@ -286,12 +294,8 @@ def test_kill_9_of_a_sweep_ends_its_workers_and_the_sweep_resumes(tmp_path):
 def test_two_sweeps_into_one_folder_one_gets_one_line(tmp_path):
     text = ('[base]\nrun = { duration_s = 4.0 }\n[grid]\n"run.method" = ["A", "B", "C", "D"]\n'
             '[random]\nsamples = 2\n"road.amplitude_m" = { uniform = [0.0005, 0.002] }\n[sweep]\nbatch_size = 1\n')
-    (tmp_path / "s.toml").write_text(text)
-    args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", "s.toml", "--out", "out", "--workers", "1"]
-    first = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (tmp_path / "out" / "sweep.toml").exists():
-        time.sleep(0.02)
+    first, args = _sweep_process(tmp_path, text, workers=1)
+    _wait_for((tmp_path / "out" / "sweep.toml").exists)
     second = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert first.poll() is None, "the first sweep ended before the second began: the test proves nothing"
     _, first_err = first.communicate(timeout=120)
@@ -436,14 +440,9 @@ def test_an_early_signal_is_ctrl_c_too(tmp_path, delay_s):
 
 def test_a_second_signal_cannot_cut_the_clean_up_short(tmp_path):
     text = '[base]\nrun = { duration_s = 2.0 }\n[grid]\n"run.method" = ["A", "B", "C", "D"]\n[sweep]\nbatch_size = 1\n'
-    (tmp_path / "s.toml").write_text(text)
-    args = [sys.executable, "-m", "qcsim.cli", "sweep", "--config", "s.toml", "--out", "out", "--workers", "2"]
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (tmp_path / "out" / "results.csv").exists():
-        time.sleep(0.02)
-    while time.monotonic() < deadline and len((tmp_path / "out" / "results.csv").read_text().splitlines()) < 2:
-        time.sleep(0.02)  # a row done: the workers run (a signal during their fork: see _signals_as_one_interrupt)
+    proc, args = _sweep_process(tmp_path, text, workers=2)
+    results = tmp_path / "out" / "results.csv"
+    _wait_for(lambda: results.exists() and len(results.read_text().splitlines()) >= 2)  # the workers run
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
         proc.send_signal(sig)
         time.sleep(0.03)
