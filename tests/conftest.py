@@ -100,9 +100,9 @@ def run_cli(*args, cwd, env=None):
 
 def tree_snapshot(root):
     """Everything under `root`, hidden files too, never following a link: relative path -> SHA-256
-    of a file's bytes, "->target" for a symbolic link, None for a folder. Hostile cases compare it
-    before and after, so a write anywhere (through a link into a folder beside the target, too)
-    shows up as a difference."""
+    of a file's bytes, "->target" for a symbolic link, None for a folder, "special" for a FIFO.
+    Hostile cases compare it before and after, so a write anywhere (through a link into a folder
+    beside the target, too) shows up as a difference."""
     out = {}
     for folder, dirs, files in os.walk(root):
         for name in dirs + files:
@@ -112,6 +112,8 @@ def tree_snapshot(root):
                 out[key] = "->" + os.readlink(path)
             elif os.path.isdir(path):
                 out[key] = None
+            elif not os.path.isfile(path):  # a FIFO or a socket: opening it could block
+                out[key] = "special"
             else:
                 with open(path, "rb") as f:
                     out[key] = hashlib.sha256(f.read()).hexdigest()

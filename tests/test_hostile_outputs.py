@@ -401,10 +401,15 @@ def _killed_sweep(tmp_path):
     return tmp_path / "S"
 
 
-def test_resume_refuses_a_results_file_that_is_not_the_sweeps(tmp_path, capsys):
+@pytest.mark.parametrize("theirs", ["a file", "a FIFO"])
+def test_resume_refuses_a_results_file_that_is_not_the_sweeps(tmp_path, capsys, theirs):
     folder = _killed_sweep(tmp_path)
     assert not read_manifest(folder)["complete"]
-    (folder / "results.csv").write_text("row,mine\n1,my own numbers\n")
+    (folder / "results.csv").unlink()
+    if theirs == "a FIFO":
+        os.mkfifo(folder / "results.csv")  # reading it would hang
+    else:
+        (folder / "results.csv").write_text("row,mine\n1,my own numbers\n")
     before = tree_snapshot(tmp_path)
     code, cap = _run(capsys, "sweep", "--config", tmp_path / "s.toml", "--out", folder, "--resume")
     assert code == 2
