@@ -111,8 +111,9 @@ def _require_flag(name: str, value) -> None:
 def run(settings=None, *, controller=None) -> Result:
     """Simulate one run (nothing written). settings, controller: as for `config`.
 
-    >>> result = qcsim.run({"run": {"method": "B", "duration_s": 10}})
-    >>> result.metrics["rms"]["acc_z1"], result.trajectory["acc_z1_m_per_s2"]
+    Examples:
+        >>> result = qcsim.run({"run": {"method": "B", "duration_s": 10}})
+        >>> result.metrics["rms"]["acc_z1"], result.trajectory["acc_z1_m_per_s2"]
     """
     from qcsim.sim.experiments import run as run_one
 
