@@ -1,6 +1,6 @@
 """qcsim: the quarter-car active-suspension rig of Yoshimura et al., simulated in MuJoCo.
 
-The Python API (README, "Python"): `run`, `run_batch`, `sweep`, `reproduce` and `record`, their `Result`, and
+The Python API (docs/python-api.md): `run`, `run_batch`, `sweep`, `reproduce` and `record`, their `Result`, and
 `config` to check settings; `qcsim.figures` draws the paper's figures as matplotlib figures;
 `import qcsim.gym` registers the Gymnasium environment "qcsim/QuarterCar-v0". A controller of your
 own is a factory (see `Controller`, `Measurement` and `PlantDescription`).

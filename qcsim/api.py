@@ -29,7 +29,7 @@ class Result:
 
     Attributes:
       config: the RunConfig it ran (every effective setting).
-      metrics: the `metrics.json` document as a dict (README, "Outputs"): rms, J, peak, diverged, ...
+      metrics: the `metrics.json` document as a dict (docs/formats.md): rms, J, peak, diverged, ...
       trajectory: {column: (n,) numpy array}, keyed by the trajectory.csv columns (SI units in the
         names: time_s, acc_z1_m_per_s2, z1_m, u_applied_N, ... and the controller's signals).
       psd: (frequency_Hz, psd_acc_z1_m2_per_s4_per_Hz) of the body acceleration over the metrics
