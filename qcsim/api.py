@@ -29,7 +29,7 @@ class Result:
 
     Attributes:
       config: the RunConfig it ran (every effective setting).
-      metrics: the `metrics.json` document as a dict (README, "Outputs"): rms, J, peak, diverged, ...
+      metrics: the `metrics.json` document as a dict (docs/formats.md): rms, J, peak, diverged, ...
       trajectory: {column: (n,) numpy array}, keyed by the trajectory.csv columns (SI units in the
         names: time_s, acc_z1_m_per_s2, z1_m, u_applied_N, ... and the controller's signals).
       psd: (frequency_Hz, psd_acc_z1_m2_per_s4_per_Hz) of the body acceleration over the metrics
@@ -111,8 +111,9 @@ def _require_flag(name: str, value) -> None:
 def run(settings=None, *, controller=None) -> Result:
     """Simulate one run (nothing written). settings, controller: as for `config`.
 
-    >>> result = qcsim.run({"run": {"method": "B", "duration_s": 10}})
-    >>> result.metrics["rms"]["acc_z1"], result.trajectory["acc_z1_m_per_s2"]
+    Examples:
+        >>> result = qcsim.run({"run": {"method": "B", "duration_s": 10}})
+        >>> result.metrics["rms"]["acc_z1"], result.trajectory["acc_z1_m_per_s2"]
     """
     from qcsim.sim.experiments import run as run_one
 
