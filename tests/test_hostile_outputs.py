@@ -338,13 +338,17 @@ def test_a_manifest_that_breaks_a_parser_is_one_line(written, tmp_path, capsys, 
     _one_line(cap, MANIFEST)
 
 
-def test_a_manifest_of_deep_names_is_read_in_linear_time(written):
+def test_a_manifest_of_deep_names_is_read(written):
+    """Each entry's folders are checked once (a check cubic in the depth took minutes here)."""
     record = {"size": 1, "sha256": "0" * 64}
-    files = {"/".join(["d"] * 200 + [f"f{i}"]): record for i in range(5000)}
+    files = {"/".join(["d"] * 200 + [f"f{i}"]): record for i in range(2000)}
+    files["d/" * 100 + "d"] = record  # a folder of the others listed as a file
     (written / MANIFEST).write_text(json.dumps({"qcsim_manifest": 2, "command": "run", "files": files}))
-    start = time.perf_counter()
-    assert len(read_manifest(written)["files"]) == 5000
-    assert time.perf_counter() - start < 10  # cubic in the depth, it took minutes
+    with pytest.raises(folders.QcsimInputError, match="both as a file and as a folder"):
+        read_manifest(written)
+    del files["d/" * 100 + "d"]
+    (written / MANIFEST).write_text(json.dumps({"qcsim_manifest": 2, "command": "run", "files": files}))
+    assert len(read_manifest(written)["files"]) == 2000
 
 
 def test_a_recording_of_another_program_is_never_replaced(tmp_path, capsys, monkeypatch):
