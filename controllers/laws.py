@@ -25,8 +25,9 @@ import numpy as np
 from .observer import PAPER_T
 from .rowwise import dot, sign
 
-# One code per method, passive (C) included: the pipeline's method array holds these.
-METHOD_CODES = {"A": 0, "B": 1, "C": 3, "D": 2}
+# One code per law, passive (u = 0) included: the pipeline's method array holds these
+# (controllers.methods gives each method letter its law).
+SLIDING_MODE, LQ, CONVENTIONAL_SLIDING_MODE, PASSIVE = 0, 1, 2, 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,19 +75,19 @@ def conventional_sliding_mode(linear, gb, s, switch_gain_N, boundary_layer):
 
 
 def command(method, u_A, s, u_D):
-    """Each rig's law by its METHOD_CODES entry (passive rigs get 0); every law is evaluated."""
-    return np.where(method == METHOD_CODES["A"], u_A, np.where(method == METHOD_CODES["B"], lq(s),
-                    np.where(method == METHOD_CODES["D"], u_D, 0.0)))
+    """Each rig's law by its law code (passive rigs get 0); every law is evaluated."""
+    return np.where(method == SLIDING_MODE, u_A, np.where(method == LQ, lq(s),
+                    np.where(method == CONVENTIONAL_SLIDING_MODE, u_D, 0.0)))
 
 
 def command_of_one(method: int, u_E, s, linear, gb, settings_row):
     """One rig's law (Python floats), evaluating only that law: `command` for N = 1.
     settings_row: (us_star, epsilon_N, switch_gain_N, boundary_layer)."""
     us_star, epsilon, switch_gain, boundary = settings_row
-    if method == METHOD_CODES["A"]:
+    if method == SLIDING_MODE:
         return sliding_mode(u_E, s, us_star, epsilon)
-    if method == METHOD_CODES["B"]:
+    if method == LQ:
         return lq(s)
-    if method == METHOD_CODES["D"]:
+    if method == CONVENTIONAL_SLIDING_MODE:
         return conventional_sliding_mode(linear, gb, s, switch_gain, boundary)
     return 0.0

@@ -47,7 +47,7 @@ class PipelineArrays:
     S: np.ndarray          # (N, 5, 5) predictor state map
     P: np.ndarray          # (N, 5, l) predictor input map
     limit: np.ndarray      # (N,)
-    method: np.ndarray     # (N,) laws.METHOD_CODES
+    method: np.ndarray     # (N,) law codes (controllers.laws)
     us_star: np.ndarray
     epsilon: np.ndarray
     switch_gain: np.ndarray
@@ -60,8 +60,8 @@ class PipelineArrays:
 
 
 def pipeline_arrays(plant: PlantDescription, design: LQDesign, settings: laws.ControlSettings,
-                    method: str) -> PipelineArrays:
-    """The per-rig constants of one pipeline (N = 1)."""
+                    law: int) -> PipelineArrays:
+    """The per-rig constants of one pipeline (N = 1); `law` its code (controllers.laws)."""
     road_observer = observer.RoadObserver(plant.A, plant.b, plant.dt_s, settings.T)
     predictor = Predictor(plant.A, plant.b, plant.dt_s, plant.delay_periods, settings.predictor)
     g = np.asarray(design.g, dtype=float)
@@ -73,7 +73,7 @@ def pipeline_arrays(plant: PlantDescription, design: LQDesign, settings: laws.Co
         beta=np.asarray(road_observer.beta, dtype=float)[None], gamma=one(road_observer.gamma),
         S=predictor.state_map[None], P=predictor.input_map[None],
         limit=one(np.inf if plant.force_limit_N is None else plant.force_limit_N),
-        method=np.array([laws.METHOD_CODES[method]]), us_star=one(settings.us_star), epsilon=one(settings.epsilon_N),
+        method=np.array([law]), us_star=one(settings.us_star), epsilon=one(settings.epsilon_N),
         switch_gain=one(settings.switch_gain_N), boundary=one(settings.boundary_layer),
         observer_on=np.array([settings.observer == "on"]))
 
@@ -165,14 +165,14 @@ class _StatePipeline:
     """One rig's controller (the `controllers.base` interface): `Pipeline` with N = 1."""
 
     signal_names = SIGNALS
-    method = ""
+    law = laws.PASSIVE
 
     def __init__(self, plant: PlantDescription, design: LQDesign, settings: laws.ControlSettings = laws.ControlSettings()):
         if settings.observer not in ("on", "true"):
             raise ValueError(f"observer={settings.observer!r} is invalid: on or true")
         self.plant, self.design, self.settings = plant, design, settings
         self.g = design.g
-        self.arrays = pipeline_arrays(plant, design, settings, self.method)
+        self.arrays = pipeline_arrays(plant, design, settings, self.law)
         self._pipeline = Pipeline(self.arrays, plant.delay_periods)
 
     def reset(self) -> None:
@@ -190,16 +190,16 @@ class _StatePipeline:
 class LQController(_StatePipeline):
     """Method B: u = −gᵀx̂ (eq. 9)."""
 
-    method = "B"
+    law = laws.LQ
 
 
 class SlidingModeController(_StatePipeline):
     """Method A: u_s = −u_s*(|u_E| + ε)·sign(s) (eq. 14 on x̂, eq. 24), s = gᵀx̂ (eq. 11)."""
 
-    method = "A"
+    law = laws.SLIDING_MODE
 
 
 class ConventionalSlidingModeController(_StatePipeline):
     """Method D: u = u_E,lin − k_sw·s/(|s| + δ) (controllers.laws)."""
 
-    method = "D"
+    law = laws.CONVENTIONAL_SLIDING_MODE

@@ -46,8 +46,6 @@ def _whole(text: str) -> int:
     return int(text)
 
 
-# Which road field each generic flag sets, per road kind.
-_AMPLITUDE_FIELD = {"sine": "amplitude_m", "random": "rms_m", "bump": "height_m"}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -243,23 +241,36 @@ def _control_overrides(items) -> dict:
     return out
 
 
+_ROAD_FLAGS = ("amplitude", "frequency", "bandwidth", "seed", "iso-class", "speed", "road-file")
+
+
 def _apply_road_flags(args, road: dict) -> None:
+    """The road flags into the road's settings, each by its road class's `command_line_flags()`
+    (qcsim.rig.roads); a flag the road kind has no setting for is refused, and so is a missing
+    setting the kind cannot do without (a CSV road's file)."""
+    from qcsim.rig.roads import ROADS
+
     kind = road.get("kind", "sine")
-    flags = {"amplitude": (args.amplitude, _AMPLITUDE_FIELD.get(kind)),
-             "frequency": (args.frequency, "frequency_hz" if kind == "sine" else None),
-             "bandwidth": (args.bandwidth, "bandwidth_hz" if kind == "random" else None),
-             "seed": (args.seed, "seed" if kind in ("random", "iso8608") else None),
-             "iso-class": (args.iso_class, "road_class" if kind == "iso8608" else None),
-             "speed": (args.speed, "speed_m_per_s" if kind == "iso8608" else None),
-             "road-file": (args.road_file, "path" if kind == "csv" else None)}
-    for flag, (value, field) in flags.items():
+    cls = ROADS.get(kind)
+    flags = cls.command_line_flags() if cls is not None else {}
+    for flag in _ROAD_FLAGS:
+        value = getattr(args, flag.replace("-", "_"))
         if value is None:
             continue
-        if field is None:
+        if flag not in flags:
             raise QcsimInputError(f"--{flag}", value, f"not a setting of the {kind} road")
-        road[field] = value
-    if kind == "csv" and "path" not in road:
-        raise QcsimInputError("--road-file", None, "a CSV file is required for --road csv")
+        road[flags[flag]] = value
+    for flag, field in flags.items():  # a setting without a default comes from its flag or the file
+        if cls is not None and field not in road and _required(cls, field):
+            raise QcsimInputError(f"--{flag}", None, f"a CSV file is required for --road {kind}"
+                                  if field == "path" else f"--{flag} is required for --road {kind}")
+
+
+def _required(cls, field: str) -> bool:
+    import dataclasses
+
+    return any(f.name == field and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+               for f in dataclasses.fields(cls))
 
 
 def _cmd_run(args) -> int:

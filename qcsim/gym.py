@@ -162,7 +162,7 @@ def _roads(configs, seeds):
     out = []
     for c, seed in zip(configs, seeds):
         road = dict(c.road)
-        if seed is not None and road.get("kind") in ("random", "iso8608"):
+        if seed is not None and c.make_road().takes_seed():
             road["seed"] = int(seed)
         out.append(dataclasses.replace(c, road=road).make_road())
     return out

@@ -20,8 +20,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-COLORS = {"A": "#d62728", "B": "#1f77b4", "C": "#7f7f7f", "D": "#2ca02c"}
-NAMES = {"A": "A: sliding mode (proposed)", "B": "B: LQ", "C": "C: passive", "D": "D: conventional sliding mode"}
+from qcsim.controllers.methods import METHODS  # noqa: E402
+
+# The paper's methods' colours and legends are qcsim.controllers.methods' (the recordings use the same).
+COLORS = {letter: m.color for letter, m in METHODS.items()}
+NAMES = {letter: m.legend for letter, m in METHODS.items()}
 OTHER_COLORS = ("#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22")  # users' controllers
 
 
@@ -41,16 +44,8 @@ def _run(result):
 
 
 def road_label(config) -> str:
-    """A run's road in words with the settings that shape it, from its RunConfig."""
-    road = config.make_road()
-    mm = lambda metres: f"{1e3 * metres:.3g} mm"
-    words = {"sine": lambda: f"sine road, amplitude {mm(road.amplitude_m)} at {road.frequency_hz:g} Hz",
-             "random": lambda: f"random road, RMS {mm(road.rms_m)} up to {road.bandwidth_hz:g} Hz, seed {road.seed}",
-             "iso8608": lambda: f"ISO 8608 class {road.road_class.upper()} road at {road.speed_m_per_s:g} m/s, "
-                                f"seed {road.seed}",
-             "bump": lambda: f"bump road, {mm(road.height_m)} high, {road.duration_s:g} s long at {road.start_s:g} s",
-             "csv": lambda: f"CSV road {pathlib.Path(road.path).name}"}
-    return words[road.kind]() if road.kind in words else f"{road.kind} road"
+    """A run's road in words with the settings that shape it, from its RunConfig (the road's `label`)."""
+    return config.make_road().label()
 
 
 def _roads(runs: dict, road: str | None) -> tuple[str, dict]:

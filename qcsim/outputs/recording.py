@@ -41,6 +41,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from qcsim.controllers.methods import METHODS
 from qcsim.errors import MissingViewer  # noqa: F401 - the callers' name for it
 
 DISPLACEMENT_SCALE = 20.0
@@ -50,7 +51,8 @@ PSD_MAX_HZ = 20.0  # the PSD bars stop here, past the paper's figures and the wh
 SPAWN_PORT = 9876  # the Rerun viewer's own default
 ARROW_M_PER_N = 2e-3
 METHOD_SPACING_M = 0.8
-METHOD_COLORS = {"A": (220, 50, 50), "B": (50, 110, 220), "C": (90, 90, 90), "D": (40, 160, 70)}
+# The paper's methods' colours: qcsim.controllers.methods' (the figures' colours, as RGB).
+METHOD_COLORS = {letter: m.rgb for letter, m in METHODS.items()}
 SERIES = {  # trajectory column -> (series entity, name with unit)
     "acc_z1_m_per_s2": ("acc_z1", "body acceleration z̈1 [m/s²]"),
     "vel_z1_m_per_s": ("vel_z1", "body velocity ż1 [m/s]"),

@@ -31,6 +31,10 @@ ISO8608_CLASSES = "ABCDEFGH"
 MAX_ROAD_M = 0.5
 
 
+def _mm(metres: float) -> str:
+    return f"{1e3 * metres:.3g} mm"
+
+
 def _fade(t, fade_in_s):
     if fade_in_s <= 0:
         return np.ones_like(t)
@@ -39,12 +43,51 @@ def _fade(t, fade_in_s):
 
 
 class _Road:
-    """`describe()`: the road's kind and settings, for metrics.json. `max_frequency_hz`: the highest
-    frequency the road holds (None: not band-limited by construction), set by `frequency_setting`."""
+    """What every road kind carries: its own rules, read by every part of qcsim that handles roads
+    (the command line, calibration, the settings' checks and default window, the Gym environment,
+    the batch engine), so a road kind is one class here.
+
+      `describe()`           the road's kind and settings, for metrics.json;
+      `label()`              the road in words with the settings that shape it (figure titles);
+      `max_frequency_hz`     the highest frequency the road holds (None: not band-limited by
+                             construction), set by `frequency_setting` (the Nyquist checks);
+      `amplitude_setting`    the setting `--amplitude` and the amplitude calibration set (None: none);
+      `flags`                the command line's road flags (without --) and the settings they set,
+                             beside --amplitude and --seed (`command_line_flags()`);
+      `takes_seed()`         whether the road has a `seed` setting (random draws; --seed, the Gym
+                             environment's reset(seed=...));
+      `event`                a road of one event rather than a stationary excitation: its metrics
+                             describe the event too, and the default metrics window starts at 0;
+      `shareable`            rigs may share one evaluation of the road when its settings are equal
+                             (False: a road read from a file is only itself);
+      `gap_warning`          warn after a run whose suspension RMS is far beyond the bump-spring gap;
+      `check_window(w)`      refuse a metrics window (t0, t1) that misses the road's event.
+    """
 
     max_frequency_hz = None
     frequency_setting = ""
     smooth = False  # infinitely differentiable, but for the kinks listed by kinks_s()
+    amplitude_setting: str | None = None
+    flags: dict = {}
+    event = False
+    shareable = True
+    gap_warning = False
+
+    @classmethod
+    def takes_seed(cls) -> bool:
+        return any(f.name == "seed" for f in dataclasses.fields(cls))
+
+    @classmethod
+    def command_line_flags(cls) -> dict:
+        """{flag without --: setting} of this road kind: --amplitude, --seed and its own `flags`."""
+        out = {"amplitude": cls.amplitude_setting} if cls.amplitude_setting else {}
+        return {**out, **({"seed": "seed"} if cls.takes_seed() else {}), **cls.flags}
+
+    def label(self) -> str:
+        return f"{self.kind} road"
+
+    def check_window(self, window_s) -> None:
+        """Refuse a metrics window that this road's metrics cannot describe (default: any is fine)."""
 
     def kinks_s(self) -> tuple:
         return ()
@@ -91,6 +134,11 @@ class SineRoad(_Faded):
     end_s = math.inf
 
     frequency_setting = "frequency_hz"
+    amplitude_setting = "amplitude_m"
+    flags = {"frequency": "frequency_hz"}
+
+    def label(self) -> str:
+        return f"sine road, amplitude {_mm(self.amplitude_m)} at {self.frequency_hz:g} Hz"
 
     def __post_init__(self):
         _finite("road.amplitude_m", self.amplitude_m, f"a finite number >= 0 and <= {MAX_ROAD_M} (metres)",
@@ -120,6 +168,11 @@ class RandomRoad(_Multisine):
     end_s = math.inf
 
     frequency_setting = "bandwidth_hz"
+    amplitude_setting = "rms_m"
+    flags = {"bandwidth": "bandwidth_hz"}
+
+    def label(self) -> str:
+        return f"random road, RMS {_mm(self.rms_m)} up to {self.bandwidth_hz:g} Hz, seed {self.seed}"
 
     def __post_init__(self):
         _finite("road.rms_m", self.rms_m, f"a finite RMS >= 0 and <= {MAX_ROAD_M} (metres)",
@@ -189,6 +242,11 @@ class Iso8608Road(_Multisine):
     end_s = math.inf
 
     frequency_setting = "speed_m_per_s"
+    flags = {"iso-class": "road_class", "speed": "speed_m_per_s"}
+    gap_warning = True  # a rough class at speed drives the rig on its bump springs
+
+    def label(self) -> str:
+        return f"ISO 8608 class {self.road_class.upper()} road at {self.speed_m_per_s:g} m/s, seed {self.seed}"
 
     def __post_init__(self):
         if not isinstance(self.road_class, str) or self.road_class.upper() not in ISO8608_CLASSES or len(self.road_class) != 1:
@@ -237,6 +295,23 @@ class BumpRoad(_Road):
     end_s = math.inf
 
     frequency_setting = "duration_s"
+    amplitude_setting = "height_m"
+    event = True
+
+    def label(self) -> str:
+        return f"bump road, {_mm(self.height_m)} high, {self.duration_s:g} s long at {self.start_s:g} s"
+
+    def check_window(self, window_s) -> None:
+        """A bump's event metrics describe the bump: it must start before the run ends, and end after
+        the metrics window starts (else every event metric is 0, or misses the bump)."""
+        t0, t1 = window_s
+        if self.start_s >= t1:
+            raise QcsimInputError("road.start_s", self.start_s, f"a bump that starts before the run ends ({t1:g} s); "
+                                                                "after it, every event metric would be 0")
+        end = self.start_s + self.duration_s
+        if end <= t0:
+            raise QcsimInputError("run.transient_s", t0, f"a metrics window that starts before the bump ends "
+                                                         f"({end:g} s); after it, the event metrics would miss the bump")
 
     def __post_init__(self):
         _finite("road.height_m", self.height_m, f"a finite bump height within ±{MAX_ROAD_M} (metres)",
@@ -265,6 +340,12 @@ class CsvRoad(_Road):
 
     path: str
     kind = "csv"
+    flags = {"road-file": "path"}
+    event = True
+    shareable = False  # a file's profile is only itself (its settings do not say its numbers)
+
+    def label(self) -> str:
+        return f"CSV road {pathlib.Path(self.path).name}"
 
     def __post_init__(self):
         if not isinstance(self.path, (str, pathlib.Path)) or not str(self.path):
@@ -302,6 +383,11 @@ def _read_road_csv(path: pathlib.Path):
     if data[0, 0] != 0:
         raise QcsimInputError(name, table.where(0), f"times starting at 0 s (first is {data[0, 0]} s)")
     return data[:, 0].copy(), data[:, 1].copy()
+
+
+def shareable(road) -> bool:
+    """Whether rigs may share one evaluation of `road` with any equal road (its class's `shareable`)."""
+    return isinstance(road, _Road) and road.shareable
 
 
 ROADS = {"sine": SineRoad, "random": RandomRoad, "iso8608": Iso8608Road, "bump": BumpRoad, "csv": CsvRoad}

@@ -20,7 +20,7 @@ from qcsim.rig import analytic
 from qcsim.errors import QcsimInputError
 from qcsim.rig.model import RIG_XML, build_model, read_parameters
 from qcsim.rig.params import RigParameters
-from qcsim.rig.roads import BumpRoad, Iso8608Road, RandomRoad, SineRoad
+from qcsim.rig.roads import shareable
 
 # MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the working folder: a
 # file qcsim did not ask for, in the user's folder. qcsim keeps the text instead; every warning
@@ -328,11 +328,11 @@ class MujocoRigs:
 
 def _same_road(roads, params_list) -> list[list[int]]:
     """The rigs grouped by the vibrator force they get: an equal road (a road is its settings and
-    seed: the same numbers) and an equal K. A road read from a file, or of a kind qcsim does not
-    know, is only itself."""
+    seed: the same numbers) and an equal K. A road whose class is not `shareable` (one read from a
+    file), or an object that is no qcsim road class (a user's), is only itself."""
     groups: dict = {}
     for k, (road, params) in enumerate(zip(roads, params_list)):
-        known = type(road) in (SineRoad, RandomRoad, Iso8608Road, BumpRoad)
+        known = shareable(road)
         groups.setdefault((road if known else id(road), params.K_support_N_per_m), []).append(k)
     return list(groups.values())
 

@@ -29,18 +29,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from qcsim.controllers.laws import METHOD_CODES, ControlSettings
+from qcsim.controllers.laws import PASSIVE, ControlSettings
+from qcsim.controllers.methods import METHODS
 from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
 from qcsim.sim import metrics as metrics_mod
 from qcsim.sim import plugins
-from qcsim.sim.config import EVENT_ROADS, RunConfig
+from qcsim.sim.config import RunConfig
 from qcsim.errors import QcsimInputError
 from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
 from qcsim.rig.model import build_model, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.simulation import Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
-
-PASSIVE = METHOD_CODES["C"]  # u = 0
 
 
 def check_batchable(configs, *, name: str = "configs") -> None:
@@ -64,9 +63,10 @@ def _arrays(config, params):
     """Pipeline constants and LQ design of one run; a passive rig gets the default settings (its law
     is u = 0)."""
     description = plant_description(params, config.control.design_weights)
-    settings = config.control.settings if config.method != "C" else ControlSettings()
+    method = METHODS[config.method]
+    settings = config.control.settings if not method.passive else ControlSettings()
     design = solve_design(description, config.control.design)
-    return pipeline_arrays(description, design, settings, config.method), design
+    return pipeline_arrays(description, design, settings, method.law), design
 
 
 class PipelineControllers:
@@ -108,6 +108,12 @@ def _loop_controller(configs, params):
     return PerRigControllers(objects, names=[c.method for c in configs]), [None] * len(configs)
 
 
+def _passive(config) -> bool:
+    """A run of a passive built-in method (u = 0: no controller signals, no stability report)."""
+    method = METHODS.get(config.method)
+    return method is not None and method.passive
+
+
 def _kind(config) -> str:
     return "" if config.builtin else config.method
 
@@ -127,7 +133,7 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
     trace = plant.physics_trace() if hasattr(plant, "physics_trace") else None
 
     def report(k):
-        if not stability or configs[k].method == "C" or designs[k] is None:
+        if not stability or _passive(configs[k]) or designs[k] is None:
             return None
         return stability_report(params[k], configs[k].control, designs={configs[k].control.design: designs[k]})
 
@@ -139,12 +145,12 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
                                     out["reasons"][k])
             results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report(k), geometry))
             continue
-        names = controller.signal_names if config.method != "C" else ()
+        names = controller.signal_names if not _passive(config) else ()
         trajectory = trajectory_of(out, k, dt, names, plant.name)
         keep = None if trace is None else trace[0] <= trajectory.time_s[-1] + 1e-12
         if keep is not None and keep.any():  # the trace up to the run's last sample (a diverged run's, too)
             trajectory.physics = {"time_s": trace[0][keep], "acc_z1_m_per_s2": trace[1][k, keep]}
-        event = config.road.get("kind") in EVENT_ROADS
+        event = config.make_road().event
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights,
                                               gap_m=params[k].a_m if event else None)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
@@ -169,7 +175,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     for members in groups.values():
         group = [configs[k] for k in members]
         plant = MujocoRigs(None, [c.make_road() for c in group], nthread=nthread,
-                           models=[build_model(c.rig) for c in group], open_loop=all(c.method == "C" for c in group))
+                           models=[build_model(c.rig) for c in group], open_loop=all(_passive(c) for c in group))
         if physics_span_s is not None:
             plant.trace_physics(physics_span_s)
         for k, result in zip(members, run_configs(group, plant, stability=stability, record=record)):

@@ -34,17 +34,16 @@ import numpy as np
 
 from qcsim.controllers.laws import ControlSettings
 from qcsim.controllers.lq import DESIGNS
+from qcsim.controllers.methods import LETTERS
 from qcsim.controllers.predictor import PREDICTORS
 from qcsim.rig.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite, require_text
 from qcsim.rig.params import RigParameters
-from qcsim.rig.roads import ROADS, BumpRoad, make_road
+from qcsim.rig.roads import ROADS, make_road
 from qcsim.sim import plugins
 from qcsim.sim.simulation import SensorNoise
 
-METHODS = ("A", "B", "C", "D")
-# Roads of one event rather than a stationary excitation: their metrics describe the event too.
-EVENT_ROADS = ("bump", "csv")
+METHODS = LETTERS  # the paper's methods' letters (qcsim.controllers.methods), in table order
 # The suspension "lives beyond the gap" when its RMS exceeds this many gaps a (a warning, ISO 8608).
 GAP_WARNING_FACTOR = 2.0
 PLANTS = ("3dof", "2dof")
@@ -244,7 +243,8 @@ class RunConfig:
 
     def _check_window(self) -> None:
         if self.transient_s is None:  # an event road's window holds the event: it starts at 0
-            default = 0.0 if self.road.get("kind", "sine") in EVENT_ROADS else min(DEFAULT_TRANSIENT_S, self.duration_s / 4)
+            event = ROADS[self.road.get("kind", "sine")].event
+            default = 0.0 if event else min(DEFAULT_TRANSIENT_S, self.duration_s / 4)
             object.__setattr__(self, "transient_s", default)
         object.__setattr__(self, "transient_s", plain_value(self.transient_s))
         require_finite("run.transient_s", self.transient_s, "a finite number of seconds")
@@ -259,8 +259,7 @@ class RunConfig:
         road_rate_warnings(road, self.rig)  # refuses content beyond the physics' Nyquist frequency
         if self.duration_s > road.end_s + 1e-12:
             raise QcsimInputError("run.duration_s", self.duration_s, f"at most the road file's length, {road.end_s} s")
-        if isinstance(road, BumpRoad):
-            _check_bump(road, self.window_s)
+        road.check_window(self.window_s)
         object.__setattr__(self, "_road", road)
 
     @property
@@ -291,19 +290,6 @@ def _require_whole_periods(duration_s: float, dt: float) -> None:
     nearest = " or ".join(f"{n * dt:.10g} s" for n in (math.floor(periods), math.ceil(periods)) if n >= 1)
     raise QcsimInputError("run.duration_s", duration_s,
                           f"a whole number of control periods of {dt:g} s (the nearest: {nearest})")
-
-
-def _check_bump(road: BumpRoad, window_s) -> None:
-    """A bump's event metrics describe the bump: it must start before the run ends, and end after
-    the metrics window starts (else every event metric is 0, or misses the bump)."""
-    t0, t1 = window_s
-    if road.start_s >= t1:
-        raise QcsimInputError("road.start_s", road.start_s, f"a bump that starts before the run ends ({t1:g} s); "
-                                                            "after it, every event metric would be 0")
-    end = road.start_s + road.duration_s
-    if end <= t0:
-        raise QcsimInputError("run.transient_s", t0, f"a metrics window that starts before the bump ends ({end:g} s); "
-                                                     "after it, the event metrics would miss the bump")
 
 
 def _method_or_spec(method) -> str:
@@ -463,7 +449,7 @@ def result_warnings(config: RunConfig, metrics: dict) -> list[str]:
     bump-spring gap a, where the rig works mostly on its bump springs (k1 + k1')."""
     susp = (metrics.get("rms") or {}).get("susp")
     a = config.rig.a_m
-    if config.road.get("kind") != "iso8608" or susp is None or a <= 0 or susp <= GAP_WARNING_FACTOR * a:
+    if not config.make_road().gap_warning or susp is None or a <= 0 or susp <= GAP_WARNING_FACTOR * a:
         return []
     return [f"the suspension travel RMS {1e3 * susp:.3g} mm is {susp / a:.1f} times the bump-spring gap "
             f"a = {1e3 * a:.3g} mm: this road drives the rig mostly on its bump springs (a slower speed or a "

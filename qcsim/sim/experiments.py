@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from qcsim.controllers import PassiveController
-from qcsim.controllers.pipeline import ConventionalSlidingModeController, LQController, SlidingModeController
+from qcsim.controllers.methods import METHODS
 from qcsim.controllers.lq import DESIGNS, design_lq
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription
@@ -19,7 +18,6 @@ from qcsim.outputs.folders import check_output_dir, output_dir, write_columns_cs
 from qcsim.rig.model import rig_geometry
 
 
-LAWS = {"A": SlidingModeController, "B": LQController, "D": ConventionalSlidingModeController}
 # The files of one run's folder (`qcsim run --out`); settings.toml reruns it with --config.
 RUN_FILES = ("metrics.json", "trajectory.csv", "psd.csv", "settings.toml")
 
@@ -36,15 +34,16 @@ def plant_description(params, weights: CostWeights) -> PlantDescription:
 def make_controller(method: str, params, control: ControlConfig, design=None):
     """The controller of a paper method (A, B, C, D) with its LQ design (solved here unless given),
     or of a user's factory SPEC (qcsim.sim.plugins, called with the plant description)."""
-    if method == "C":
-        return PassiveController()
+    builtin = METHODS.get(method)
+    if builtin is not None and builtin.passive:
+        return builtin.controller()
     description = plant_description(params, control.design_weights)
-    if method not in LAWS:
+    if builtin is None:
         from qcsim.sim import plugins
 
         return plugins.make_controller(method, description, control.options)
     design = design or solve_design(description, control.design)
-    return LAWS[method](description, design, control.settings)
+    return builtin.controller(description, design, control.settings)
 
 
 def solve_design(description: PlantDescription, variant: str):

@@ -51,7 +51,7 @@ def event_metrics(time_s, acc, susp, tire, mask, gap_m: float) -> dict:
 
 def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights(), *, gap_m: float | None = None) -> dict:
     """RMS rows, J, ISO 2631-1 comfort and the diverged flag over `window_s` = (t0, t1) seconds;
-    with `gap_m` (an event road: qcsim.sim.config.EVENT_ROADS) also the event's metrics."""
+    with `gap_m` (an event road: its class's `event`, qcsim.rig.roads) also the event's metrics."""
     result = {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
     if trajectory.diverged:
@@ -107,9 +107,7 @@ class RunningSums:
         self.acc_index = list(columns).index("acc_z1_m_per_s2")
         self.acc = np.zeros((len(configs), round(configs[0].duration_s / dt_s) + 1))
         # an event road's metrics need its suspension and tyre signals too
-        from qcsim.sim.config import EVENT_ROADS
-
-        self.events = [c.road.get("kind") in EVENT_ROADS for c in configs]
+        self.events = [c.make_road().event for c in configs]
         self.event_index = [list(columns).index(c) for c in ("susp_m", "tire_m")]
         self.event_rows = np.zeros((len(configs), 2, self.acc.shape[1])) if any(self.events) else None
 

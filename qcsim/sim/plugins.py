@@ -29,12 +29,12 @@ import pathlib
 import re
 import sys
 
+from qcsim.controllers.methods import METHODS
 from qcsim.errors import QcsimInputError
 
 ENTRY_POINT_GROUP = "qcsim.controllers"
 # Factories handed over as Python objects (qcsim.run(..., controller=Factory)), by their SPEC.
 _REGISTERED: dict[str, object] = {}
-BUILTIN_METHODS = ("A", "B", "C", "D")
 CONTROLLER_METHODS = ("reset", "__call__", "signals")  # and the attribute signal_names
 # The trajectory's own columns (qcsim.sim.simulation.trajectory_of): time_s, the rig's signals
 # (qcsim.rig.simulators.PLANT_COLUMNS) and u_command_N. A controller's signal may not take one.
@@ -45,7 +45,8 @@ _FILE_MODULES: dict[pathlib.Path, tuple[str, object]] = {}
 
 
 def is_builtin(method: str) -> bool:
-    return method in BUILTIN_METHODS
+    """A paper method's letter (qcsim.controllers.methods), run by the built-in pipeline."""
+    return method in METHODS
 
 
 def normalise(spec) -> str:

@@ -15,10 +15,13 @@ import threading
 
 from scipy.optimize import brentq
 
+from qcsim.errors import QcsimInputError
+from qcsim.rig.roads import ROADS
 from qcsim.sim.config import RunConfig
 from qcsim.sim.experiments import run
 
-AMPLITUDE_FIELD = {"sine": "amplitude_m", "random": "rms_m"}
+# Each road kind's amplitude setting (its class's `amplitude_setting`, qcsim.rig.roads).
+AMPLITUDE_FIELD = {kind: cls.amplitude_setting for kind, cls in ROADS.items() if cls.amplitude_setting}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +41,9 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
     """
     evaluate = evaluate or (lambda c: run(c).metrics)
     kind = config.road["kind"]
-    field = AMPLITUDE_FIELD[kind]
+    field = AMPLITUDE_FIELD.get(kind)
+    if field is None:
+        raise QcsimInputError("road.kind", kind, "a road with an amplitude setting: " + ", ".join(AMPLITUDE_FIELD))
     passive = dataclasses.replace(config, method="C")
     cache: dict[float, float] = {}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 
 from qcsim.outputs.folders import write_json
-from qcsim.sim.config import METHODS
+from qcsim.controllers.methods import LETTERS as METHODS
 from qcsim.studies import paper
 from qcsim.studies.reproduce.spec import ROADS
 
