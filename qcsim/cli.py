@@ -366,17 +366,19 @@ def _report(config, m) -> int:
         print(f"qcsim: method {config.label} DIVERGED at t = {m['diverged_at_s']:.3f} s: {m['diverged_reason']}",
               file=sys.stderr)
         return 1
-    rms = m["rms"]
-    print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
-          f"rms acc_z1 {rms['acc_z1']:.4g} m/s^2, vel_z1 {rms['vel_z1']:.4g} m/s, z1 {rms['z1']:.4g} m, "
-          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}; "
-          f"ISO 2631-1 a_w {m['iso2631']['a_w_m_per_s2']:.4g} m/s^2 ({', '.join(m['iso2631']['comfort'])})")
-    if "event" in m:
-        e = m["event"]
-        print(f"  event: peak acc_z1 {e['peak_acc_z1_m_per_s2']:.4g} m/s^2, max susp travel "
-              f"{e['max_susp_travel_m']:.4g} m, bump springs engaged {e['time_beyond_gap_s']:.3g} s, peak tire "
-              f"{e['peak_tire_m']:.4g} m, settling {e['settling_time_s']:.3g} s")
     from qcsim.sim.config import result_warnings
+    from qcsim.sim.metrics import METRICS, value_text
+
+    def words(metrics) -> str:  # every metric the run has (qcsim.sim.metrics.METRICS), units in ASCII
+        return ", ".join(f"{metric.label.removeprefix('event: ')} {value_text(value)}" + ("" if metric.unit == "—" else " " + metric.unit
+                         .replace("²", "^2")) for metric, value in ((x, x.value(m)) for x in metrics) if value is not None)
+
+    print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
+          + words([x for x in METRICS if x.path[0] != "event"]))
+    if "event" in m:
+        print("  " + words([x for x in METRICS if x.path[0] == "event"]))
+    if m.get("extra"):
+        print("  yours: " + ", ".join(f"{name} {value_text(value)}" for name, value in m["extra"].items()))
 
     for warning in result_warnings(config, m):
         print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)

@@ -235,17 +235,14 @@ def metrics_table_markdown(runs) -> str:
 
 
 def _metric_rows(metrics: dict) -> list[tuple[str, str, str]]:
-    """(name, unit, value text) of one run's metrics: RMS values, J, and ISO 2631-1 comfort."""
-    units = {"acc_z1": "m/s²", "vel_z1": "m/s", "z1": "m", "susp": "m", "tire": "m", "u": "N"}
-    text = lambda value: "diverged" if value is None else f"{value:.4g}"
-    rows = [(f"RMS {key}", units[key], text(value)) for key, value in metrics["rms"].items()]
-    rows.append(("J (eq. 8)", "—", text(metrics["J"])))
-    comfort = metrics.get("iso2631")
-    if comfort is not None:  # ISO 2631-1, Wk-weighted body acceleration
-        rows += [("a_w (ISO 2631-1)", "m/s²", text(comfort["a_w_m_per_s2"])),
-                 ("VDV", "m/s^1.75", text(comfort["vdv_m_per_s1_75"])),
-                 ("MTVV", "m/s²", text(comfort["mtvv_m_per_s2"])),
-                 ("comfort", "—", ", ".join(comfort["comfort"]))]
+    """(name, unit, value text) of one run's metrics: every metric of qcsim.sim.metrics.METRICS the
+    run has (a mean metric always, "diverged" if it diverged; ISO 2631-1 and an event's where
+    computed), then a user's metrics (`extra`)."""
+    from qcsim.sim.metrics import MEAN_METRICS, METRICS, value_text
+
+    rows = [(m.label, m.unit, value_text(m.value(metrics))) for m in METRICS
+            if m in MEAN_METRICS or m.value(metrics) is not None]
+    rows += [(name, "", value_text(value)) for name, value in (metrics.get("extra") or {}).items()]
     return rows
 
 

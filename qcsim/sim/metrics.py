@@ -10,14 +10,21 @@ A diverged run has no metrics: they are None (null in JSON), never NaN.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from scipy.signal import welch
 
-from qcsim.rig.equations import CostWeights, cost_integrand, performance_index
+from qcsim.rig.equations import CostWeights, cost_integrand
 from qcsim.sim.comfort import iso2631
 
 RMS_COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "vel_z1": "vel_z1_m_per_s", "z1": "z1_m",
                "susp": "susp_m", "tire": "tire_m", "u": "u_applied_N"}
+# The sampled signals in eq. 8's integrand (qcsim.rig.equations.cost_integrand), in its order.
+J_COLUMNS = ("vel_z1_m_per_s", "susp_m", "vel_z2_m_per_s", "tire_m", "u_applied_N")
+# A sample at t belongs to the window [t0, t1] to within this (sample times are i·Δt, rounded).
+WINDOW_TOLERANCE_S = 1e-9
+SETTLING_FRACTION = 0.05
 
 
 def rms(x) -> float:
@@ -25,12 +32,115 @@ def rms(x) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
+def in_window(t, t0: float, t1: float):
+    """Whether sample time(s) t lie in the window [t0, t1] (WINDOW_TOLERANCE_S): the one rule of both
+    paths, the samples' and the running sums'."""
+    return (t >= t0 - WINDOW_TOLERANCE_S) & (t <= t1 + WINDOW_TOLERANCE_S)
+
+
 def window_mask(time_s, window_s):
-    t0, t1 = window_s
-    return (time_s >= t0 - 1e-9) & (time_s <= t1 + 1e-9)
+    return in_window(time_s, window_s[0], window_s[1])
 
 
-SETTLING_FRACTION = 0.05
+def _square(x, weights=None):
+    return np.square(x)
+
+
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    """One scalar of a run's metrics, the one place it is written.
+
+    name: its flat name (a column of a sweep's results.csv); path: where metrics.json holds it;
+    unit: SI ("—" for none); label: its row in the recordings' metrics tables and the run's report;
+    brief: also a column of sweeps' results.csv and summary (else metrics.json and the tables only).
+    A *mean metric* (`integrand` given) is finish(mean over the window's samples of
+    integrand(*columns, weights)), weights those of eq. 8: the samples' path takes numpy's mean of
+    the window's samples, the running sums' path (record=False batches) adds the integrand tick by
+    tick and divides by the count (equal to rounding). `elementwise`: an integrand of one column
+    without the weights, evaluated for all such metrics of the same integrand at once. Other metrics
+    (ISO 2631-1, an event's) are computed from whole signals (`signal_metrics`): the table lists them
+    to show them.
+    """
+
+    name: str
+    path: tuple
+    unit: str
+    label: str
+    brief: bool = True
+    columns: tuple = ()
+    integrand: object = None
+    finish: object = None
+    elementwise: bool = False
+
+    def value(self, metrics: dict):
+        """This metric's value in a metrics document (None where the document has no such value)."""
+        out = metrics
+        for key in self.path:
+            if not isinstance(out, dict) or key not in out:
+                return None
+            out = out[key]
+        return out
+
+
+METRICS: tuple[Metric, ...] = (
+    *[Metric(f"rms_{key}", ("rms", key), unit, f"RMS {key}", columns=(column,), integrand=_square, finish=np.sqrt,
+             elementwise=True)
+      for (key, column), unit in zip(RMS_COLUMNS.items(), ("m/s²", "m/s", "m", "m", "m", "N"))],
+    Metric("J", ("J",), "—", "J (eq. 8)", columns=J_COLUMNS, integrand=cost_integrand),
+    Metric("iso2631_a_w_m_per_s2", ("iso2631", "a_w_m_per_s2"), "m/s²", "a_w (ISO 2631-1)"),
+    Metric("iso2631_vdv_m_per_s1_75", ("iso2631", "vdv_m_per_s1_75"), "m/s^1.75", "VDV"),
+    Metric("iso2631_mtvv_m_per_s2", ("iso2631", "mtvv_m_per_s2"), "m/s²", "MTVV", brief=False),
+    Metric("iso2631_comfort", ("iso2631", "comfort"), "—", "comfort", brief=False),
+    Metric("event_peak_acc_z1_m_per_s2", ("event", "peak_acc_z1_m_per_s2"), "m/s²", "event: peak |z̈1|", brief=False),
+    Metric("event_max_susp_travel_m", ("event", "max_susp_travel_m"), "m", "event: max |z1 − z2|", brief=False),
+    Metric("event_time_beyond_gap_s", ("event", "time_beyond_gap_s"), "s", "event: bump springs engaged", brief=False),
+    Metric("event_peak_tire_m", ("event", "peak_tire_m"), "m", "event: peak |z2 − w|", brief=False),
+    Metric("event_settling_time_s", ("event", "settling_time_s"), "s", "event: settling time", brief=False),
+)
+MEAN_METRICS = tuple(m for m in METRICS if m.integrand is not None)
+BRIEF_METRICS = tuple(m for m in METRICS if m.brief)
+
+
+def value_text(value) -> str:
+    """A metric's value as the tables and reports show it: 4 significant digits, "diverged" for None."""
+    if value is None:
+        return "diverged"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(str(v) for v in value)
+    return f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
+
+
+def _header(window_s, trajectory) -> dict:
+    return {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
+            "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
+
+
+def _placed(values: dict) -> dict:
+    """{name: value} of the mean metrics as metrics.json nests them (rms: {...}, J), in table order."""
+    out: dict = {}
+    for metric in MEAN_METRICS:
+        *parents, last = metric.path
+        node = out
+        for key in parents:
+            node = node.setdefault(key, {})
+        node[last] = values[metric.name]
+    return out
+
+
+def _diverged(result: dict) -> dict:
+    """A diverged run has no metrics: every value None (null in JSON), never NaN."""
+    result.update(_placed({m.name: None for m in MEAN_METRICS}), iso2631=None)
+    return result
+
+
+def signal_metrics(result: dict, time_s, dt_s: float | None, acc, mask, event=None) -> None:
+    """The metrics of whole signals into `result`: ISO 2631-1 comfort of the body acceleration (None
+    without a sample step dt_s) and, given event = (susp, tire, gap_m), the event's."""
+    result["iso2631"] = iso2631(acc, dt_s, mask) if dt_s is not None else None
+    if event is not None:
+        result["event"] = event_metrics(time_s, acc, event[0], event[1], mask, event[2])
 
 
 def event_metrics(time_s, acc, susp, tire, mask, gap_m: float) -> dict:
@@ -49,23 +159,23 @@ def event_metrics(time_s, acc, susp, tire, mask, gap_m: float) -> dict:
             "settling_time_s": float(t[above[-1]] - t[above[0]]) if len(above) else 0.0}
 
 
+def _window_value(metric: Metric, columns: dict, mask, weights) -> float:
+    mean = np.mean(metric.integrand(*[columns[c][mask] for c in metric.columns], weights))
+    return float(mean if metric.finish is None else metric.finish(mean))
+
+
 def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights(), *, gap_m: float | None = None) -> dict:
-    """RMS rows, J, ISO 2631-1 comfort and the diverged flag over `window_s` = (t0, t1) seconds;
-    with `gap_m` (an event road: its class's `event`, qcsim.rig.roads) also the event's metrics."""
-    result = {"window_s": [float(window_s[0]), float(window_s[1])], "diverged": trajectory.diverged,
-              "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
+    """Every metric of METRICS, and the diverged flag, over `window_s` = (t0, t1) seconds; with
+    `gap_m` (an event road: its class's `event`, qcsim.rig.roads) also the event's metrics."""
+    result = _header(window_s, trajectory)
     if trajectory.diverged:
-        result.update(rms={k: None for k in RMS_COLUMNS}, J=None, iso2631=None)
-        return result
+        return _diverged(result)
     c = trajectory.columns
-    mask = window_mask(trajectory.time_s, window_s)
-    result["rms"] = {key: rms(c[col][mask]) for key, col in RMS_COLUMNS.items()}
-    result["J"] = performance_index(c["vel_z1_m_per_s"][mask], c["susp_m"][mask], c["vel_z2_m_per_s"][mask],
-                                    c["tire_m"][mask], c["u_applied_N"][mask], weights)
     t = trajectory.time_s
-    result["iso2631"] = iso2631(c["acc_z1_m_per_s2"], float(t[1] - t[0]), mask) if len(t) > 1 else None
-    if gap_m is not None:
-        result["event"] = event_metrics(t, c["acc_z1_m_per_s2"], c["susp_m"], c["tire_m"], mask, gap_m)
+    mask = window_mask(t, window_s)
+    result.update(_placed({m.name: _window_value(m, c, mask, weights) for m in MEAN_METRICS}))
+    signal_metrics(result, t, float(t[1] - t[0]) if len(t) > 1 else None, c["acc_z1_m_per_s2"], mask,
+                   None if gap_m is None else (c["susp_m"], c["tire_m"], gap_m))
     return result
 
 
@@ -79,44 +189,63 @@ def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
     return welch(x, fs=fs, nperseg=nperseg, detrend="constant", scaling="density")
 
 
-# The sampled signals in eq. 8's integrand (qcsim.rig.equations.cost_integrand), in its order.
-J_COLUMNS = ("vel_z1_m_per_s", "susp_m", "vel_z2_m_per_s", "tire_m", "u_applied_N")
+class _SumGroup:
+    """Mean metrics whose integrand is evaluated at once each tick (every elementwise metric of one
+    integrand stacks its columns; any other is a group of its own), and their running sums."""
+
+    def __init__(self, metrics, columns, n: int):
+        self.metrics = metrics
+        self.integrand = metrics[0].integrand
+        self.elementwise = metrics[0].elementwise
+        self.index = [columns.index(c) for m in metrics for c in m.columns]
+        self.total = np.zeros((n, len(metrics)) if self.elementwise else n)
+
+    def add(self, rows, take, weights) -> None:
+        if self.elementwise:
+            self.total[take] += self.integrand(rows[take][:, self.index])
+        else:
+            self.total[take] += self.integrand(*rows[:, self.index].T, weights)[take]
+
+    def values(self, k: int, count) -> dict:
+        means = self.total[k] / count if self.elementwise else [self.total[k] / count]
+        return {m.name: float(v if m.finish is None else m.finish(v)) for m, v in zip(self.metrics, means)}
 
 
 class RunningSums:
     """The metrics of N runs from running sums over each run's window, tick by tick, when the
-    samples are not kept (metrics-only batches, sweeps): sums of squares for the RMS rows, and of
-    eq. 8's integrand (cost_integrand, the one J) for J. Equal to compute_metrics to rounding.
+    samples are not kept (metrics-only batches, sweeps): each mean metric of METRICS as the sum of
+    its integrand (sums of squares for the RMS rows, eq. 8's integrand for J), and the whole signals
+    the other metrics need. Equal to compute_metrics to rounding.
 
-    columns: the names of a sampled row's entries (they must include RMS_COLUMNS and vel_z2_m_per_s).
+    columns: the names of a sampled row's entries (they must include every mean metric's columns).
     """
 
     def __init__(self, configs, dt_s: float, columns):
+        columns = list(columns)
         self.configs, self.dt = configs, dt_s
-        self.rms_index = [list(columns).index(c) for c in RMS_COLUMNS.values()]
-        self.j_index = [list(columns).index(c) for c in J_COLUMNS]
         self.t0 = np.array([c.window_s[0] for c in configs])
         self.t1 = np.array([c.window_s[1] for c in configs])
         # eq. 8's weights of every run as arrays, so the integrand is one array expression per tick
         self.weights = CostWeights(**{name: np.array([getattr(c.control.weights, name) for c in configs])
                                       for name in ("q1", "q2", "q3", "q4", "r")})
-        self.sq = np.zeros((len(configs), len(RMS_COLUMNS)))
-        self.j = np.zeros(len(configs))
+        groups: dict = {}
+        for metric in MEAN_METRICS:
+            groups.setdefault((metric.integrand, True) if metric.elementwise else (metric, False), []).append(metric)
+        self.groups = [_SumGroup(members, columns, len(configs)) for members in groups.values()]
         self.count = np.zeros(len(configs))
         # ISO 2631-1's weighting needs the whole acceleration signal: one float a tick per rig
-        self.acc_index = list(columns).index("acc_z1_m_per_s2")
+        self.acc_index = columns.index("acc_z1_m_per_s2")
         self.acc = np.zeros((len(configs), round(configs[0].duration_s / dt_s) + 1))
         # an event road's metrics need its suspension and tyre signals too
         self.events = [c.make_road().event for c in configs]
-        self.event_index = [list(columns).index(c) for c in ("susp_m", "tire_m")]
+        self.event_index = [columns.index(c) for c in ("susp_m", "tire_m")]
         self.event_rows = np.zeros((len(configs), 2, self.acc.shape[1])) if any(self.events) else None
 
     def add(self, tick: int, rows, alive) -> None:
         """rows (N, columns) sampled at t = tick·Δt; alive (N,) bool."""
-        t = tick * self.dt
-        take = alive & (t >= self.t0 - 1e-9) & (t <= self.t1 + 1e-9)
-        self.sq[take] += np.square(rows[take][:, self.rms_index])
-        self.j[take] += cost_integrand(*rows[:, self.j_index].T, self.weights)[take]
+        take = alive & in_window(tick * self.dt, self.t0, self.t1)
+        for group in self.groups:
+            group.add(rows, take, self.weights)
         self.count[take] += 1
         self.acc[:, tick] = rows[:, self.acc_index]
         if self.event_rows is not None:
@@ -124,16 +253,15 @@ class RunningSums:
 
     def metrics(self, k: int, trajectory) -> dict:
         config = self.configs[k]
-        out = {"window_s": [float(config.window_s[0]), float(config.window_s[1])], "diverged": trajectory.diverged,
-               "diverged_at_s": trajectory.diverged_at_s, "diverged_reason": trajectory.diverged_reason}
+        out = _header(config.window_s, trajectory)
         if trajectory.diverged:
-            out.update(rms={key: None for key in RMS_COLUMNS}, J=None, iso2631=None)
-            return out
-        out["rms"] = {key: float(np.sqrt(v)) for key, v in zip(RMS_COLUMNS, self.sq[k] / self.count[k])}
-        out["J"] = float(self.j[k] / self.count[k])
+            return _diverged(out)
+        values = {}
+        for group in self.groups:
+            values.update(group.values(k, self.count[k]))
+        out.update(_placed(values))
         time_s = np.arange(self.acc.shape[1]) * self.dt
         mask = window_mask(time_s, config.window_s)
-        out["iso2631"] = iso2631(self.acc[k], self.dt, mask)
-        if self.events[k]:
-            out["event"] = event_metrics(time_s, self.acc[k], *self.event_rows[k], mask, config.rig.a_m)
+        signal_metrics(out, time_s, self.dt, self.acc[k], mask,
+                       (*self.event_rows[k], config.rig.a_m) if self.events[k] else None)
         return out

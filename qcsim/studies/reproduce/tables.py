@@ -6,19 +6,24 @@ import csv
 
 from qcsim.outputs.folders import write_json
 from qcsim.controllers.methods import LETTERS as METHODS
+from qcsim.sim.metrics import METRICS
 from qcsim.studies import paper
 from qcsim.studies.reproduce.spec import ROADS
 
 # ISO 2631-1 comfort rows after the paper's (qcsim.sim.comfort; the paper has no such numbers).
 COMFORT_ROWS = {"a_w": "a_w_m_per_s2", "vdv": "vdv_m_per_s1_75"}
 ROWS = (*paper.ROWS, *COMFORT_ROWS)
+METRIC_BY_NAME = {m.name: m for m in METRICS}
 ROW_LABELS = {**paper.ROW_LABELS, "a_w": "a_w ISO 2631-1 Wk-weighted z̈1 [m/s²]", "vdv": "VDV ISO 2631-1 [m/s^1.75]"}
 
 
+# Each table row's metric (qcsim.sim.metrics.METRICS, by name).
+ROW_METRICS = {**{row: "J" if row == "J" else f"rms_{row}" for row in paper.ROWS},
+               **{row: f"iso2631_{key}" for row, key in COMFORT_ROWS.items()}}
+
+
 def _sim_value(result, row):
-    if row in COMFORT_ROWS:
-        return result.metrics["iso2631"][COMFORT_ROWS[row]]
-    return result.metrics["J"] if row == "J" else result.metrics["rms"][row]
+    return METRIC_BY_NAME[ROW_METRICS[row]].value(result.metrics)
 
 def table_rows(road_name: str, results: dict) -> list[dict]:
     """One dict per (row, method): Paper, Sim, ratio Sim/Paper, with labels. `results` holds the

@@ -13,13 +13,12 @@ import sys
 from qcsim.errors import QcsimInputError
 from qcsim.lifetime import signals_held, worker_started
 from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
-from qcsim.sim.metrics import RMS_COLUMNS
+from qcsim.sim.metrics import BRIEF_METRICS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for
 from qcsim.studies.sweep.summary import _write_parquet, plot_distributions, summarise, valid_rows
 
-COMFORT_FIELDS = {"iso2631_a_w_m_per_s2": "a_w_m_per_s2", "iso2631_vdv_m_per_s1_75": "vdv_m_per_s1_75"}
-RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[f"rms_{k}" for k in RMS_COLUMNS], "J",
-                 *COMFORT_FIELDS)
+# A row's results: the diverged flag, and every brief metric of qcsim.sim.metrics.METRICS by its name.
+RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[m.name for m in BRIEF_METRICS])
 
 OUTPUT_NAMES = ("results.csv", "failures.csv", "results.parquet", "summary.json", "distribution.png", "sweep.toml")
 
@@ -32,9 +31,7 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
     for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False)):
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
-                    "diverged_reason": m["diverged_reason"],
-                    **{f"rms_{k}": v for k, v in m["rms"].items()}, "J": m["J"],
-                    **{field: None if m["iso2631"] is None else m["iso2631"][key] for field, key in COMFORT_FIELDS.items()}})
+                    "diverged_reason": m["diverged_reason"], **{metric.name: metric.value(m) for metric in BRIEF_METRICS}})
     return out
 
 def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> set[int]:

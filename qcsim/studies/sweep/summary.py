@@ -9,7 +9,7 @@ import numpy as np
 
 from typing import TYPE_CHECKING
 
-from qcsim.sim.metrics import RMS_COLUMNS
+from qcsim.sim.metrics import BRIEF_METRICS
 
 if TYPE_CHECKING:
     from qcsim.studies.sweep.plan import SweepPlan
@@ -29,7 +29,7 @@ def valid_rows(results_csv: pathlib.Path, plan: SweepPlan | None) -> tuple[list,
                 row_id = int(row["row"])
                 complete = None not in row.values() and None not in row and row["diverged"] in ("True", "False")
                 if complete and row["diverged"] == "False":
-                    for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS], "iso2631_a_w_m_per_s2", "iso2631_vdv_m_per_s1_75"):
+                    for key in _metric_columns(header):
                         float(row[key])
             except (KeyError, TypeError, ValueError):
                 continue
@@ -38,13 +38,18 @@ def valid_rows(results_csv: pathlib.Path, plan: SweepPlan | None) -> tuple[list,
                 rows.append(row)
     return header, rows
 
+def _metric_columns(header) -> list[str]:
+    """The metric columns of a results.csv header: every brief metric's (qcsim.sim.metrics)."""
+    return [m.name for m in BRIEF_METRICS]
+
+
 def _read(results_csv):
     """Rows sorted by row id: batches finish in any order, the statistics must not depend on it."""
     return sorted(valid_rows(pathlib.Path(results_csv), None)[1], key=lambda r: int(r["row"]))
 
 def summarise(results_csv) -> dict:
-    """Per method (run.method, else "all"): rows, diverged, and mean, std, worst (max) of J, each RMS and
-    the ISO 2631-1 a_w and VDV."""
+    """Per method (run.method, else "all"): rows, diverged, and mean, std, worst (max) of every metric
+    column (the brief metrics of qcsim.sim.metrics.METRICS: each RMS, J, the ISO 2631-1 a_w and VDV)."""
     rows = _read(results_csv)
     groups: dict[str, list] = {}
     for r in rows:
@@ -53,7 +58,7 @@ def summarise(results_csv) -> dict:
     for method, members in sorted(groups.items()):
         ok = [r for r in members if r["diverged"] == "False"]
         stats = {"rows": len(members), "diverged": len(members) - len(ok)}
-        for key in ("J", *[f"rms_{k}" for k in RMS_COLUMNS], "iso2631_a_w_m_per_s2", "iso2631_vdv_m_per_s1_75"):
+        for key in _metric_columns(list(members[0])):
             values = np.array([float(r[key]) for r in ok])
             stats[key] = ({"mean": float(values.mean()), "std": float(values.std()), "worst": float(values.max())}
                           if len(values) else None)
