@@ -63,7 +63,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", action="append", default=[], metavar="SPEC",
                      help="a controller of your own: package.module:NAME, path/to/file.py:NAME or an installed "
                           "entry point's NAME (group qcsim.controllers); repeatable, and runs beside --method's")
-    run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine)")
+    run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine), or a road of your own: "
+                                    "package.module:NAME, path/to/file.py:NAME or an entry point (group qcsim.roads)")
+    run.add_argument("--metric", action="append", default=[], metavar="SPEC",
+                     help="a metric of your own, beside the built-in ones: package.module:NAME, path/to/file.py:NAME "
+                          "or an entry point (group qcsim.metrics); repeatable")
     run.add_argument("--amplitude", type=_number, metavar="M",
                      help="sine amplitude, random-road RMS or bump height, metres")
     run.add_argument("--frequency", type=_number, metavar="HZ", help="sine frequency, hertz (default 4)")
@@ -286,6 +290,8 @@ def _cmd_run(args) -> int:
     _apply_road_flags(args, road)
     overrides = _run_overrides(args)
     overrides["road"] = road
+    if args.metric:  # beside the file's [metrics] extra
+        overrides["metrics"] = {"extra": [*file_data.get("metrics", {}).get("extra", []), *args.metric]}
     if args.method or args.controller:  # the flags choose the methods; else the file's (default C)
         methods = (_methods(args.method) if args.method else []) + list(args.controller)
     else:

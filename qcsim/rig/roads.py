@@ -99,6 +99,10 @@ class _Road:
     def describe(self) -> dict:
         return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
 
+    def settings(self) -> dict:
+        """The `[road]` table that builds this road again (settings.toml)."""
+        return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
+
 
 class _Faded(_Road):
     """A smooth profile faded in over fade_in_s: its second derivative jumps where the fade ends."""
@@ -383,6 +387,46 @@ def _read_road_csv(path: pathlib.Path):
     if data[0, 0] != 0:
         raise QcsimInputError(name, table.where(0), f"times starting at 0 s (first is {data[0, 0]} s)")
     return data[:, 0].copy(), data[:, 1].copy()
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class UserRoad(_Road):
+    """A user's road named by a SPEC (`kind`), built with `options` by qcsim.sim.user_code, which
+    also checks every displacement it gives (finite, within ±MAX_ROAD_M); `bandwidth_hz` its
+    highest frequency (the Nyquist checks)."""
+
+    kind: str
+    options: dict = dataclasses.field(default_factory=dict)
+    end_s = math.inf
+    frequency_setting = "bandwidth_hz"
+    shareable = False  # its settings do not say its numbers: only itself
+
+    @classmethod
+    def wrapping(cls, kind: str, options: dict, w, bandwidth_hz: float) -> "UserRoad":
+        road = cls(kind, dict(options))
+        object.__setattr__(road, "_w", w)
+        object.__setattr__(road, "_bandwidth_hz", bandwidth_hz)
+        return road
+
+    @property
+    def bandwidth_hz(self) -> float:
+        return self._bandwidth_hz
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return self._bandwidth_hz
+
+    def __call__(self, t_s):
+        return self._w(t_s)
+
+    def label(self) -> str:
+        return f"{self.kind.rpartition(':')[2] or self.kind} road"
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "options": dict(self.options), "bandwidth_hz": self._bandwidth_hz}
+
+    def settings(self) -> dict:
+        return {"kind": self.kind, **({"options": dict(self.options)} if self.options else {})}
 
 
 def shareable(road) -> bool:

@@ -126,6 +126,8 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
     dt = params[0].control_period_s
     ticks = round(configs[0].duration_s / dt)
     controller, designs = _loop_controller(configs, params)
+    # users' metrics (qcsim.sim.user_code) are given the samples: their runs keep them
+    record = record or any(c.metrics for c in configs)
     sums = metrics_mod.RunningSums(configs, dt, PLANT_COLUMNS) if not record else None
     noise = Noise([c.noise for c in configs], min(ROAD_BLOCK_PERIODS, ticks + 1))
     out = run_loop(plant, controller, ticks=ticks, noise=noise, sums=sums)
@@ -153,6 +155,8 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
         event = config.make_road().event
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights,
                                               gap_m=params[k].a_m if event else None)
+        if config.metrics:
+            metrics["extra"] = metrics_mod.user_metrics(trajectory, config.window_s, config.metrics)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)
         results.append(RunResult(config, params[k], trajectory, metrics, psd, report(k), geometry))
     return results

@@ -21,6 +21,10 @@ TOML layout (every key optional; units in the key names, as in the dataclasses):
     T = [0.0, 0.0, 0.007, 0.012]
     factory = "my_pkg.ctrl:Skyhook"   # a user's controller (qcsim.sim.plugins) instead of a method;
     options = { c_sky_Ns_per_m = 1500.0 }   # keyword arguments of that factory
+    [metrics]                  # users' metrics (qcsim.sim.user_code), beside the built-in ones
+    extra = ["my_pkg.metrics:peak_to_peak", "path/to/mine.py:crest"]
+
+A user's road is `[road] kind = "SPEC"` with `[road] options = { ... }` (qcsim.sim.user_code).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ from qcsim.rig.equations import CostWeights
 from qcsim.errors import QcsimInputError, require_finite, require_text
 from qcsim.rig.params import RigParameters
 from qcsim.rig.roads import ROADS, make_road
-from qcsim.sim import plugins
+from qcsim.sim import plugins, user_code
 from qcsim.sim.simulation import SensorNoise
 
 METHODS = LETTERS  # the paper's methods' letters (qcsim.controllers.methods), in table order
@@ -48,8 +52,8 @@ METHODS = LETTERS  # the paper's methods' letters (qcsim.controllers.methods), i
 GAP_WARNING_FACTOR = 2.0
 PLANTS = ("3dof", "2dof")
 # The tables of a settings file (and of a settings dict), in the order settings.toml writes them.
-TABLES = ("run", "road", "rig", "noise", "controller")
-TABLE_WORDS = "[run], [road], [rig], [noise], [controller]"
+TABLES = ("run", "road", "rig", "noise", "controller", "metrics")
+TABLE_WORDS = "[run], [road], [rig], [noise], [controller], [metrics]"
 
 
 def plain_value(value):
@@ -95,6 +99,19 @@ def toml_writable(value) -> bool:
     return False
 
 
+def checked_options(name: str, options) -> dict:
+    """A user factory's keyword arguments (`[controller] options`, `[road] options`), made plain:
+    identifiers as keys, TOML's values only (settings.toml keeps them)."""
+    if not isinstance(options, dict) or not all(isinstance(k, str) and k.isidentifier() for k in options):
+        raise QcsimInputError(name, options, "a table of keyword arguments for the factory")
+    options = plain_value(options)
+    for key, value in options.items():
+        if not toml_writable(value):
+            raise QcsimInputError(f"{name}.{key}", value, "numbers, text, booleans, lists or tables "
+                                                           "(what a TOML file holds; it has no None)")
+    return options
+
+
 @dataclasses.dataclass(frozen=True)
 class ControlConfig:
     """The controller table: LQ design variant, the weights of eq. 8, and the law's settings.
@@ -137,13 +154,7 @@ class ControlConfig:
         require_finite("controller.T3", st.T[2], "a finite number > 0 (observer stability, section 4)", lambda v: v > 0)
         require_text("controller.observer", st.observer, ("on", "true"))  # the observer of eq. 21-22, or the true road
         require_text("controller.predictor", st.predictor, PREDICTORS)
-        if not isinstance(self.options, dict) or not all(isinstance(k, str) and k.isidentifier() for k in self.options):
-            raise QcsimInputError("controller.options", self.options, "a table of keyword arguments for the factory")
-        object.__setattr__(self, "options", plain_value(self.options))
-        for key, value in self.options.items():  # settings.toml keeps them: TOML's values only
-            if not toml_writable(value):
-                raise QcsimInputError(f"controller.options.{key}", value, "numbers, text, booleans, lists or tables "
-                                                                           "(what a TOML file holds; it has no None)")
+        object.__setattr__(self, "options", checked_options("controller.options", self.options))
 
     @classmethod
     def from_table(cls, values: dict) -> "ControlConfig":
@@ -193,16 +204,29 @@ class RunConfig:
     rig: RigParameters = dataclasses.field(default_factory=RigParameters.default)
     noise: SensorNoise = SensorNoise()
     control: ControlConfig = ControlConfig()
+    metrics: tuple = ()  # users' metric SPECs (qcsim.sim.user_code), `[metrics] extra`
 
     def __post_init__(self):
         if not (isinstance(self.method, str) and plugins.is_builtin(self.method)):
             object.__setattr__(self, "method", _method_or_spec(self.method))
         require_text("run.plant", self.plant, PLANTS)
+        self._check_metrics()
         self._check_parts()
         self._check_duration()
         self._check_road_table()
         self._check_window()
         self._check_road()
+
+    def _check_metrics(self) -> None:
+        """Users' metric SPECs: a list of distinct SPECs, each loaded (a file path made absolute)."""
+        if not isinstance(self.metrics, (list, tuple)):
+            raise QcsimInputError("metrics.extra", self.metrics, 'a list of metric SPECs, e.g. ["my_pkg.m:peak"]')
+        # a Python function (the API) stands for itself under a SPEC of this process (plugins.spec_of)
+        specs = tuple(user_code.check_metric(plugins.spec_of(spec, user_code.METRICS) if callable(spec) else spec)
+                      for spec in self.metrics)
+        if len(set(specs)) != len(specs):
+            raise QcsimInputError("metrics.extra", list(self.metrics), "each metric SPEC once")
+        object.__setattr__(self, "metrics", specs)
 
     def _check_parts(self) -> None:
         """rig, noise and control of their dataclasses, numpy values made plain."""
@@ -235,15 +259,30 @@ class RunConfig:
     def _check_road_table(self) -> None:
         if not isinstance(self.road, dict):
             raise QcsimInputError("road", self.road, "a table of road settings")
+        if callable(self.road.get("kind")):  # a road factory given as a Python object (the API)
+            object.__setattr__(self, "road", {**self.road, "kind": plugins.spec_of(self.road["kind"], user_code.ROADS)})
         for key in self.road:
             if not isinstance(key, str):
                 raise QcsimInputError(f"road.{key!r}", self.road[key], "road settings named by text (str keys)")
         object.__setattr__(self, "road", plain_value(self.road))  # a copy: the caller's dict may change later
-        require_text("road.kind", self.road.get("kind", "sine"), tuple(ROADS))
+        kind = self.road.get("kind", "sine")
+        if isinstance(kind, str) and kind in ROADS:
+            return
+        if not isinstance(kind, str) or not kind.strip():
+            require_text("road.kind", kind, tuple(ROADS))
+        # a user's road: its SPEC (loaded, a file path made absolute) and its factory's options
+        road = {"kind": plugins.normalise(kind, user_code.ROADS)}
+        for key, value in self.road.items():
+            if key not in ("kind", "options"):
+                raise QcsimInputError(f"road.{key}", value, "a user's road takes kind (its SPEC) and options (a table)")
+        if "options" in self.road:
+            road["options"] = checked_options("road.options", self.road["options"])
+        object.__setattr__(self, "road", road)
 
     def _check_window(self) -> None:
         if self.transient_s is None:  # an event road's window holds the event: it starts at 0
-            event = ROADS[self.road.get("kind", "sine")].event
+            kind = self.road.get("kind", "sine")
+            event = kind in ROADS and ROADS[kind].event
             default = 0.0 if event else min(DEFAULT_TRANSIENT_S, self.duration_s / 4)
             object.__setattr__(self, "transient_s", default)
         object.__setattr__(self, "transient_s", plain_value(self.transient_s))
@@ -255,7 +294,12 @@ class RunConfig:
     def _check_road(self) -> None:
         """Build the road now, before any run starts, and check it against the run."""
         settings = dict(self.road)
-        road = make_road(settings.pop("kind", "sine"), **settings)
+        kind = settings.pop("kind", "sine")
+        if kind in ROADS:
+            road = make_road(kind, **settings)
+        else:  # checked on the run's control ticks, before any run
+            ticks = np.arange(round(self.duration_s / self.rig.control_period_s) + 1) * self.rig.control_period_s
+            road = user_code.make_road(kind, settings.get("options", {}), ticks)
         road_rate_warnings(road, self.rig)  # refuses content beyond the physics' Nyquist frequency
         if self.duration_s > road.end_s + 1e-12:
             raise QcsimInputError("run.duration_s", self.duration_s, f"at most the road file's length, {road.end_s} s")
@@ -325,8 +369,7 @@ def road_rate_warnings(road, rig: RigParameters) -> list[str]:
 
 def settings_tables(config: RunConfig) -> dict:
     """The run's effective settings, in full, in the TOML layout `build_config` reads back."""
-    road = config.make_road()
-    road_table = {"kind": road.kind, **{f.name: getattr(road, f.name) for f in dataclasses.fields(road)}}
+    road_table = config.make_road().settings()
     rig = {k: v for k, v in dataclasses.asdict(config.rig).items() if v is not None}
     control = config.control
     controller = {"design": control.design, "design_r": control.design_r,
@@ -334,9 +377,12 @@ def settings_tables(config: RunConfig) -> dict:
     controller["T"] = list(controller["T"])
     if control.options:
         controller["options"] = dict(control.options)
-    return {"run": {"method": config.method, "plant": config.plant, "duration_s": config.duration_s,
-                    "transient_s": config.transient_s},
-            "road": road_table, "rig": rig, "noise": dataclasses.asdict(config.noise), "controller": controller}
+    tables = {"run": {"method": config.method, "plant": config.plant, "duration_s": config.duration_s,
+                      "transient_s": config.transient_s},
+              "road": road_table, "rig": rig, "noise": dataclasses.asdict(config.noise), "controller": controller}
+    if config.metrics:  # only then: a run without users' metrics writes the settings it always did
+        tables["metrics"] = {"extra": list(config.metrics)}
+    return tables
 
 
 def _toml_value(value) -> str:
@@ -436,7 +482,11 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     rig = RigParameters.default().replace(**_known("rig", RigParameters, merged["rig"]))
     noise = _dataclass_from("noise", SensorNoise, merged["noise"])
     control = ControlConfig.from_table(controller)
-    return RunConfig(road=road, rig=rig, noise=noise, control=control, **run)
+    for key in merged["metrics"]:
+        if key != "extra":
+            raise QcsimInputError(f"metrics.{key}", merged["metrics"][key], "metrics settings are extra")
+    metrics = merged["metrics"].get("extra", ())
+    return RunConfig(road=road, rig=rig, noise=noise, control=control, metrics=metrics, **run)
 
 
 def warnings_for(config: RunConfig) -> list[str]:

@@ -179,6 +179,18 @@ def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights(), 
     return result
 
 
+def user_metrics(trajectory, window_s, specs) -> dict | None:
+    """Users' metrics (qcsim.sim.user_code) on the trajectory's columns over the window; None for a
+    diverged run (it has no metrics)."""
+    from qcsim.sim import user_code
+
+    if trajectory.diverged:
+        return None
+    mask = window_mask(trajectory.time_s, window_s)
+    return user_code.extra_metrics(specs, {k: np.asarray(v)[mask] for k, v in trajectory.columns.items()},
+                                   taken={m.name for m in METRICS} | {m.path[-1] for m in METRICS})
+
+
 def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
     """Welch PSD of body acceleration over the window: (frequency Hz, PSD (m/s²)²/Hz)."""
     t = trajectory.time_s

@@ -1,4 +1,7 @@
-"""Users' controllers: a factory named by a SPEC, wherever a method letter can go.
+"""Users' code named by a SPEC: controllers wherever a method letter can go, and likewise roads
+(`[road] kind`, --road) and metrics (`[metrics] extra`, --metric). One loader for all three
+(`Group`: the setting its errors name and its entry-point group); this docstring tells the
+controllers', qcsim.sim.user_code the roads' and metrics' factories.
 
 A SPEC is one of
   * `package.module:NAME`  a factory in an importable module;
@@ -33,6 +36,19 @@ from qcsim.controllers.methods import METHODS
 from qcsim.errors import QcsimInputError
 
 ENTRY_POINT_GROUP = "qcsim.controllers"
+
+
+@dataclasses.dataclass(frozen=True)
+class Group:
+    """A kind of user code: `setting`, what its errors name; `entry_points`, its entry-point group;
+    `builtin`, what else the setting takes (the start of a message listing the choices)."""
+
+    setting: str
+    entry_points: str
+    builtin: str
+
+
+CONTROLLERS = Group("controller", ENTRY_POINT_GROUP, "a method letter A-D")
 # Factories handed over as Python objects (qcsim.run(..., controller=Factory)), by their SPEC.
 _REGISTERED: dict[str, object] = {}
 CONTROLLER_METHODS = ("reset", "__call__", "signals")  # and the attribute signal_names
@@ -49,11 +65,11 @@ def is_builtin(method: str) -> bool:
     return method in METHODS
 
 
-def normalise(spec) -> str:
+def normalise(spec, group: Group = CONTROLLERS) -> str:
     """The SPEC as stored in settings: a file path made absolute; checked by loading its factory."""
     if not isinstance(spec, str) or not spec.strip():
-        raise QcsimInputError("controller", spec, "a method letter A-D or a SPEC: module:NAME, file.py:NAME "
-                                                  f"or an entry point of group {ENTRY_POINT_GROUP}")
+        raise QcsimInputError(group.setting, spec, f"{group.builtin} or a SPEC: module:NAME, file.py:NAME "
+                                                   f"or an entry point of group {group.entry_points}")
     spec = spec.strip()
     target, sep, name = spec.rpartition(":")
     if spec in _REGISTERED:
@@ -61,9 +77,9 @@ def normalise(spec) -> str:
     if sep and target.endswith(".py"):
         spec = f"{pathlib.Path(target).expanduser().resolve()}:{name}"
     if not sep and not _ENTRY_POINT_NAME.fullmatch(spec):  # its name becomes a folder's and a column's
-        raise QcsimInputError("controller", spec, "an entry point name of letters, digits, _, . and - (it names "
-                                                  "the run's folder and table column)")
-    load_factory(spec)
+        raise QcsimInputError(group.setting, spec, "an entry point name of letters, digits, _, . and - (it names "
+                                                   "the run's folder and table column)")
+    load_factory(spec, group)
     return spec
 
 
@@ -77,7 +93,7 @@ def label(spec: str) -> str:
     return name.replace("/", "_").replace("\\", "_").replace("\x00", "_")
 
 
-def spec_of(factory) -> str:
+def spec_of(factory, group: Group = CONTROLLERS) -> str:
     """The SPEC of a factory given as a Python object (`module:qualified name`), registered in this
     process so that it resolves to that very object; a SPEC string is returned as it is. Another
     object of the same name (two lambdas, a class defined again) gets its own SPEC, `NAME#2`, ...:
@@ -85,7 +101,7 @@ def spec_of(factory) -> str:
     if isinstance(factory, str):
         return factory
     if not callable(factory):
-        raise QcsimInputError("controller", factory, "a factory (class or function) or a SPEC string")
+        raise QcsimInputError(group.setting, factory, "a factory (class or function) or a SPEC string")
     module, name = getattr(factory, "__module__", None), getattr(factory, "__qualname__", None)
     base = f"{module if isinstance(module, str) else 'python'}:" \
            f"{name if isinstance(name, str) else type(factory).__name__}"
@@ -97,48 +113,48 @@ def spec_of(factory) -> str:
     return spec
 
 
-def load_factory(spec: str):
+def load_factory(spec: str, group: Group = CONTROLLERS):
     """The factory a SPEC names: a registered object as it is; a file's, from the file as it is now
     (run again if it changed); a module's or an entry point's, imported once per process."""
     if spec in _REGISTERED:
         return _REGISTERED[spec]
     target, sep, name = spec.rpartition(":")
     if sep and not name.isidentifier():
-        raise QcsimInputError("controller", spec, "a SPEC ending in :NAME, NAME a Python identifier")
+        raise QcsimInputError(group.setting, spec, "a SPEC ending in :NAME, NAME a Python identifier")
     if sep and target.endswith(".py"):
-        return _factory_in(_module_from_file(spec, target), spec)
-    return _import_factory(spec)
+        return _factory_in(_module_from_file(spec, target, group), spec, group)
+    return _import_factory(spec, group)
 
 
 @functools.lru_cache(maxsize=None)
-def _import_factory(spec: str):
+def _import_factory(spec: str, group: Group = CONTROLLERS):
     target, sep, _ = spec.rpartition(":")
     if not sep:
-        return _entry_point(spec)
+        return _entry_point(spec, group)
     try:
         module = importlib.import_module(target)
     except KeyboardInterrupt:
         raise
     except BaseException as e:  # noqa: BLE001 - any import failure is the user's module's, sys.exit() too
-        raise QcsimInputError("controller", spec, f"an importable module ({describe_exception(e)})") from None
-    return _factory_in(module, spec)
+        raise QcsimInputError(group.setting, spec, f"an importable module ({describe_exception(e)})") from None
+    return _factory_in(module, spec, group)
 
 
-def _factory_in(module, spec: str):
+def _factory_in(module, spec: str, group: Group = CONTROLLERS):
     target, _, name = spec.rpartition(":")
     try:
         factory = getattr(module, name, None)
     except KeyboardInterrupt:
         raise
     except BaseException as e:  # noqa: BLE001 - a module __getattr__ of the user's
-        raise QcsimInputError("controller", spec, f"a module offering NAME ({describe_exception(e)})") from None
+        raise QcsimInputError(group.setting, spec, f"a module offering NAME ({describe_exception(e)})") from None
     if not callable(factory):
         what = "is missing" if factory is None else "is not callable"
-        raise QcsimInputError("controller", spec, f"a factory (class or function) NAME in {target}; {name} {what}")
+        raise QcsimInputError(group.setting, spec, f"a factory (class or function) NAME in {target}; {name} {what}")
     return factory
 
 
-def _module_from_file(spec: str, path: str):
+def _module_from_file(spec: str, path: str, group: Group = CONTROLLERS):
     """The module of a Python file, run once per content: an edited file is run again (a fresh module
     under the same name); an unchanged one is not. Compiled from the bytes read, never from a
     `__pycache__` (nor writing one)."""
@@ -146,7 +162,7 @@ def _module_from_file(spec: str, path: str):
     try:
         source = file.read_bytes()
     except OSError as e:
-        raise QcsimInputError("controller", spec, f"an existing Python file ({path} is not one: "
+        raise QcsimInputError(group.setting, spec, f"an existing Python file ({path} is not one: "
                               f"{e.strerror or type(e).__name__})") from None
     resolved = file.resolve()
     digest = hashlib.sha256(source).hexdigest()
@@ -165,7 +181,7 @@ def _module_from_file(spec: str, path: str):
     except BaseException as e:  # noqa: BLE001 - its failure, sys.exit() included, is the user's file's
         _restore_module(key, previous)
         _FILE_MODULES.pop(resolved, None)
-        raise QcsimInputError("controller", spec, f"a Python file that runs ({describe_exception(e)})") from None
+        raise QcsimInputError(group.setting, spec, f"a Python file that runs ({describe_exception(e)})") from None
     _FILE_MODULES[resolved] = (digest, module)
     return module
 
@@ -177,31 +193,37 @@ def _restore_module(key: str, previous) -> None:
         sys.modules[key] = previous
 
 
-def _entry_point(name: str):
-    found = [ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
+def _entry_point(name: str, group: Group = CONTROLLERS):
+    found = [ep for ep in importlib.metadata.entry_points(group=group.entry_points) if ep.name == name]
     if not found:
-        offered = sorted(ep.name for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
-        raise QcsimInputError("controller", name, "a method letter A-D, module:NAME, file.py:NAME or an entry point of "
-                              f"group {ENTRY_POINT_GROUP} (installed: {', '.join(offered) or 'none'})")
+        offered = sorted(ep.name for ep in importlib.metadata.entry_points(group=group.entry_points))
+        raise QcsimInputError(group.setting, name, f"{group.builtin}, module:NAME, file.py:NAME or an entry point of "
+                              f"group {group.entry_points} (installed: {', '.join(offered) or 'none'})")
     try:
         return found[0].load()
     except KeyboardInterrupt:
         raise
     except BaseException as e:  # noqa: BLE001
-        raise QcsimInputError("controller", name, f"an entry point that loads ({describe_exception(e)})") from None
+        raise QcsimInputError(group.setting, name, f"an entry point that loads ({describe_exception(e)})") from None
+
+
+def call_factory(spec: str, group: Group, what: str, *args, **options):
+    """The SPEC's factory called as factory(*args, **options); any failure of the user's code is one
+    line naming SPEC: "a factory that builds `what`; it raised ..."."""
+    factory = load_factory(spec, group)
+    try:
+        return factory(*args, **options)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - the user's code, sys.exit() too: report it, never a traceback
+        raise QcsimInputError(group.setting, spec, f"a factory that builds {what}; it raised "
+                              f"{describe_exception(e)}") from None
 
 
 def make_controller(spec: str, plant, options: dict | None = None):
     """factory(plant, **options), checked to be a controller (`check_interface`); failures are one
     line naming SPEC."""
-    factory = load_factory(spec)
-    try:
-        controller = factory(plant, **(options or {}))
-    except KeyboardInterrupt:
-        raise
-    except BaseException as e:  # noqa: BLE001 - the user's code, sys.exit() too: report it, never a traceback
-        raise QcsimInputError("controller", spec, f"a factory that builds a controller; it raised "
-                              f"{describe_exception(e)}") from None
+    controller = call_factory(spec, CONTROLLERS, "a controller", plant, **(options or {}))
     check_interface(controller, spec)
     return controller
 
