@@ -31,7 +31,8 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
     for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False)):
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
-                    "diverged_reason": m["diverged_reason"], **{metric.name: metric.value(m) for metric in BRIEF_METRICS}})
+                    "diverged_reason": m["diverged_reason"], **{metric.name: metric.value(m) for metric in BRIEF_METRICS},
+                    **(m.get("extra") or {})})  # users' metrics (qcsim.sim.user_code), a column each
     return out
 
 def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> set[int]:
@@ -86,12 +87,22 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     results_csv = out / "results.csv"
     fields = ["row", *plan.setting_paths, *RESULT_FIELDS]
     header, kept = valid_rows(results_csv, plan) if "results.csv" in target.owned else ([], [])
+    done = {int(r["row"]) for r in kept}
+    first = []  # rows run here, before the header: they name the users' metrics' columns
+    if _config_for(plan.base, {}).metrics:
+        if header[:len(fields)] == fields and header[len(fields):]:
+            fields = header
+        else:  # a new results.csv: its first batch names the columns (a resumed one without them starts over)
+            kept, done = [], set()
+            first = _run_rows(plan.base, plan.rows[:plan.batch_size], plan.nthread)
+            fields += list(dict.fromkeys(k for row in first for k in row if k not in fields))
     if header != fields:
         kept = []
+        done = set()
     # The completed rows as a new file (rows cut short by a kill dropped), appended to from here on.
     start_in_place(target, {"results.csv": _csv_text(fields, kept, header=True), "sweep.toml": plan.text},
                    growing=("results.csv",), extra=extra)
-    done = {int(r["row"]) for r in kept}
+    done |= {int(r["row"]) for r in first}
     todo = [r for r in plan.rows if r[0] not in done]
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
     own = executor is None
@@ -102,6 +113,10 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     interrupted = False
     try:
         with Appender(target, "results.csv", extra=extra) as results:
+            if first:
+                results.append(_csv_text(fields, [{k: ("" if row.get(k) is None else row.get(k)) for k in fields}
+                                                  for row in first]))
+                bar.update(len(first))
             with signals_held():  # local workers are forked here
                 futures = {executor.submit(_run_rows, plan.base, batch, plan.nthread): batch for batch in batches}
             for future in concurrent.futures.as_completed(futures):

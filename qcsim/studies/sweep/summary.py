@@ -39,8 +39,12 @@ def valid_rows(results_csv: pathlib.Path, plan: SweepPlan | None) -> tuple[list,
     return header, rows
 
 def _metric_columns(header) -> list[str]:
-    """The metric columns of a results.csv header: every brief metric's (qcsim.sim.metrics)."""
-    return [m.name for m in BRIEF_METRICS]
+    """The metric columns of a results.csv header: every brief metric's (qcsim.sim.metrics), then the
+    users' metrics' (the columns after them)."""
+    names = [m.name for m in BRIEF_METRICS]
+    header = list(header)
+    last = header.index(names[-1]) if names[-1] in header else len(header)
+    return names + header[last + 1:]
 
 
 def _read(results_csv):
@@ -50,7 +54,8 @@ def _read(results_csv):
 def summarise(results_csv) -> dict:
     """Per method (run.method, else "all"): rows, diverged, and mean, std, worst (max) of every metric
     column (the brief metrics of qcsim.sim.metrics.METRICS: each RMS, J, the ISO 2631-1 a_w and VDV)."""
-    rows = _read(results_csv)
+    header, rows = valid_rows(pathlib.Path(results_csv), None)
+    rows = sorted(rows, key=lambda r: int(r["row"]))  # as _read: the statistics must not depend on the order
     groups: dict[str, list] = {}
     for r in rows:
         groups.setdefault(r.get("run.method") or "all", []).append(r)
@@ -58,7 +63,7 @@ def summarise(results_csv) -> dict:
     for method, members in sorted(groups.items()):
         ok = [r for r in members if r["diverged"] == "False"]
         stats = {"rows": len(members), "diverged": len(members) - len(ok)}
-        for key in _metric_columns(list(members[0])):
+        for key in _metric_columns(header):
             values = np.array([float(r[key]) for r in ok])
             stats[key] = ({"mean": float(values.mean()), "std": float(values.std()), "worst": float(values.max())}
                           if len(values) else None)
