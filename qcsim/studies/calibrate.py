@@ -41,7 +41,7 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
     """
     evaluate = evaluate or (lambda c: run(c).metrics)
     kind = config.road["kind"]
-    field = AMPLITUDE_FIELD.get(kind)
+    field = ROADS[kind].amplitude_setting if kind in ROADS else None
     if field is None:
         raise QcsimInputError("road.kind", kind, "a road with an amplitude setting: " + ", ".join(AMPLITUDE_FIELD))
     passive = dataclasses.replace(config, method="C")
