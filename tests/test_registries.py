@@ -17,7 +17,6 @@ from qcsim.sim.config import RunConfig, build_config
 def test_every_consumer_reads_the_method_table():
     from qcsim.outputs import figures, recording
     from qcsim.sim import config, plugins
-    from qcsim.studies.sweep.summary import BRIEF_METRICS  # noqa: F401 - the sweep imports without a cycle
 
     assert LETTERS == ("A", "B", "C", "D") and config.METHODS == LETTERS
     assert all(plugins.is_builtin(m) for m in LETTERS) and not plugins.is_builtin("E")

@@ -192,7 +192,9 @@ class RunConfig:
     and arrays anywhere in the settings are taken as the Python numbers and lists they hold.
 
     transient_s: start of the metrics window; None (the default) takes the first quarter of the
-    run, at most DEFAULT_TRANSIENT_S (5 s), or 0 on an event road. Any start in [0, duration_s)
+    run, at most DEFAULT_TRANSIENT_S (5 s), or 0 on an event road (its class's `event`).
+    road: a built-in kind's table, or a user's road {"kind": SPEC, "options": {...}}; metrics: users'
+    metric SPECs (qcsim.sim.user_code), each loaded here. Any start in [0, duration_s)
     is taken as given: the window holds the samples t_i >= transient_s.
     """
 

@@ -6,6 +6,12 @@ Every RMS and J is taken over the samples t_i in the window [t0, t1] (after the 
 The PSD of body acceleration is Welch's estimate ((m/s²)²/Hz, one-sided). Ride comfort by
 ISO 2631-1 (`iso2631`: a_w, VDV, crest factor, MTVV) is qcsim.sim.comfort's, over the same window.
 A diverged run has no metrics: they are None (null in JSON), never NaN.
+
+METRICS is the one table of them (name, unit, how each is computed): the samples' path
+(`compute_metrics`) and the running sums' (`RunningSums`, record=False batches) both read it, and
+so do sweeps' results.csv and summary, the reproduction's tables, the recordings' metrics tables
+and the run's report. A new metric is one row of it. Users' metrics (qcsim.sim.user_code) go
+beside them, under `extra`.
 """
 
 from __future__ import annotations
