@@ -46,8 +46,6 @@ def _whole(text: str) -> int:
     return int(text)
 
 
-# Which road field each generic flag sets, per road kind.
-_AMPLITUDE_FIELD = {"sine": "amplitude_m", "random": "rms_m", "bump": "height_m"}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -65,7 +63,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", action="append", default=[], metavar="SPEC",
                      help="a controller of your own: package.module:NAME, path/to/file.py:NAME or an installed "
                           "entry point's NAME (group qcsim.controllers); repeatable, and runs beside --method's")
-    run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine)")
+    run.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine), or a road of your own: "
+                                    "package.module:NAME, path/to/file.py:NAME or an entry point (group qcsim.roads)")
+    run.add_argument("--metric", action="append", default=[], metavar="SPEC",
+                     help="a metric of your own, beside the built-in ones: package.module:NAME, path/to/file.py:NAME "
+                          "or an entry point (group qcsim.metrics); repeatable")
     run.add_argument("--amplitude", type=_number, metavar="M",
                      help="sine amplitude, random-road RMS or bump height, metres")
     run.add_argument("--frequency", type=_number, metavar="HZ", help="sine frequency, hertz (default 4)")
@@ -243,23 +245,36 @@ def _control_overrides(items) -> dict:
     return out
 
 
+_ROAD_FLAGS = ("amplitude", "frequency", "bandwidth", "seed", "iso-class", "speed", "road-file")
+
+
 def _apply_road_flags(args, road: dict) -> None:
+    """The road flags into the road's settings, each by its road class's `command_line_flags()`
+    (qcsim.rig.roads); a flag the road kind has no setting for is refused, and so is a missing
+    setting the kind cannot do without (a CSV road's file)."""
+    from qcsim.rig.roads import ROADS
+
     kind = road.get("kind", "sine")
-    flags = {"amplitude": (args.amplitude, _AMPLITUDE_FIELD.get(kind)),
-             "frequency": (args.frequency, "frequency_hz" if kind == "sine" else None),
-             "bandwidth": (args.bandwidth, "bandwidth_hz" if kind == "random" else None),
-             "seed": (args.seed, "seed" if kind in ("random", "iso8608") else None),
-             "iso-class": (args.iso_class, "road_class" if kind == "iso8608" else None),
-             "speed": (args.speed, "speed_m_per_s" if kind == "iso8608" else None),
-             "road-file": (args.road_file, "path" if kind == "csv" else None)}
-    for flag, (value, field) in flags.items():
+    cls = ROADS.get(kind)
+    flags = cls.command_line_flags() if cls is not None else {}
+    for flag in _ROAD_FLAGS:
+        value = getattr(args, flag.replace("-", "_"))
         if value is None:
             continue
-        if field is None:
+        if flag not in flags:
             raise QcsimInputError(f"--{flag}", value, f"not a setting of the {kind} road")
-        road[field] = value
-    if kind == "csv" and "path" not in road:
-        raise QcsimInputError("--road-file", None, "a CSV file is required for --road csv")
+        road[flags[flag]] = value
+    for flag, field in flags.items():  # a setting without a default comes from its flag or the file
+        if cls is not None and field not in road and _required(cls, field):
+            raise QcsimInputError(f"--{flag}", None, f"a CSV file is required for --road {kind}"
+                                  if field == "path" else f"--{flag} is required for --road {kind}")
+
+
+def _required(cls, field: str) -> bool:
+    import dataclasses
+
+    return any(f.name == field and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+               for f in dataclasses.fields(cls))
 
 
 def _cmd_run(args) -> int:
@@ -275,6 +290,8 @@ def _cmd_run(args) -> int:
     _apply_road_flags(args, road)
     overrides = _run_overrides(args)
     overrides["road"] = road
+    if args.metric:  # beside the file's [metrics] extra
+        overrides["metrics"] = {"extra": [*file_data.get("metrics", {}).get("extra", []), *args.metric]}
     if args.method or args.controller:  # the flags choose the methods; else the file's (default C)
         methods = (_methods(args.method) if args.method else []) + list(args.controller)
     else:
@@ -355,17 +372,19 @@ def _report(config, m) -> int:
         print(f"qcsim: method {config.label} DIVERGED at t = {m['diverged_at_s']:.3f} s: {m['diverged_reason']}",
               file=sys.stderr)
         return 1
-    rms = m["rms"]
-    print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
-          f"rms acc_z1 {rms['acc_z1']:.4g} m/s^2, vel_z1 {rms['vel_z1']:.4g} m/s, z1 {rms['z1']:.4g} m, "
-          f"susp {rms['susp']:.4g} m, tire {rms['tire']:.4g} m, u {rms['u']:.4g} N, J {m['J']:.4g}; "
-          f"ISO 2631-1 a_w {m['iso2631']['a_w_m_per_s2']:.4g} m/s^2 ({', '.join(m['iso2631']['comfort'])})")
-    if "event" in m:
-        e = m["event"]
-        print(f"  event: peak acc_z1 {e['peak_acc_z1_m_per_s2']:.4g} m/s^2, max susp travel "
-              f"{e['max_susp_travel_m']:.4g} m, bump springs engaged {e['time_beyond_gap_s']:.3g} s, peak tire "
-              f"{e['peak_tire_m']:.4g} m, settling {e['settling_time_s']:.3g} s")
     from qcsim.sim.config import result_warnings
+    from qcsim.sim.metrics import METRICS, value_text
+
+    def words(metrics) -> str:  # every metric the run has (qcsim.sim.metrics.METRICS), units in ASCII
+        return ", ".join(f"{metric.label.removeprefix('event: ')} {value_text(value)}" + ("" if metric.unit == "—" else " " + metric.unit
+                         .replace("²", "^2")) for metric, value in ((x, x.value(m)) for x in metrics) if value is not None)
+
+    print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
+          + words([x for x in METRICS if x.path[0] != "event"]))
+    if "event" in m:
+        print("  " + words([x for x in METRICS if x.path[0] == "event"]))
+    if m.get("extra"):
+        print("  yours: " + ", ".join(f"{name} {value_text(value)}" for name, value in m["extra"].items()))
 
     for warning in result_warnings(config, m):
         print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)

@@ -41,6 +41,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from qcsim.controllers.methods import METHODS
 from qcsim.errors import MissingViewer  # noqa: F401 - the callers' name for it
 
 DISPLACEMENT_SCALE = 20.0
@@ -50,7 +51,8 @@ PSD_MAX_HZ = 20.0  # the PSD bars stop here, past the paper's figures and the wh
 SPAWN_PORT = 9876  # the Rerun viewer's own default
 ARROW_M_PER_N = 2e-3
 METHOD_SPACING_M = 0.8
-METHOD_COLORS = {"A": (220, 50, 50), "B": (50, 110, 220), "C": (90, 90, 90), "D": (40, 160, 70)}
+# The paper's methods' colours: qcsim.controllers.methods' (the figures' colours, as RGB).
+METHOD_COLORS = {letter: m.rgb for letter, m in METHODS.items()}
 SERIES = {  # trajectory column -> (series entity, name with unit)
     "acc_z1_m_per_s2": ("acc_z1", "body acceleration z̈1 [m/s²]"),
     "vel_z1_m_per_s": ("vel_z1", "body velocity ż1 [m/s]"),
@@ -233,17 +235,14 @@ def metrics_table_markdown(runs) -> str:
 
 
 def _metric_rows(metrics: dict) -> list[tuple[str, str, str]]:
-    """(name, unit, value text) of one run's metrics: RMS values, J, and ISO 2631-1 comfort."""
-    units = {"acc_z1": "m/s²", "vel_z1": "m/s", "z1": "m", "susp": "m", "tire": "m", "u": "N"}
-    text = lambda value: "diverged" if value is None else f"{value:.4g}"
-    rows = [(f"RMS {key}", units[key], text(value)) for key, value in metrics["rms"].items()]
-    rows.append(("J (eq. 8)", "—", text(metrics["J"])))
-    comfort = metrics.get("iso2631")
-    if comfort is not None:  # ISO 2631-1, Wk-weighted body acceleration
-        rows += [("a_w (ISO 2631-1)", "m/s²", text(comfort["a_w_m_per_s2"])),
-                 ("VDV", "m/s^1.75", text(comfort["vdv_m_per_s1_75"])),
-                 ("MTVV", "m/s²", text(comfort["mtvv_m_per_s2"])),
-                 ("comfort", "—", ", ".join(comfort["comfort"]))]
+    """(name, unit, value text) of one run's metrics: every metric of qcsim.sim.metrics.METRICS the
+    run has (a mean metric always, "diverged" if it diverged; ISO 2631-1 and an event's where
+    computed), then a user's metrics (`extra`)."""
+    from qcsim.sim.metrics import MEAN_METRICS, METRICS, value_text
+
+    rows = [(m.label, m.unit, value_text(m.value(metrics))) for m in METRICS
+            if m in MEAN_METRICS or m.value(metrics) is not None]
+    rows += [(name, "", value_text(value)) for name, value in (metrics.get("extra") or {}).items()]
     return rows
 
 
