@@ -11,7 +11,7 @@ recordings), qcsim.controllers (the control laws; the repository's controllers/ 
 qcsim.cli on top.
 """
 
-__version__ = "0.1.0"
+from qcsim._version import __version__
 
 # The API is loaded when first used, so that `qcsim.cli` starts (and takes Ctrl-C) at once.
 _NAMES = {"Result": "qcsim.api", "config": "qcsim.api", "record": "qcsim.api", "reproduce": "qcsim.api",

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import pathlib
 
 import gymnasium
 import numpy as np
@@ -44,12 +45,12 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from qcsim.api import config as make_config
 from qcsim.errors import QcsimInputError, require_finite, require_seed
 from qcsim.rig.equations import cost_integrand
 from qcsim.rig.model import build_model
 from qcsim.rig.simulators import COL, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.batch import check_batchable
+from qcsim.sim.config import RunConfig, build_config, load_toml
 from qcsim.sim.metrics import J_COLUMNS
 from qcsim.sim.simulation import MAX_FORCE_N, Noise, divergence
 
@@ -58,6 +59,19 @@ DEFAULT_MAX_FORCE_N = 500.0  # the action bound for a rig without a force limit
 ENV_ID = "qcsim/QuarterCar-v0"
 _OBS = [COL[c] for c in OBSERVATION]
 _J = [COL[c] for c in J_COLUMNS]
+
+
+def make_config(settings) -> RunConfig:
+    """A validated RunConfig from settings tables (dict or None), a TOML file's path or a RunConfig,
+    checked by the code `qcsim.config` uses (`build_config`): the environment sits on the sim
+    layer, not on the API above it."""
+    if isinstance(settings, RunConfig):
+        return settings
+    if isinstance(settings, (str, pathlib.Path)):
+        return build_config(load_toml(settings))
+    if settings is None or isinstance(settings, dict):
+        return build_config(settings)
+    raise QcsimInputError("settings", settings, "a dict of settings tables, a TOML file's path or a RunConfig")
 
 
 class _Rigs:

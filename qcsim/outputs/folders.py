@@ -56,7 +56,7 @@ def versions() -> dict:
     import numpy
     import scipy
 
-    from qcsim import __version__
+    from qcsim._version import __version__
 
     return {"qcsim": __version__, "mujoco": mujoco.__version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}

@@ -1,4 +1,5 @@
-"""The MJCF rig: load it, apply parameter overrides through `mujoco.MjSpec`, read parameters back.
+"""The MJCF rig: load it, apply parameter overrides through `mujoco.MjSpec`, compile it (reading the
+parameters back is `qcsim.rig.params.read_parameters`, re-exported here).
 
 The MJCF is the one source of the physical values (as in dm_control's `lqr_solver`): the
 controllers' matrices come from `read_parameters(model)`, never from a second table in Python.
@@ -13,24 +14,11 @@ import pathlib
 import mujoco
 
 from qcsim.errors import QcsimInputError
-from qcsim.rig.params import RigParameters
-
-# A wheel install carries the MJCF inside the package (pyproject maps models/ to qcsim/models);
-# a source checkout or an editable install finds the repository's models/ beside qcsim/.
-_PACKAGE = pathlib.Path(__file__).resolve().parent.parent
-MODEL_DIR = _PACKAGE / "models" if (_PACKAGE / "models" / "quarter_car.xml").is_file() else _PACKAGE.parent / "models"
-RIG_XML = MODEL_DIR / "quarter_car.xml"
-
-# Named elements the rest of qcsim relies on.
-BODIES = ("car_body", "wheel", "vibrator_table")
-JOINTS = ("z1", "z2", "w_prime")
-TENDONS = ("suspension", "bump_springs", "tire", "support_spring")
-ACTUATORS = ("vibrator", "pneumatic")
-SENSORS = ("S1_body_accelerometer", "S2_body_velocity", "S3_wheel_velocity", "S4_body_position",
-           "S5_wheel_position", "S6_table_position", "pneumatic_force", "vibrator_force")
-CONTROL_PERIOD = "control_period_s"
-DELAY = "pneumatic_delay_s"
-VALVE = "valve_time_constant_s"
+# The MJCF's names and the reading of parameters from it live with RigParameters (qcsim.rig.params),
+# which reads its defaults from the file: this module builds on them, and they stay importable here.
+from qcsim.rig.params import (ACTUATORS, BODIES, CONTROL_PERIOD, DELAY, JOINTS, MODEL_DIR, RIG_XML,  # noqa: F401
+                              SENSORS, TENDONS, VALVE, RigParameters, _bump_band_m, default_parameters,
+                              read_parameters)
 
 
 def load_spec(xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjSpec:
@@ -117,68 +105,11 @@ def build_model(params: RigParameters | None = None, *,
         raise QcsimInputError("rig", "these parameters", f"a rig MuJoCo can compile ({e})") from None
 
 
-@functools.cache
-def default_parameters() -> RigParameters:
-    """The parameters of the rig MJCF as written (RigParameters.default())."""
-    return read_parameters(mujoco.MjModel.from_xml_path(str(RIG_XML)))
-
-
-def read_parameters(model: mujoco.MjModel) -> RigParameters:
-    """Read the rig's parameters back from a compiled model (the MJCF is the one source)."""
-    _check_names(model)
-    bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
-    tid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, n)
-    jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
-    pneumatic = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
-    numeric = lambda n: model.numeric_data[model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, n)]]
-    bump_low, bump_high = _bump_band_m(model)
-    if abs(bump_low + bump_high) > 1e-12:
-        raise QcsimInputError("bump_springs.springlength", (bump_low, bump_high),
-                              "a dead band [-a, a] centred on the equilibrium")
-    limited = bool(model.actuator_forcelimited[pneumatic])
-    return RigParameters(
-        m1_kg=float(model.body_mass[bid("car_body")]),
-        m2_kg=float(model.body_mass[bid("wheel")]),
-        m3_kg=float(model.body_mass[bid("vibrator_table")]),
-        c_Ns_per_m=float(model.tendon_damping[tid("suspension")]),
-        k1_N_per_m=float(model.tendon_stiffness[tid("suspension")]),
-        k1_bump_N_per_m=float(model.tendon_stiffness[tid("bump_springs")]),
-        k2_tire_N_per_m=float(model.tendon_stiffness[tid("tire")]),
-        K_support_N_per_m=float(model.tendon_stiffness[tid("support_spring")]),
-        a_m=float(bump_high),
-        c3_table_Ns_per_m=float(model.dof_damping[model.jnt_dofadr[
-            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "w_prime")]]),
-        gravity_m_per_s2=float(-model.opt.gravity[2]),
-        timestep_s=float(model.opt.timestep),
-        control_period_s=float(numeric(CONTROL_PERIOD)),
-        delay_s=float(numeric(DELAY)),
-        force_limit_N=float(model.actuator_forcerange[pneumatic][1]) if limited else None,
-        pole_friction_z1_N=float(model.dof_frictionloss[model.jnt_dofadr[jid("z1")]]),
-        pole_friction_z2_N=float(model.dof_frictionloss[model.jnt_dofadr[jid("z2")]]),
-        valve_time_constant_s=float(numeric(VALVE)),
-    )
-
-
-def _bump_band_m(model: mujoco.MjModel) -> tuple[float, float]:
-    """The bump springs' dead band [-a, a] of eq. 1 (their tendon's two spring lengths), m."""
-    low, high = model.tendon_lengthspring[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "bump_springs")]
-    return float(low), float(high)
-
-
 def _element(finder, name):
     element = finder(name)
     if element is None:
         raise QcsimInputError("model", name, "the rig MJCF must name this element")
     return element
-
-
-def _check_names(model: mujoco.MjModel):
-    for kind, names in ((mujoco.mjtObj.mjOBJ_BODY, BODIES), (mujoco.mjtObj.mjOBJ_JOINT, JOINTS),
-                        (mujoco.mjtObj.mjOBJ_TENDON, TENDONS), (mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATORS),
-                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD, DELAY, VALVE))):
-        for name in names:
-            if mujoco.mj_name2id(model, kind, name) < 0:
-                raise QcsimInputError("model", name, f"the rig MJCF must name this {kind.name[6:].lower()}")
 
 
 @dataclasses.dataclass(frozen=True)
