@@ -15,14 +15,18 @@ from __future__ import annotations
 
 import pathlib
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure
 
 COLORS = {"A": "#d62728", "B": "#1f77b4", "C": "#7f7f7f", "D": "#2ca02c"}
 NAMES = {"A": "A: sliding mode (proposed)", "B": "B: LQ", "C": "C: passive", "D": "D: conventional sliding mode"}
 OTHER_COLORS = ("#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22")  # users' controllers
+
+
+def new_figure(**kwargs) -> Figure:
+    """A matplotlib Figure outside pyplot (`Figure(**kwargs)`): saved with the renderer its file
+    suffix names, so qcsim never selects a backend (importing or drawing leaves the process's own
+    alone) and keeps no figure in pyplot's registry (no leak over many figures)."""
+    return Figure(**kwargs)
 
 
 def style(label: str, order: int = 0) -> dict:
@@ -83,7 +87,6 @@ def _finish(fig, ax, title, xlabel, ylabel, path):
     if path is not None:
         fig.savefig(path, dpi=110)
         fig.savefig(pathlib.Path(path).with_suffix(".svg"))
-    plt.close(fig)  # out of pyplot's registry (no leak over many figures); the Figure stays usable
     return fig
 
 
@@ -96,7 +99,8 @@ def time_response(results: dict, path=None, *, figure: str = "Fig. 2", road: str
     the paper's RMS}, a dotted ±RMS line in the run's colour."""
     runs = {m: _run(r) for m, r in results.items()}
     roads, suffix = _roads(runs, road)
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig = new_figure(figsize=(9, 3.6))
+    ax = fig.subplots()
     styles = _styles(list(runs))
     steps = set()
     for method, run in runs.items():
@@ -124,7 +128,8 @@ def spectral_density(results: dict, path=None, *, figure: str = "Fig. 3", road: 
     RunResult}); a diverged run has no spectrum and says so in the legend."""
     runs = {m: _run(r) for m, r in results.items()}
     roads, suffix = _roads(runs, road)
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig = new_figure(figsize=(9, 3.6))
+    ax = fig.subplots()
     styles = _styles(list(runs))
     for method, run in runs.items():
         st = styles[method]
@@ -152,7 +157,8 @@ def road_estimate(result, path=None, *, figure: str = "Fig. 4", road: str | None
         raise QcsimInputError("result", run.config.label, "a run whose controller estimates the road (w_hat_m: "
                                                           "Method A, or a controller with that signal)")
     keep = (c["time_s"] >= span_s[0]) & (c["time_s"] <= span_s[1])
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig = new_figure(figsize=(8, 3.6))
+    ax = fig.subplots()
     ax.plot(c["time_s"][keep], 1e3 * c["road_w_m"][keep], "k-", lw=1.2, label="exact w")
     ax.plot(c["time_s"][keep], 1e3 * c["w_hat_m"][keep], "k--", lw=1.2,
             label="estimated ŵ (observer, eq. 21-22)" + _diverged(run))

@@ -34,7 +34,11 @@ def _keep_warning(text: str) -> None:
     _WARNINGS[0] += 1
 
 
-mujoco.set_mju_user_warning(_keep_warning)
+def keep_engine_warnings() -> None:
+    """Make `_keep_warning` MuJoCo's warning handler (idempotent, a pointer set): done by the engine
+    when it builds rigs, not when qcsim is imported, so that importing leaves a process's handler alone."""
+    if mujoco.get_mju_user_warning() is not _keep_warning:
+        mujoco.set_mju_user_warning(_keep_warning)
 
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
@@ -81,6 +85,7 @@ class MujocoRigs:
     name = "3dof"
 
     def __init__(self, params, roads, *, nthread: int = 0, open_loop: bool = False, models=None):
+        keep_engine_warnings()
         self.models = list(models) if models is not None else [build_model(p) for p in params]
         self.params_list = [read_parameters(m) for m in self.models]
         self.roads = list(roads)

@@ -268,11 +268,12 @@ def plot(doc: dict, path=None):
     """Gain per metre of road against frequency, one panel per output; model lines, engine markers."""
     import pathlib
 
-    from qcsim.outputs.figures import _styles, plt
+    from qcsim.outputs.figures import _styles, new_figure
 
     f = np.array(doc["frequencies_hz"])
     styles = _styles(list(dict.fromkeys([*doc["engine"], *doc["curves"]])))
-    fig, axes = plt.subplots(1, len(OUTPUTS), figsize=(13, 3.8))
+    fig = new_figure(figsize=(13, 3.8))
+    axes = fig.subplots(1, len(OUTPUTS))
     unstable, diverged = doc.get("unstable_model", {}), doc.get("diverged", {})
     for ax, y in zip(axes, OUTPUTS):
         for m, st in styles.items():
@@ -294,7 +295,6 @@ def plot(doc: dict, path=None):
     if path is not None:
         fig.savefig(path, dpi=110)
         fig.savefig(pathlib.Path(path).with_suffix(".svg"))
-    plt.close(fig)
     return fig
 
 

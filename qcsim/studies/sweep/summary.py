@@ -68,17 +68,15 @@ def _write_parquet(results_csv, path):
 
 def plot_distributions(results_csv, path) -> None:
     """Box plots of body-acceleration RMS and J per method (diverged rows left out)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from qcsim.outputs.figures import new_figure
 
     rows = [r for r in _read(results_csv) if r["diverged"] == "False"]
     groups: dict[str, list] = {}
     for r in rows:
         groups.setdefault(r.get("run.method") or "all", []).append(r)
     names = sorted(groups)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig = new_figure(figsize=(9, 3.6))
+    axes = fig.subplots(1, 2)
     for ax, key, label in ((axes[0], "rms_acc_z1", "body acceleration RMS [m/s²]"), (axes[1], "J", "J (eq. 8)")):
         if names:  # none when every row failed or diverged: empty axes, not an error
             ax.boxplot([[float(r[key]) for r in groups[n]] for n in names], tick_labels=names)
@@ -88,4 +86,3 @@ def plot_distributions(results_csv, path) -> None:
     fig.suptitle(f"distribution over {len(rows)} rows")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
