@@ -131,23 +131,19 @@ def test_time_response_draws_the_physics_steps_where_traced():
 
 
 @pytest.mark.parametrize("rigs", [1, 4])
-def test_open_loop_chunks_equal_the_tick_by_tick_loop(monkeypatch, rigs):
+def test_open_loop_chunks_equal_the_tick_by_tick_loop(rigs):
     """Passive batches step a chunk of periods per rollout call with no Python per tick
     (MujocoRigs.sample_chunk): rows, running sums, divergence ticks and reasons, and the physics
     trace equal the tick-by-tick loop's, bit for bit. A displacement limit of 2.5 mm makes the
     larger roads' rigs 'diverge' mid-chunk, at different ticks."""
     from qcsim.rig.model import build_model
     from qcsim.rig.simulators import MujocoRigs
-    from qcsim.sim import simulation
     from qcsim.sim.batch import run_configs
 
     roads = [{"kind": "sine", "amplitude_m": 3e-3}, {"kind": "sine", "amplitude_m": 1e-3},
              {"kind": "random", "rms_m": 2.5e-3, "seed": 4}, {"kind": "bump", "height_m": 4e-3}]
     configs = [build_config({"run": {"method": "C", "duration_s": 3.0, "transient_s": 1.0}, "road": road})
                for road in roads[:rigs]]
-    bounds = simulation._BOUNDS.copy()
-    bounds[simulation._DISPLACEMENTS] = 2.5e-3
-    monkeypatch.setattr(simulation, "_BOUNDS", bounds)
     for record in (True, False):
         out = {}
         for open_loop in (True, False):
@@ -155,7 +151,7 @@ def test_open_loop_chunks_equal_the_tick_by_tick_loop(monkeypatch, rigs):
                                open_loop=open_loop)
             assert (plant.chunk > 1) == open_loop
             plant.trace_physics((0.5, 2.5))
-            out[open_loop] = run_configs(configs, plant, record=record)
+            out[open_loop] = run_configs(configs, plant, record=record, divergence_limit_m=2.5e-3)
         for chunked, ticked in zip(out[True], out[False]):
             assert chunked.metrics == ticked.metrics
             for name, column in ticked.trajectory.columns.items():
@@ -195,7 +191,7 @@ class _ThreadRecorder:
         return ()
 
 
-def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(monkeypatch):
+def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit():
     """With the delay, the loop steps each period while a second thread does the tick's work (its
     row, checks and commands: MujocoRigs.step_ahead). The work does run there (all but the last
     tick, which has no period after it), and every run equals the same run done in turn, bit for bit:
@@ -203,17 +199,18 @@ def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(
     lag, Method A with sensor noise; one rig at a time and as a batch."""
     import qcsim
     from qcsim.rig import simulators
+    from qcsim.rig.model import build_model
+    from qcsim.sim.batch import run_configs
 
     settings = {"run": {"duration_s": 1.0, "transient_s": 0.5}, "road": {"kind": "random", "rms_m": 1e-3, "seed": 2}}
     configs = [qcsim.config(settings, controller=_ThreadRecorder),
                build_config({**settings, "run": {**settings["run"], "method": "B"},
                              "rig": {"valve_time_constant_s": 0.005}}),
                build_config({**settings, "run": {**settings["run"], "method": "A"}, "noise": NOISE})]
-    monkeypatch.setattr(simulators, "STEP_AHEAD", False)
     _ThreadRecorder.threads = []
-    in_turn = [run(c) for c in configs]
+    in_turn = [run_configs([c], simulators.MujocoRigs(None, [c.make_road()], models=[build_model(c.rig)],
+                                                      step_ahead=False))[0] for c in configs]
     assert set(_ThreadRecorder.threads) == {"MainThread"}
-    monkeypatch.setattr(simulators, "STEP_AHEAD", True)
     _ThreadRecorder.threads = []
     single = [run(c) for c in configs]
     assert _ThreadRecorder.threads.count("qcsim-control") == 100 and _ThreadRecorder.threads.count("MainThread") == 1

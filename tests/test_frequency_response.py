@@ -13,11 +13,10 @@ from qcsim.studies import frequency
 FREQUENCIES = (0.7, 2.5, 4.0, 12.0)
 
 
-def test_model_and_engine_agree_for_C_and_B_in_the_linear_range(monkeypatch):
+def test_model_and_engine_agree_for_C_and_B_in_the_linear_range():
     """1 % in magnitude and 2° in phase asked; measured 8e-5 and < 0.001° on 24 s runs (the road
     held at each physics step's midpoint costs (ωh)²/24). Here 16 s runs, fitted on the last 8 s."""
-    monkeypatch.setattr(frequency, "ENGINE_DURATION_S", 16.0)
-    doc = frequency.frequency_response(["B", "C"], frequencies_hz=FREQUENCIES)
+    doc = frequency.frequency_response(["B", "C"], frequencies_hz=FREQUENCIES, engine_duration_s=16.0)
     for method in ("B", "C"):
         for output in frequency.OUTPUTS:
             engine, model = doc["engine"][method][output], doc["model"][method][output]

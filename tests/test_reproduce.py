@@ -8,8 +8,7 @@ import json
 
 import pytest
 
-from conftest import run_cli
-from qcsim.studies import frequency, paper
+from qcsim.studies import paper
 from qcsim.studies.reproduce import explain as explain_mod
 from qcsim.studies.calibrate import calibrate_amplitude
 from qcsim.sim.config import build_config
@@ -32,18 +31,18 @@ EXPLAIN_FILES = {"explain.json", "frequency_response.csv", "frequency_response.j
 
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
+    """`qcsim reproduce --explain --duration 2 --transient 0.5 --tune-evals 1`, through the function
+    the command calls, with three variants of the ten, one fit iteration and the engine's stepped
+    sines at two frequencies, 10 s each, fitted over the last 4 s: the same code, fewer runs."""
+    from qcsim.studies.reproduce import reproduce
+
     out = tmp_path_factory.mktemp("rep") / "reproduce"
-    variants = {k: explain_mod.VARIANTS[k] for k in ("default", "no delay", "pole friction 5 N")}
-    full = explain_mod.explain
-    with pytest.MonkeyPatch.context() as mp:  # three variants of the ten, one fit iteration: the same code, fewer runs
-        mp.setattr(explain_mod, "VARIANTS", variants)
-        mp.setattr(explain_mod, "explain", lambda *a, **k: full(*a, **{**k, "fit_iterations": 1}))
-        # the engine's stepped sines at two frequencies, 10 s each, fitted over the last 4 s
-        for name, value in (("FREQUENCIES_HZ", (4.0, 12.0)), ("ENGINE_DURATION_S", 10.0), ("ENGINE_FIT_S", 4.0)):
-            mp.setattr(frequency, name, value)
-        proc = run_cli("reproduce", "--explain", "--out", out, "--duration", "2", "--transient", "0.5",
-                       "--tune-evals", "1", cwd=out.parent)
-    assert proc.returncode == 0, proc.stderr
+    summary = reproduce(out, duration_s=2.0, transient_s=0.5, tune_evals=1, explain=True, fit_iterations=1,
+                        variants=("default", "no delay", "pole friction 5 N"), frequencies_hz=(4.0, 12.0),
+                        engine_duration_s=10.0, engine_fit_s=4.0,
+                        command_line=["reproduce", "--explain", "--out", str(out), "--duration", "2",
+                                      "--transient", "0.5", "--tune-evals", "1"])
+    assert summary["verdicts"], summary
     return out
 
 

@@ -43,9 +43,6 @@ def keep_engine_warnings() -> None:
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
 ROAD_BLOCK_PERIODS = 1000
-# Step each period while the tick's work is done (step_ahead); False does each tick in turn, which
-# the tests compare against.
-STEP_AHEAD = True
 
 
 def vibrator_forces(road, params: RigParameters, first_period: int, n_periods: int) -> np.ndarray:
@@ -84,8 +81,12 @@ class MujocoRigs:
 
     name = "3dof"
 
-    def __init__(self, params, roads, *, nthread: int = 0, open_loop: bool = False, models=None):
+    def __init__(self, params, roads, *, nthread: int = 0, open_loop: bool = False, models=None,
+                 step_ahead: bool = True):
         keep_engine_warnings()
+        # step_ahead: step each period while the tick's work is done (`step_ahead()`, where
+        # can_step_ahead); False does each tick in turn, the same bits (the tests compare them).
+        self._may_step_ahead = bool(step_ahead)
         self.models = list(models) if models is not None else [build_model(p) for p in params]
         self.params_list = [read_parameters(m) for m in self.models]
         self.roads = list(roads)
@@ -222,7 +223,7 @@ class MujocoRigs:
     @property
     def can_step_ahead(self) -> bool:
         """Whether step_ahead may run: a delay to hide behind (l ≥ 1) and one period per rollout call."""
-        return STEP_AHEAD and self.delay.periods >= 1 and self.chunk == 1
+        return self._may_step_ahead and self.delay.periods >= 1 and self.chunk == 1
 
     def step_ahead(self) -> None:
         """Step this period's physics before this tick's commands are known (`can_step_ahead`).

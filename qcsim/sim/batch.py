@@ -38,7 +38,7 @@ from qcsim.errors import QcsimInputError
 from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
 from qcsim.rig.model import build_model, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, MujocoRigs
-from qcsim.sim.simulation import Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
+from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
 
 PASSIVE = METHOD_CODES["C"]  # u = 0
 
@@ -112,17 +112,19 @@ def _kind(config) -> str:
     return "" if config.builtin else config.method
 
 
-def run_configs(configs, plant, *, stability: bool = False, record: bool = True) -> list[RunResult]:
+def run_configs(configs, plant, *, stability: bool = False, record: bool = True,
+                divergence_limit_m: float = DIVERGENCE_LIMIT_M) -> list[RunResult]:
     """Run `configs` (of one kind: paper methods, or one user SPEC) on `plant` (MujocoRigs of
     their rigs, or a one-rig ScipyPlant) through the one loop; what `qcsim.sim.experiments.run`
-    returns for each (with Trajectory.physics if the plant traced its physics steps)."""
+    returns for each (with Trajectory.physics if the plant traced its physics steps).
+    divergence_limit_m: run_loop's."""
     params = plant.params_list
     dt = params[0].control_period_s
     ticks = round(configs[0].duration_s / dt)
     controller, designs = _loop_controller(configs, params)
     sums = metrics_mod.RunningSums(configs, dt, PLANT_COLUMNS) if not record else None
     noise = Noise([c.noise for c in configs], min(ROAD_BLOCK_PERIODS, ticks + 1))
-    out = run_loop(plant, controller, ticks=ticks, noise=noise, sums=sums)
+    out = run_loop(plant, controller, ticks=ticks, noise=noise, sums=sums, divergence_limit_m=divergence_limit_m)
     models = getattr(plant, "models", None)
     trace = plant.physics_trace() if hasattr(plant, "physics_trace") else None
 

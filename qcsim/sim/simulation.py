@@ -92,9 +92,16 @@ class Trajectory:
 
 _DISPLACEMENTS = [COL["z1_m"], COL["z2_m"], COL["w_prime_m"]]
 _ROAD = COL["road_w_m"]
-# |signal| <= these bounds in one comparison: displacements within the limit, everything finite.
-_BOUNDS = np.full(len(PLANT_COLUMNS), np.finfo(float).max)
-_BOUNDS[_DISPLACEMENTS] = DIVERGENCE_LIMIT_M
+
+
+def divergence_bounds(limit_m: float = DIVERGENCE_LIMIT_M) -> np.ndarray:
+    """|signal| <= these bounds in one comparison: displacements within `limit_m`, everything finite."""
+    bounds = np.full(len(PLANT_COLUMNS), np.finfo(float).max)
+    bounds[_DISPLACEMENTS] = limit_m
+    return bounds
+
+
+_BOUNDS = divergence_bounds()  # the default's, built once
 _MEASURED = [COL[c] for c in ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m",
                               "u_applied_N")]
 
@@ -256,17 +263,18 @@ def command_failure(u_N: float, name: str = "") -> str:
     return f"the controller{who} commanded u = {u_N:g} N (not finite, or beyond 1e10 N)"
 
 
-def divergence(sample, engine) -> dict[int, str]:
+def divergence(sample, engine, bounds: np.ndarray = _BOUNDS) -> dict[int, str]:
     """The rigs whose sampled row (N, PLANT_COLUMNS) ends their run, with why: a MuJoCo failure
     (`engine`: the plant's failures(), None if every rig is well), a signal that is not finite, a
-    displacement beyond DIVERGENCE_LIMIT_M. Empty, at the cost of one comparison, when all is well."""
-    healthy = (np.abs(sample) <= _BOUNDS).all(axis=1)  # finite, and displacements within the limit
+    displacement beyond the limit of `bounds` (divergence_bounds; default DIVERGENCE_LIMIT_M).
+    Empty, at the cost of one comparison, when all is well."""
+    healthy = (np.abs(sample) <= bounds).all(axis=1)  # finite, and displacements within the limit
     if engine is None and healthy.all():
         return {}
     engine = engine or [None] * len(sample)
     finite = np.isfinite(sample).all(axis=1)
     return {int(k): engine[k] or ("a signal became NaN or infinite" if not finite[k]
-                                  else f"a displacement beyond {DIVERGENCE_LIMIT_M} m")
+                                  else f"a displacement beyond {float(bounds[_DISPLACEMENTS[0]])} m")
             for k in np.flatnonzero(~(healthy & np.array([e is None for e in engine])))}
 
 
@@ -357,7 +365,8 @@ def _raise_in(thread: threading.Thread, error) -> None:
         pass
 
 
-def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
+def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
+             divergence_limit_m: float = DIVERGENCE_LIMIT_M) -> dict:
     """The closed loop, for one rig or N: sample → controller → plant.advance(Δt), every Δt.
     Where the plant can step ahead (a delay; MujocoRigs.can_step_ahead) the tick's work (row,
     checks, commands) runs in a second thread while the plant steps the period (_ControlThread):
@@ -367,7 +376,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
     built-in pipeline, or PerRigControllers). A rig whose run diverges stops there (its time and
     reason kept) and gets u = 0 from then on; the loop ends when every rig has. sums: a
-    metrics.RunningSums to feed instead of keeping the samples.
+    metrics.RunningSums to feed instead of keeping the samples. divergence_limit_m: a displacement
+    beyond it ends a rig's run (divergence).
     Returns rows (N, kept, PLANT_COLUMNS), u_cmd (N, kept), extra (N, kept, k), last (N,) index of
     each rig's last sample, diverged_at and reasons (lists of N).
     """
@@ -379,6 +389,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
     alive = np.ones(n, dtype=bool)
     last = np.full(n, ticks)
     diverged_at, reasons = [None] * n, [None] * n
+    bounds = _BOUNDS if divergence_limit_m == DIVERGENCE_LIMIT_M else divergence_bounds(divergence_limit_m)
 
     def end(k, i, reason):
         alive[k], last[k], diverged_at[k], reasons[k] = False, i - 1, i * dt, reason
@@ -392,7 +403,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
         first = 0
         thread = _ControlThread() if plant.can_step_ahead and ticks > 0 else None
         if getattr(plant, "chunk", 1) > 1:  # open loop: every tick but the last, a chunk at a time
-            first = _open_loop(plant, ticks, rows, sums, alive, end)
+            first = _open_loop(plant, ticks, rows, sums, alive, end, bounds)
             everyone = bool(alive.all())
         def tick(i, engine, sample=None):
             """Tick i up to its commands: the sums of the tick before, this tick's row and checks, the
@@ -403,7 +414,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
                 sums.add(i - 1, rows[:, 0], alive)
             if sample is None:
                 sample = plant.sample(False)
-            sick = divergence(sample, engine)
+            sick = divergence(sample, engine, bounds)
             if sick:
                 for k, reason in sick.items():
                     if alive[k]:
@@ -448,7 +459,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None) -> dict:
             "reasons": reasons}
 
 
-def _open_loop(plant, ticks: int, rows, sums, alive, end) -> int:
+def _open_loop(plant, ticks: int, rows, sums, alive, end, bounds) -> int:
     """Ticks 0 … ticks − 1 of an open-loop run (MujocoRigs with chunk > 1: every command 0), a chunk
     of ticks per rollout call with no Python per tick (MujocoRigs.sample_chunk): the rows, the
     divergence checks and the running sums of run_loop's tick-by-tick path, in its order and bit for
@@ -459,13 +470,13 @@ def _open_loop(plant, ticks: int, rows, sums, alive, end) -> int:
         m = block.shape[1]
         if sums is None:
             rows[:, i:i + m] = block
-        quiet = bool((np.abs(block) <= _BOUNDS).all()) and all(f is None for f in failures)
+        quiet = bool((np.abs(block) <= bounds).all()) and all(f is None for f in failures)
         if sums is not None or not quiet:  # tick by tick: the sums, or a rig's run ends in this chunk
             for j in range(m):
                 t = i + j
                 if sums is not None and t > 0:  # the previous tick, complete with its acceleration
                     sums.add(t - 1, rows[:, 0], alive)
-                for k, reason in divergence(block[:, j], failures[j]).items():
+                for k, reason in divergence(block[:, j], failures[j], bounds).items():
                     if alive[k]:
                         end(k, t, reason)
                 if not alive.any():

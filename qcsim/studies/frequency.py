@@ -28,8 +28,10 @@ UNITS = {"acc_z1": "(m/s²)/m", "susp": "m/m", "tire": "m/m"}
 COLUMNS = {"acc_z1": "acc_z1_m_per_s2", "susp": "susp_m", "tire": "tire_m"}
 FREQUENCIES_HZ = (0.5, 0.7, 1.0, 1.4, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 14.0, 17.0, 20.0)
 ENGINE_AMPLITUDE_M = 1e-4  # below the bump-spring gap at every frequency (the linear range)
+# The stepped sines' length and the seconds at its end the gains are fitted over (settled after the
+# 2 s fade-in and the loop's transients): the defaults of `engine_duration_s` and `engine_fit_s`.
 ENGINE_DURATION_S = 24.0
-ENGINE_FIT_S = 8.0  # the last seconds of each run: settled after the 2 s fade-in and the loop's transients
+ENGINE_FIT_S = 8.0
 MODEL_METHODS = ("B", "C")
 CURVE_HZ = np.geomspace(0.5, 20.0, 240)  # the model's curves in figures
 
@@ -135,12 +137,14 @@ def check_frequencies(values, nyquist_hz: float, *, name: str = "frequencies_hz"
     return tuple(sorted(float(v) for v in values))
 
 
-def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M):
-    """One stepped-sine config per frequency (the tables of `base_tables` otherwise)."""
+def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M, *,
+                   duration_s: float = ENGINE_DURATION_S, fit_s: float = ENGINE_FIT_S):
+    """One stepped-sine config per frequency, `duration_s` long with its metrics window (and the
+    gains' fit, engine_response) over the last `fit_s` (the tables of `base_tables` otherwise)."""
     from qcsim.sim.config import build_config
 
-    return [build_config({**base_tables, "run": {**base_tables.get("run", {}), "duration_s": ENGINE_DURATION_S,
-                                                 "transient_s": ENGINE_DURATION_S - ENGINE_FIT_S},
+    return [build_config({**base_tables, "run": {**base_tables.get("run", {}), "duration_s": duration_s,
+                                                 "transient_s": duration_s - fit_s},
                           "road": {"kind": "sine", "amplitude_m": amplitude_m, "frequency_hz": float(f),
                                    "fade_in_s": 2.0}})
             for f in frequencies_hz]
@@ -153,34 +157,44 @@ def engine_divergences(results, frequencies_hz) -> list[dict]:
 
 
 def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M) -> dict:
-    """{output: complex gain per metre} fitted from the stepped-sine runs (NaN where one diverged:
-    engine_divergences says where, when and why)."""
+    """{output: complex gain per metre} fitted from the stepped-sine runs over each run's metrics
+    window, its last `fit_s` (engine_configs), NaN where one diverged (engine_divergences says
+    where, when and why)."""
     out = {k: np.full(len(frequencies_hz), np.nan + 0j) for k in OUTPUTS}
     for i, (f, r) in enumerate(zip(frequencies_hz, results)):
         if r.trajectory.diverged:
             continue
         c = r.trajectory.columns
-        keep = c["time_s"] >= ENGINE_DURATION_S - ENGINE_FIT_S - 1e-9
+        keep = c["time_s"] >= r.config.transient_s - 1e-9
         for k in OUTPUTS:
             out[k][i] = _phasor(c["time_s"][keep], c[COLUMNS[k]][keep], f) / amplitude_m
     return out
 
 
 def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_HZ,
-                       amplitude_m: float = ENGINE_AMPLITUDE_M, nthread: int = 2) -> dict:
+                       amplitude_m: float = ENGINE_AMPLITUDE_M, nthread: int = 2,
+                       engine_duration_s: float | None = None, engine_fit_s: float | None = None) -> dict:
     """{"frequencies_hz", "engine": {label: {output: gains}}, "model": {label: ...}, "diverged":
     {label: engine_divergences}, "unstable_model": {label: spectral radius}} for `methods` (letters
     or controller SPECs): every method × frequency one rig of one batch. `frequencies_hz` are
-    checked (check_frequencies) and run in increasing order, as doc["frequencies_hz"] lists them."""
+    checked (check_frequencies) and run in increasing order, as doc["frequencies_hz"] lists them.
+
+    engine_duration_s, engine_fit_s: each stepped sine's length and the seconds at its end its gains
+    are fitted over (engine_configs; checked as a run's duration_s and transient_s are). None:
+    ENGINE_DURATION_S and ENGINE_FIT_S, read when the study runs. The command line has no flag for
+    them, so its tests shorten its stepped sines through these two module settings (the one hook
+    of that kind left; every other caller passes the parameters)."""
     from qcsim.sim.batch import run_batch
 
+    sines = {"duration_s": ENGINE_DURATION_S if engine_duration_s is None else engine_duration_s,
+             "fit_s": ENGINE_FIT_S if engine_fit_s is None else engine_fit_s}
     base_tables = base_tables or {}
     configs, owners = [], []
     for method in methods:
         tables = {**base_tables, "run": {**base_tables.get("run", {}), "method": method}}
-        mine = engine_configs(tables, FREQUENCIES_HZ[:1], amplitude_m)  # its settings checked
+        mine = engine_configs(tables, FREQUENCIES_HZ[:1], amplitude_m, **sines)  # its settings checked
         frequencies_hz = check_frequencies(frequencies_hz, 0.5 / mine[0].rig.control_period_s)
-        mine = engine_configs(tables, frequencies_hz, amplitude_m)
+        mine = engine_configs(tables, frequencies_hz, amplitude_m, **sines)
         configs += mine
         owners.append((mine[0].label, mine[0]))
     results = run_batch(configs, nthread=nthread)

@@ -157,12 +157,16 @@ def _recalibrate(variants: dict, amplitudes: dict, run_table: dict) -> dict:
     return amps
 
 
-def explain(amplitudes: dict, run_table: dict, *, fit_iterations: int = 30, progress=None) -> dict:
-    """Steps 1-3 of the module docstring; returns the document written to explain.json."""
+def explain(amplitudes: dict, run_table: dict, *, fit_iterations: int = 30, progress=None,
+            variants: dict | None = None) -> dict:
+    """Steps 1-3 of the module docstring; returns the document written to explain.json.
+
+    variants: the ablation's variants, {name: (tables, whether the passive rig changes)} as in
+    VARIANTS (default: all of VARIANTS); the fitted rig is always added."""
     fit = fit_to_paper(amplitudes, run_table, max_iter=fit_iterations)
     _tick(progress)
     x = dict(zip(FIT_NAMES, fit["x"]))
-    variants = dict(VARIANTS)
+    variants = dict(VARIANTS if variants is None else variants)
     variants["fitted rig"] = ({"rig": {k: x[k] for k in FIT_NAMES[2:]}}, False)
     amps = _recalibrate(variants, amplitudes, run_table)
     amps["fitted rig"] = {"sine": x["sine_amplitude_m"], "random": x["random_rms_m"]}

@@ -72,14 +72,20 @@ def _progress(total, desc):
 
 
 def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
-              command_line=None, controllers=(), explain: bool = False, fit_iterations: int = 30) -> dict:
+              command_line=None, controllers=(), explain: bool = False, fit_iterations: int = 30,
+              variants=None, frequencies_hz=None, engine_duration_s: float | None = None,
+              engine_fit_s: float | None = None) -> dict:
     """Run everything and write DIR; returns the summary written to summary.json.
 
     controllers: users' controllers (SPECs or factories, qcsim.sim.plugins) run on both roads beside
     A-D: one more column in each table and figure, and verdicts against A, B and C.
 
     explain: also fit the rig to the paper's passive rows, run the ablation, and add "What it would
-    take" to report.md and explain.json (qcsim.studies.reproduce.explain; many more runs).
+    take" to report.md and explain.json (qcsim.studies.reproduce.explain; many more runs). With it:
+    fit_iterations bounds the fit; variants, names of explain.VARIANTS, the ablation's variants (default
+    all ten, in their order); frequencies_hz, engine_duration_s and engine_fit_s the transmissibility's
+    stepped sines (qcsim.studies.frequency.frequency_response's, default its). Fewer and shorter
+    is the same code with fewer runs; each is checked before anything runs.
 
     DIR is checked before anything runs (new, empty, or written by qcsim: qcsim.outputs.folders).
     settings/ROAD_METHOD.toml holds each run's effective settings (`qcsim run --config` reruns it).
@@ -92,18 +98,45 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
     if len(set(names)) != len(names) or set(names) & set(METHODS):
         raise QcsimInputError("--controller", ",".join(names), "controllers whose names differ from each other "
                                                                "and from A, B, C, D (one table column each)")
+    options = _explain_options(variants, frequencies_hz, engine_duration_s, engine_fit_s) if explain else {}
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     try:
         with _side_process() as side:
             return _reproduce(target, specs, side, duration_s=duration_s, transient_s=transient_s,
                               tune_evals=tune_evals, command_line=command_line, explain=explain,
-                              fit_iterations=fit_iterations)
+                              fit_iterations=fit_iterations, **options)
     finally:
         target.release()
 
 
+def _explain_options(variants, frequencies_hz, engine_duration_s, engine_fit_s) -> dict:
+    """The keywords of `_reproduce` for --explain's ablation and stepped sines, checked (reproduce)."""
+    from qcsim.errors import QcsimInputError
+    from qcsim.studies import frequency
+    from qcsim.studies.reproduce.explain import VARIANTS
+
+    if variants is None:
+        chosen = dict(VARIANTS)
+    else:
+        if isinstance(variants, str) or not isinstance(variants, (list, tuple)) or not variants:
+            raise QcsimInputError("variants", variants, "a non-empty list of names of explain.VARIANTS")
+        unknown = [v for v in variants if not isinstance(v, str) or v not in VARIANTS]
+        if unknown or len(set(variants)) != len(variants):
+            raise QcsimInputError("variants", unknown[0] if unknown else variants,
+                                  "names of explain.VARIANTS, each once: " + ", ".join(VARIANTS))
+        chosen = {name: VARIANTS[name] for name in variants}
+    sines = {"duration_s": frequency.ENGINE_DURATION_S if engine_duration_s is None else engine_duration_s,
+             "fit_s": frequency.ENGINE_FIT_S if engine_fit_s is None else engine_fit_s}
+    one = frequency.engine_configs({}, frequency.FREQUENCIES_HZ[:1], **sines)[0]  # both checked as a run's are
+    freqs = frequency.check_frequencies(frequency.FREQUENCIES_HZ if frequencies_hz is None else frequencies_hz,
+                                        0.5 / one.rig.control_period_s)
+    return {"variants": chosen, "frequencies_hz": freqs, "engine_duration_s": sines["duration_s"],
+            "engine_fit_s": sines["fit_s"]}
+
+
 def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, command_line, explain,
-               fit_iterations) -> dict:
+               fit_iterations, variants=None, frequencies_hz=None, engine_duration_s=None,
+               engine_fit_s=None) -> dict:
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
     with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred
@@ -149,11 +182,12 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
             from qcsim.studies.reproduce.explain import explain as run_explain
 
             # Every method's stepped sines on the engine, beside the model's curves (Fig. 8).
-            transmissibility = frequency.frequency_response([*METHODS, *specs], frequencies_hz=frequency.FREQUENCIES_HZ,
-                                                            nthread=NTHREAD)
+            transmissibility = frequency.frequency_response([*METHODS, *specs], frequencies_hz=frequencies_hz,
+                                                            nthread=NTHREAD, engine_duration_s=engine_duration_s,
+                                                            engine_fit_s=engine_fit_s)
 
             explained = run_explain({name: c.amplitude_m for name, c in calibrations.items()}, run_cfg,
-                                    fit_iterations=fit_iterations, progress=bar)
+                                    fit_iterations=fit_iterations, progress=bar, variants=variants)
 
     window = (transient_s, duration_s)
     sine_a = results["sine"]["A"]
