@@ -4,6 +4,7 @@ import os
 import numpy as np
 import pytest
 
+from qcsim.controllers.replay import ReplayController
 from qcsim.rig.params import RigParameters
 
 
@@ -32,24 +33,9 @@ class StepController:
         return ()
 
 
-class SequenceController:
-    """Replays a fixed sequence of commands, one per tick."""
-
-    signal_names = ()
-
-    def __init__(self, u_N):
-        self.u, self.tick = np.asarray(u_N, dtype=float), 0
-
-    def reset(self):
-        self.tick = 0
-
-    def __call__(self, measurement):
-        u = self.u[min(self.tick, len(self.u) - 1)]
-        self.tick += 1
-        return float(u)
-
-    def signals(self):
-        return ()
+# Replays a fixed sequence of commands, one per tick: the controller identify replays measured
+# commands with (one class, qcsim's).
+SequenceController = ReplayController
 
 
 class VelocityFeedback:

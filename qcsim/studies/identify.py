@@ -3,8 +3,9 @@
 Data: a CSV with the columns of trajectory.csv, at the control instants t = iΔt:
   time_s, road_w_m (the road w = f_e/K), u_command_N (the commanded force, before the delay), and
   the measured signals to fit: z1_m, z2_m and, if present, w_prime_m and acc_z1_m_per_s2.
-The model replays the commands and the road (a cubic spline through its samples: its error is of
-order (ωΔt)⁴, 4e-4 relative at 5 Hz) on the MuJoCo rig with the candidate parameters, from rest.
+The model replays the commands (qcsim.controllers.replay) and the road (a cubic spline through its
+samples, qcsim.rig.sampled_road: its error is of order (ωΔt)⁴, 4e-4 relative at 5 Hz) on the
+MuJoCo rig with the candidate parameters, from rest. The figure is qcsim.outputs.identify_figure's.
 
 Fit: box-bounded nonlinear least squares, `mujoco.minimize.least_squares` (MuJoCo's own solver; its
 residual is vectorised, so each finite-difference Jacobian is one batch of n + 1 rigs through
@@ -133,46 +134,12 @@ def _check_time_base(t, where) -> None:
                                                 f"{TIME_JITTER:g}·Δt; this row's time is {t[row]:g} s)")
 
 
-class SampledRoad:
-    """The measured road as a cubic spline through its samples (module docstring)."""
-
-    kind = "measured"
-
-    def __init__(self, t_s, w_m):
-        from scipy.interpolate import CubicSpline
-
-        self._spline = CubicSpline(t_s, w_m)
-        self.end_s = float(t_s[-1])
-
-    def __call__(self, t_s):
-        return self._spline(np.asarray(t_s, dtype=float))
-
-
-class _Replay:
-    """The measured commands, one per tick: the controller of an identification run."""
-
-    signal_names = ()
-    uses_acceleration = False
-
-    def __init__(self, u_N):
-        self.u, self.tick = u_N, 0
-
-    def reset(self):
-        self.tick = 0
-
-    def __call__(self, m):
-        u = self.u[min(self.tick, len(self.u) - 1)]
-        self.tick += 1
-        return float(u)
-
-    def signals(self):
-        return ()
-
-
 def simulate_candidates(base: RigParameters, data: Measured, candidates: list[dict], *, nthread: int = 2) -> np.ndarray:
     """Each candidate (parameter overrides on `base`) replayed as one rig of one batch; returns
     (k, len(signals), n) simulated signals (NaN after a divergence)."""
+    from qcsim.controllers.replay import ReplayController
     from qcsim.rig.model import build_model
+    from qcsim.rig.sampled_road import SampledRoad
     from qcsim.rig.simulators import COL, MujocoRigs, ROAD_BLOCK_PERIODS
     from qcsim.sim.simulation import Noise, PerRigControllers, SensorNoise, run_loop
 
@@ -180,7 +147,7 @@ def simulate_candidates(base: RigParameters, data: Measured, candidates: list[di
     ticks = len(data.time_s) - 1
     road = SampledRoad(data.time_s, data.road_w_m)
     plant = MujocoRigs(None, [road] * len(rigs), nthread=nthread, models=[build_model(p) for p in rigs])
-    out = run_loop(plant, PerRigControllers([_Replay(data.u_command_N) for _ in rigs]), ticks=ticks,
+    out = run_loop(plant, PerRigControllers([ReplayController(data.u_command_N) for _ in rigs]), ticks=ticks,
                    noise=Noise([SensorNoise()] * len(rigs), min(ROAD_BLOCK_PERIODS, ticks + 1)))
     sim = np.stack([out["rows"][:, :, COL[name]] for name in data.signals], axis=1)
     for k, last in enumerate(out["last"]):
@@ -397,33 +364,10 @@ def _fitted(base, data, continuous, x, delay_periods, nthread):
     return simulate_candidates(base, data, [overrides], nthread=nthread)[0]
 
 
-def plot_fit(data: Measured, result: Identification, path) -> None:
-    """Measured against fitted signals, one panel each."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(data.signals)
-    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names)), sharex=True, squeeze=False)
-    for ax, name, fitted in zip(axes[:, 0], names, result.fitted):
-        ax.plot(data.time_s, data.signals[name], "k-", lw=0.8, label="measured")
-        ax.plot(data.time_s, fitted, "r--", lw=0.8, label="fitted")
-        ax.set_ylabel(name)
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set_title("qcsim identify: " + ", ".join(
-        f"{n} = {'not identifiable' if result.estimates[n] is None else format(result.estimates[n], '.4g')}"
-        for n in result.names))
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def write_outputs(folder, data: Measured, result: Identification, command_line=None) -> None:
     """identify.json, fit.csv (measured and fitted signals), identify.png."""
     from qcsim.outputs.folders import write_columns_csv, write_json
+    from qcsim.outputs.identify_figure import plot_fit
 
     write_json(folder / "identify.json", {**result.as_dict(), "command_line": command_line})
     columns = {"time_s": data.time_s}
@@ -431,4 +375,5 @@ def write_outputs(folder, data: Measured, result: Identification, command_line=N
         columns[f"measured_{name}"] = data.signals[name]
         columns[f"fitted_{name}"] = fitted
     write_columns_csv(folder / "fit.csv", columns)
-    plot_fit(data, result, folder / "identify.png")
+    plot_fit(data.time_s, data.signals, result.fitted, {n: result.estimates[n] for n in result.names},
+             folder / "identify.png")
