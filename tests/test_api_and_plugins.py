@@ -164,6 +164,7 @@ def test_sweep_mixes_methods_and_factories_and_records(tmp_path):
     assert results[0].record(tmp_path / "one.rrd").is_file()
 
 
+@pytest.mark.slow
 def test_figures_are_matplotlib_figures():
     from matplotlib.figure import Figure
 

@@ -31,6 +31,7 @@ def _configs(duration_s=3.0):
                           "rig": rig, "controller": ctl, "noise": noise}) for m, road, rig, ctl, noise in MIXED]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("nthread", [0, 2])
 def test_batch_equals_single_runs_bit_for_bit(nthread):
     configs = _configs()

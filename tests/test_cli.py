@@ -69,6 +69,7 @@ def test_rerun_replaces_the_directory_whole(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
+@pytest.mark.slow
 def test_bench_json(tmp_path):
     proc = _process("bench", "--json", "--duration", "1", "--repeats", "1", "--batch-rigs", "4", "--batch-duration", "1",
                     "--small-batch-rigs", "3", "--env-rigs", "2", cwd=tmp_path)
@@ -81,6 +82,7 @@ def test_bench_json(tmp_path):
     assert result["physics_steps"] == 2000
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["3dof", "2dof"])
 @pytest.mark.parametrize("road", ["sine", "random"])
 def test_all_four_methods_from_the_command_line(tmp_path, plant, road):

@@ -173,6 +173,7 @@ def test_table_damping_is_what_makes_the_printed_sampled_design_stable():
     assert damped["3dof"]["spectral_radius"] < 0.99
 
 
+@pytest.mark.slow
 def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
     """The defaults must survive the ±20 % rigs of scripts/monte_carlo.toml: the 64 corners of the
     box of m1, m2, k1, k1', k2', K and 300 seeded draws inside it, each with its own design, have a

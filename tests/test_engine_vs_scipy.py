@@ -40,6 +40,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_mujoco_rig_matches_scipy_3dof(case, params):
     road, force_seed, c3 = CASES[case]
@@ -96,6 +97,7 @@ def _fit_phasor(t, x, freq_hz):
 FREQUENCIES_HZ = [0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0]
 
 
+@pytest.mark.slow
 def test_linear_regime_frequency_response_matches_transfer_function(params):
     # 0.5 % on amplitude, 0.005 rad on phase; the held road costs (ωh)²/24 ≈ 2e-4 at 20 Hz. After a
     # 2 s fade and 6 s to settle, the last 8 s measured 1.9e-4 and 1.3e-4 rad at worst (24 s runs: 1.6e-4).
@@ -121,6 +123,7 @@ def test_linear_regime_frequency_response_matches_transfer_function(params):
             assert phase_err < 5e-3, (f, name, phase_err)
 
 
+@pytest.mark.slow
 def test_reduced_2dof_model_against_3dof_rig(params):
     """m3's effect: the reduced model (eq. 5) neglects m3's inertia (table mode f3 ≈ 44 Hz): about
     1-2 % on every RMS row, on the sine and the random road. Bounded at 5 %; it must not vanish

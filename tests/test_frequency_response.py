@@ -13,6 +13,7 @@ from qcsim.studies import frequency
 FREQUENCIES = (0.7, 2.5, 4.0, 12.0)
 
 
+@pytest.mark.slow
 def test_model_and_engine_agree_for_C_and_B_in_the_linear_range():
     """1 % in magnitude and 2° in phase asked; measured 8e-5 and < 0.001° on 24 s runs (the road
     held at each physics step's midpoint costs (ωh)²/24). Here 16 s runs, fitted on the last 8 s."""
@@ -27,6 +28,7 @@ def test_model_and_engine_agree_for_C_and_B_in_the_linear_range():
     assert abs(doc["model"]["B"]["acc_z1"][at]) < 0.3 * abs(doc["model"]["C"]["acc_z1"][at])
 
 
+@pytest.mark.slow
 def test_command_line_writes_every_method_with_model_and_engine_rows(tmp_path, monkeypatch):
     for name, value in (("ENGINE_DURATION_S", 10.0), ("ENGINE_FIT_S", 4.0)):  # shorter stepped sines: the files are the point
         monkeypatch.setattr(frequency, name, value)

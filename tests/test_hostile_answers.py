@@ -254,6 +254,7 @@ def short_sines(monkeypatch):
         monkeypatch.setattr(frequency, name, value)
 
 
+@pytest.mark.slow
 def test_a_stepped_sine_that_diverges_is_named_marked_and_exits_1(tmp_path, short_sines):
     """0.5 m of road: C survives 1 Hz and diverges at 4 Hz. Before: `nan` printed, exit 0."""
     proc = run_cli("frequency-response", "--method", "C", "--amplitude", "0.5", "--frequencies", "4,1", "--out", "fr",
@@ -310,6 +311,7 @@ def recordings(tmp_path_factory):
     ("corrupt.rrd", ["Rerun's reader refuses this one"]),
     ("magic_only.rrd", ["too small"]),
 ])
+@pytest.mark.slow
 def test_a_broken_recording_is_one_line_before_any_viewer(recordings, monkeypatch, name, words):
     from qcsim.outputs import web_viewer
 
@@ -358,6 +360,7 @@ def test_a_good_recording_is_checked_fast_and_passed_as_an_absolute_path(recordi
 
 # ---------------------------------------------------------------- figures
 
+@pytest.mark.slow
 def test_figures_take_the_public_results_and_name_their_road():
     """Before: `qcsim.figures.time_response` needed `.run`, and titled a random road "(sine road)"."""
     runs = qcsim.run_batch([{"run": {"duration_s": 0.5, "transient_s": 0.1, "method": m},

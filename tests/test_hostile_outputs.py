@@ -164,6 +164,7 @@ def test_an_older_manifest_owns_nothing(written, tmp_path, capsys):
     assert tree_snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fail_at", [1, 3, 6])
 def test_a_move_that_fails_puts_every_file_back(written, tmp_path, capsys, monkeypatch, fail_at):
     before = tree_snapshot(tmp_path)
@@ -270,6 +271,7 @@ def _wait_for(condition, timeout_s=60):
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_kill_9_of_a_sweep_ends_its_workers_and_the_sweep_resumes(tmp_path):
     text = ('[base]\nrun = { duration_s = 2.0 }\n[grid]\n"run.method" = ["A", "B"]\n'
@@ -291,6 +293,7 @@ def test_kill_9_of_a_sweep_ends_its_workers_and_the_sweep_resumes(tmp_path):
     assert not [n for n in os.listdir(tmp_path / "out") if n.startswith(".qcsim-")]
 
 
+@pytest.mark.slow
 def test_two_sweeps_into_one_folder_one_gets_one_line(tmp_path):
     text = ('[base]\nrun = { duration_s = 4.0 }\n[grid]\n"run.method" = ["A", "B", "C", "D"]\n'
             '[random]\nsamples = 2\n"road.amplitude_m" = { uniform = [0.0005, 0.002] }\n[sweep]\nbatch_size = 1\n')
@@ -338,6 +341,7 @@ def test_a_manifest_that_breaks_a_parser_is_one_line(written, tmp_path, capsys, 
     _one_line(cap, MANIFEST)
 
 
+@pytest.mark.slow
 def test_a_manifest_of_deep_names_is_read_in_linear_time(written):
     record = {"size": 1, "sha256": "0" * 64}
     files = {"/".join(["d"] * 200 + [f"f{i}"]): record for i in range(5000)}
@@ -438,6 +442,7 @@ def test_an_early_signal_is_ctrl_c_too(tmp_path, delay_s):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_a_second_signal_cannot_cut_the_clean_up_short(tmp_path):
     text = '[base]\nrun = { duration_s = 2.0 }\n[grid]\n"run.method" = ["A", "B", "C", "D"]\n[sweep]\nbatch_size = 1\n'
     proc, args = _sweep_process(tmp_path, text, workers=2)

@@ -430,6 +430,7 @@ HANG = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 def test_ctrl_c_and_sigterm_end_a_controller_that_never_returns(tmp_path):
     """In subprocesses (the point is the signal): SIGINT while the controller loops in the loop's
     control thread, SIGTERM while it loops in reset() (the main thread); exit 130 within 2 s, one

@@ -24,6 +24,7 @@ def rig_runs():
     return dict(zip(keys, run_batch(configs, nthread=2)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("road", list(ROADS))
 def test_all_methods_run_20_s_without_diverging(rig_runs, road):
     for method in "ABCD":
@@ -34,16 +35,19 @@ def test_all_methods_run_20_s_without_diverging(rig_runs, road):
         assert len(result.trajectory.time_s) == 2001
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("road", list(ROADS))
 def test_sliding_mode_A_beats_passive_on_body_acceleration(rig_runs, road):
     assert rig_runs[road, "A"].metrics["rms"]["acc_z1"] < rig_runs[road, "C"].metrics["rms"]["acc_z1"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("road", list(ROADS))
 def test_lq_B_beats_passive_on_body_acceleration(rig_runs, road):
     assert rig_runs[road, "B"].metrics["rms"]["acc_z1"] < 0.6 * rig_runs[road, "C"].metrics["rms"]["acc_z1"]
 
 
+@pytest.mark.slow
 def test_controller_signals_are_recorded(rig_runs):
     columns = rig_runs["sine", "A"].trajectory.columns
     for name in ("s", "u_E_N", "w_hat_m", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s", "xhat_z2_m",

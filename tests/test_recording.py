@@ -138,6 +138,7 @@ def test_spawn_and_view_without_a_display_are_clear_errors(tmp_path):
     assert proc.returncode == 2 and "FILE" in proc.stderr
 
 
+@pytest.mark.slow
 def test_connect_streams_to_a_running_viewer_server(tmp_path):
     """A headless Rerun server on loopback (`rerun --save`) receives what --connect streams, and --rrd's
     file gets the same at the same time (a tee, not one sink replacing the other)."""

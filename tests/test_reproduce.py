@@ -46,6 +46,7 @@ def reproduction(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_every_file_is_written(reproduction):
     assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES | EXPLAIN_FILES
     # Provenance: each run's settings, which `qcsim run --config` accepts.
@@ -61,6 +62,7 @@ def test_every_file_is_written(reproduction):
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stem", ["table1_sine", "table2_random"])
 def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
     doc = json.loads((reproduction / f"{stem}.json").read_text())
@@ -85,6 +87,7 @@ def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
             assert rows[row, method]["paper"] == value and rows[row, method]["paper_label"] in ("Paper", "—")
 
 
+@pytest.mark.slow
 def test_one_recording_holds_every_run(reproduction):
     from rerun.chunk import RrdReader
 
@@ -97,6 +100,7 @@ def test_one_recording_holds_every_run(reproduction):
     assert len(reader.blueprints()) == 1
 
 
+@pytest.mark.slow
 def test_report_names_every_assumption_and_verdict(reproduction):
     report = (reproduction / "report.md").read_text()
     for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Table damping", "Method D's law",
@@ -111,6 +115,7 @@ def test_report_names_every_assumption_and_verdict(reproduction):
                                                 for d in ("continuous", "undamped_table")}
 
 
+@pytest.mark.slow
 def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
     """calibrate_amplitudes batches both roads' Brent steps together: the same amplitudes, bit for bit,
     as calibrating one road at a time; and an independent run at that amplitude hits the target."""
@@ -172,6 +177,7 @@ def test_verdict_rules_on_known_values():
     assert claims["A's u below B's on the random road"]
 
 
+@pytest.mark.slow
 def test_explain_writes_the_fit_the_ablation_and_the_verdicts(reproduction):
     doc = json.loads((reproduction / "explain.json").read_text())
     fit = doc["fit"]
@@ -188,6 +194,7 @@ def test_explain_writes_the_fit_the_ablation_and_the_verdicts(reproduction):
     assert doc["frequency_ratios"]["paper"]["acc_over_vel_rad_per_s"] == pytest.approx(1.74 / 7.87e-2)
 
 
+@pytest.mark.slow
 def test_report_says_what_it_would_take(reproduction):
     report = (reproduction / "report.md").read_text()
     section = report[report.index("## What it would take"):]
@@ -201,6 +208,7 @@ def test_report_says_what_it_would_take(reproduction):
     assert "A_against_B" in summary["explain"]
 
 
+@pytest.mark.slow
 def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(reproduction):
     rows = list(csv.DictReader((reproduction / "frequency_response.csv").open()))
     engine = [r for r in rows if r["source"] == "engine"]

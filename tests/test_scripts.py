@@ -13,6 +13,7 @@ def _main(name):
     return runpy.run_path(str(SCRIPTS / name), run_name="qcsim_script")["main"]
 
 
+@pytest.mark.slow
 def test_skyhook_beside_the_paper_methods(tmp_path, capsys):
     assert _main("skyhook_vs_paper.py")(["--out", str(tmp_path), "--quick"]) == 0
     table = (tmp_path / "reproduction" / "table1_sine.md").read_text()

@@ -46,6 +46,7 @@ def test_plan_expands_grid_times_samples_with_shared_draws(tmp_path):
     assert all(0.8 * 44.3 <= r["rig.m1_kg"] <= 1.2 * 44.3 for r in a_rows)
 
 
+@pytest.mark.slow
 def test_local_processes_and_dask_give_the_same_table(tmp_path):
     from dask.distributed import Client, LocalCluster
 
@@ -73,6 +74,7 @@ def _as_a_kill_leaves_it(folder, recorded_bytes: int):
     (folder / MANIFEST).write_text(json.dumps(manifest))
 
 
+@pytest.mark.slow
 def test_resume_skips_completed_rows(tmp_path, monkeypatch):
     import qcsim.studies.sweep.execute as sweep_mod
 
@@ -168,6 +170,7 @@ def test_invalid_sweep_files_fail_before_any_run(tmp_path, text, named):
         load_plan(_file(tmp_path, text))
 
 
+@pytest.mark.slow
 def test_cli_sweep_end_to_end(tmp_path):
     import subprocess
     import sys
@@ -181,6 +184,7 @@ def test_cli_sweep_end_to_end(tmp_path):
     assert summary["by_method"]["C"]["rms_u"]["worst"] == 0.0
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_completed_rows_and_resume_finishes(tmp_path):
     """SIGINT (Ctrl-C) to a running `qcsim sweep`: exit 130, completed batches kept, --resume completes."""
     import signal

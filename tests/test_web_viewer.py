@@ -105,6 +105,7 @@ def recording(tmp_path_factory):
     return tmp / "bc.rrd"
 
 
+@pytest.mark.slow
 def test_view_web_serves_the_page_and_the_recording(recording, tmp_path):
     with _serving(["view", "--web", str(recording)], tmp_path) as (proc, url, _):
         web_port, grpc_port = _ports(url)
@@ -115,6 +116,7 @@ def test_view_web_serves_the_page_and_the_recording(recording, tmp_path):
     assert not _listens(web_port) and not _listens(grpc_port)  # nothing outlives qcsim
 
 
+@pytest.mark.slow
 def test_run_serve_web_streams_the_run_and_writes_its_outputs(tmp_path):
     args = ["run", "--method", "C", "--duration", "1", "--transient", "0.5", "--out", "out", "--serve-web"]
     with _serving(args, tmp_path) as (proc, url, _):
