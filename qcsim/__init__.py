@@ -8,7 +8,11 @@ own is a factory (see `Controller`, `Measurement` and `PlantDescription`).
 Packages by layer: qcsim.rig (the rig and its physics), qcsim.sim (one run and batches),
 qcsim.studies (reproduction, tuning, sweeps, benchmark), qcsim.outputs (files, figures,
 recordings), qcsim.controllers (the control laws; the repository's controllers/ folder), and
-qcsim.cli on top.
+qcsim.cli on top. Imports run one way, bottom to top: errors, lifetime and _version; then
+controllers and outputs side by side (neither imports the other, nor anything above: the
+controllers are pure numpy, the writers take plain data); rig; sim; gym; studies; api; cli and
+this package's lazy names. tests/test_import_graph.py reads the graph from the source and holds
+it to that order, with no circle.
 """
 
 from qcsim._version import __version__
