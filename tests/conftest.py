@@ -1,7 +1,6 @@
 import hashlib
 import os
 
-import numpy as np
 import pytest
 
 from qcsim.controllers.replay import ReplayController
