@@ -8,8 +8,7 @@ import json
 
 import pytest
 
-from conftest import run_cli
-from qcsim.studies import frequency, paper
+from qcsim.studies import paper
 from qcsim.studies.reproduce import explain as explain_mod
 from qcsim.studies.calibrate import calibrate_amplitude
 from qcsim.sim.config import build_config
@@ -32,21 +31,22 @@ EXPLAIN_FILES = {"explain.json", "frequency_response.csv", "frequency_response.j
 
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
+    """`qcsim reproduce --explain --duration 2 --transient 0.5 --tune-evals 1`, through the function
+    the command calls, with three variants of the ten, one fit iteration and the engine's stepped
+    sines at two frequencies, 10 s each, fitted over the last 4 s: the same code, fewer runs."""
+    from qcsim.studies.reproduce import reproduce
+
     out = tmp_path_factory.mktemp("rep") / "reproduce"
-    variants = {k: explain_mod.VARIANTS[k] for k in ("default", "no delay", "pole friction 5 N")}
-    full = explain_mod.explain
-    with pytest.MonkeyPatch.context() as mp:  # three variants of the ten, one fit iteration: the same code, fewer runs
-        mp.setattr(explain_mod, "VARIANTS", variants)
-        mp.setattr(explain_mod, "explain", lambda *a, **k: full(*a, **{**k, "fit_iterations": 1}))
-        # the engine's stepped sines at two frequencies, 10 s each, fitted over the last 4 s
-        for name, value in (("FREQUENCIES_HZ", (4.0, 12.0)), ("ENGINE_DURATION_S", 10.0), ("ENGINE_FIT_S", 4.0)):
-            mp.setattr(frequency, name, value)
-        proc = run_cli("reproduce", "--explain", "--out", out, "--duration", "2", "--transient", "0.5",
-                       "--tune-evals", "1", cwd=out.parent)
-    assert proc.returncode == 0, proc.stderr
+    summary = reproduce(out, duration_s=2.0, transient_s=0.5, tune_evals=1, explain=True, fit_iterations=1,
+                        variants=("default", "no delay", "pole friction 5 N"), frequencies_hz=(4.0, 12.0),
+                        engine_duration_s=10.0, engine_fit_s=4.0,
+                        command_line=["reproduce", "--explain", "--out", str(out), "--duration", "2",
+                                      "--transient", "0.5", "--tune-evals", "1"])
+    assert summary["verdicts"], summary
     return out
 
 
+@pytest.mark.slow
 def test_every_file_is_written(reproduction):
     assert {p.name for p in reproduction.iterdir()} == EXPECTED_FILES | EXPLAIN_FILES
     # Provenance: each run's settings, which `qcsim run --config` accepts.
@@ -62,6 +62,7 @@ def test_every_file_is_written(reproduction):
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stem", ["table1_sine", "table2_random"])
 def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
     doc = json.loads((reproduction / f"{stem}.json").read_text())
@@ -86,6 +87,7 @@ def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
             assert rows[row, method]["paper"] == value and rows[row, method]["paper_label"] in ("Paper", "—")
 
 
+@pytest.mark.slow
 def test_one_recording_holds_every_run(reproduction):
     from rerun.chunk import RrdReader
 
@@ -98,6 +100,7 @@ def test_one_recording_holds_every_run(reproduction):
     assert len(reader.blueprints()) == 1
 
 
+@pytest.mark.slow
 def test_report_names_every_assumption_and_verdict(reproduction):
     report = (reproduction / "report.md").read_text()
     for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Table damping", "Method D's law",
@@ -112,6 +115,7 @@ def test_report_names_every_assumption_and_verdict(reproduction):
                                                 for d in ("continuous", "undamped_table")}
 
 
+@pytest.mark.slow
 def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
     """calibrate_amplitudes batches both roads' Brent steps together: the same amplitudes, bit for bit,
     as calibrating one road at a time; and an independent run at that amplitude hits the target."""
@@ -173,6 +177,7 @@ def test_verdict_rules_on_known_values():
     assert claims["A's u below B's on the random road"]
 
 
+@pytest.mark.slow
 def test_explain_writes_the_fit_the_ablation_and_the_verdicts(reproduction):
     doc = json.loads((reproduction / "explain.json").read_text())
     fit = doc["fit"]
@@ -189,6 +194,7 @@ def test_explain_writes_the_fit_the_ablation_and_the_verdicts(reproduction):
     assert doc["frequency_ratios"]["paper"]["acc_over_vel_rad_per_s"] == pytest.approx(1.74 / 7.87e-2)
 
 
+@pytest.mark.slow
 def test_report_says_what_it_would_take(reproduction):
     report = (reproduction / "report.md").read_text()
     section = report[report.index("## What it would take"):]
@@ -202,6 +208,7 @@ def test_report_says_what_it_would_take(reproduction):
     assert "A_against_B" in summary["explain"]
 
 
+@pytest.mark.slow
 def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(reproduction):
     rows = list(csv.DictReader((reproduction / "frequency_response.csv").open()))
     engine = [r for r in rows if r["source"] == "engine"]
