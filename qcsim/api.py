@@ -3,7 +3,7 @@
 Settings are given as the tables of a `qcsim run --config` file (a dict such as
 {"run": {"method": "B"}, "road": {"kind": "sine"}}), a path to such a TOML file, or a
 `RunConfig`. A run through the API and `qcsim run` with the same settings give the same numbers,
-bit for bit: both go through `qcsim.sim.experiments.run`.
+bit for bit: both go through `qcsim.sim.batch.run`.
 
 Every function checks all its arguments before it runs or writes anything, the settings through
 the one check of the command line (`qcsim.sim.config.build_config` and `RunConfig`): a bad one is
@@ -34,7 +34,7 @@ class Result:
         names: time_s, acc_z1_m_per_s2, z1_m, u_applied_N, ... and the controller's signals).
       psd: (frequency_Hz, psd_acc_z1_m2_per_s4_per_Hz) of the body acceleration over the metrics
         window (Welch), or () if the run diverged.
-      run: the underlying `qcsim.sim.experiments.RunResult`.
+      run: the underlying `qcsim.sim.results.RunResult`.
     """
 
     run: object
@@ -62,7 +62,7 @@ class Result:
     def save(self, out_dir) -> pathlib.Path:
         """Write the files of `qcsim run --out DIR` (metrics.json, trajectory.csv, psd.csv, settings.toml)
         into a new, empty or qcsim-written folder, atomically; returns the folder."""
-        from qcsim.sim.experiments import write_run
+        from qcsim.outputs.run_files import write_run
 
         write_run(self.run, out_dir)
         return pathlib.Path(out_dir).resolve()
@@ -115,7 +115,7 @@ def run(settings=None, *, controller=None) -> Result:
         >>> result = qcsim.run({"run": {"method": "B", "duration_s": 10}})
         >>> result.metrics["rms"]["acc_z1"], result.trajectory["acc_z1_m_per_s2"]
     """
-    from qcsim.sim.experiments import run as run_one
+    from qcsim.sim.batch import run as run_one
 
     return Result(run_one(config(settings, controller=controller)))
 
@@ -169,8 +169,7 @@ def record(results, path) -> pathlib.Path:
     """Save runs (a Result or a list of them) side by side as one Rerun recording (.rrd), as `qcsim
     run --rrd` does."""
     from qcsim.outputs.folders import check_output_file, output_file
-    from qcsim.outputs.recording import Recording
-    from qcsim.sim.experiments import record as record_runs
+    from qcsim.outputs.recording import Recording, record as record_runs
 
     results = [results] if isinstance(results, Result) else results
     if not isinstance(results, (list, tuple)) or not results or not all(isinstance(r, Result) for r in results):

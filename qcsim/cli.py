@@ -279,8 +279,9 @@ def _required(cls, field: str) -> bool:
 
 def _cmd_run(args) -> int:
     from qcsim.sim.config import build_config, load_toml, warnings_for
-    from qcsim.sim.experiments import RUN_FILES, record, run, write_run_files
     from qcsim.outputs.folders import check_output_dir, check_output_file, output_dir, output_file
+    from qcsim.outputs.run_files import RUN_FILES, write_run_files
+    from qcsim.sim.batch import run
 
     file_data = load_toml(args.config) if args.config else {}
     file_road = file_data.pop("road", {})
@@ -326,7 +327,7 @@ def _cmd_run(args) -> int:
                 for result in results:
                     write_run_files(result, tmp if len(results) == 1 else tmp / result.config.label)
                 if args.rrd or args.spawn or urls:
-                    from qcsim.outputs.recording import Recording
+                    from qcsim.outputs.recording import Recording, record
 
                     path = None if rrd is None else (tmp / rrd.inside if rrd.inside else rrd_tmp)
                     if path is not None:

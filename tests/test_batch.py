@@ -10,7 +10,7 @@ import pytest
 from qcsim.sim.batch import run_batch
 from qcsim.sim.config import build_config
 from qcsim.errors import QcsimInputError
-from qcsim.sim.experiments import run
+from qcsim.sim.batch import run
 
 NOISE = {"pos_m": 1e-5, "vel_m_per_s": 1e-4, "acc_m_per_s2": 1e-2, "force_N": 0.5, "seed": 3}
 # (method, road, rig, controller, sensor noise)

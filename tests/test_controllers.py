@@ -14,7 +14,7 @@ from qcsim.controllers.design_model import RELATIVE, relative_model
 from qcsim.controllers.predictor import Predictor
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.rig.equations import CostWeights, linear_3dof_matrices
-from qcsim.sim.experiments import plant_description
+from qcsim.sim.design import plant_description
 from qcsim.rig.params import RigParameters
 
 PARAMS = RigParameters.default()
@@ -132,7 +132,7 @@ def test_sliding_condition_on_the_nominal_linear_plant(paper_plant):
 def test_method_A_bound_and_delay():
     """|u| ≤ u_s*(|u_E| + ε) every tick, and u is applied exactly d after it is computed."""
     from qcsim.sim.config import ControlConfig
-    from qcsim.sim.experiments import make_controller
+    from qcsim.sim.design import make_controller
     from qcsim.rig.simulators import MujocoPlant
     from qcsim.rig.roads import SineRoad
     from qcsim.sim.simulation import simulate
@@ -161,7 +161,7 @@ def test_table_damping_is_what_makes_the_printed_sampled_design_stable():
     the Assumed 3 % (c3 = 47.8 N s/m, the default) the table mode no longer limits it and the
     3-DOF loop's radius is the reduced model's (0.985), which has no m3."""
     from qcsim.sim.config import ControlConfig
-    from qcsim.sim.experiments import stability_report
+    from qcsim.sim.design import stability_report
 
     assert PARAMS.c3_table_Ns_per_m == 47.8
     damped = stability_report(PARAMS, ControlConfig())["discrete"]
@@ -180,7 +180,7 @@ def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
     import itertools
 
     from qcsim.sim.config import ControlConfig
-    from qcsim.sim.experiments import stability_report
+    from qcsim.sim.design import stability_report
 
     names = ("m1_kg", "m2_kg", "k1_N_per_m", "k1_bump_N_per_m", "k2_tire_N_per_m", "K_support_N_per_m")
     factors = list(itertools.product((0.8, 1.2), repeat=len(names)))
@@ -241,7 +241,7 @@ def test_default_design_is_the_printed_r_with_the_sampled_data_design():
     """Defaults: r = 1e-8 as printed, the sampled-data design (Assumed), stable on the reduced and
     3-DOF loops; eq. 10's continuous design at the same r is unstable on both (its pole near −233 rad/s cannot be sampled at 0.01 s)."""
     from qcsim.sim.config import ControlConfig
-    from qcsim.sim.experiments import stability_report
+    from qcsim.sim.design import stability_report
 
     default = ControlConfig()
     assert default.design == "discrete" and default.design_r == default.weights.r == 1e-8

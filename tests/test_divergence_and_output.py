@@ -6,7 +6,8 @@ import json
 import pytest
 
 from qcsim.sim.config import RunConfig
-from qcsim.sim.experiments import RunResult, write_run
+from qcsim.outputs.run_files import write_run
+from qcsim.sim.results import RunResult
 from qcsim.sim.metrics import compute_metrics
 from qcsim.outputs.folders import check_output_dir, output_dir
 from qcsim.rig.params import RigParameters

@@ -17,7 +17,8 @@ from conftest import tree_snapshot
 from qcsim.cli import main
 from qcsim.errors import QcsimInputError
 from qcsim.rig.params import RigParameters
-from qcsim.sim.config import RunConfig, to_toml
+from qcsim.outputs.toml_writer import to_toml
+from qcsim.sim.config import RunConfig
 
 RUN = {"duration_s": 1.0}
 

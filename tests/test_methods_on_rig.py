@@ -11,7 +11,7 @@ import pytest
 
 from qcsim.sim.config import build_config
 from qcsim.sim.batch import run_batch
-from qcsim.sim.experiments import run
+from qcsim.sim.batch import run
 
 ROADS = {"sine": {"kind": "sine", "amplitude_m": 2e-3}, "random": {"kind": "random", "rms_m": 1e-3}}
 

@@ -14,7 +14,8 @@ from rerun.chunk import RrdReader
 from conftest import run_cli
 
 from qcsim.sim.config import build_config
-from qcsim.sim.experiments import record, run
+from qcsim.outputs.recording import record
+from qcsim.sim.batch import run
 from qcsim.outputs.recording import (DISPLACEMENT_SCALE, METHOD_SPACING_M, PSD_FLOOR_M2_PER_S4_PER_HZ, PSD_MAX_HZ,
                                      SERIES, Recording)
 

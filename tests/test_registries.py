@@ -30,7 +30,7 @@ def test_every_consumer_reads_the_method_table():
 def test_each_method_builds_its_law():
     from qcsim.controllers import PassiveController
     from qcsim.controllers import laws
-    from qcsim.sim.experiments import make_controller
+    from qcsim.sim.design import make_controller
 
     config = RunConfig(duration_s=1.0)
     for letter, method in METHODS.items():
@@ -93,7 +93,7 @@ def test_a_new_road_kind_is_one_class(monkeypatch):
 
 
 def test_metric_table_is_the_one_list():
-    from qcsim.outputs.recording import _metric_rows
+    from qcsim.sim.results import metric_rows as _metric_rows
     from qcsim.studies.reproduce.tables import ROW_METRICS
     from qcsim.studies.sweep import RESULT_FIELDS
 
@@ -102,7 +102,7 @@ def test_metric_table_is_the_one_list():
     assert RESULT_FIELDS[3:] == tuple(m.name for m in metrics_mod.BRIEF_METRICS)
     assert set(ROW_METRICS.values()) <= set(names)
     config = build_config({"run": {"duration_s": 1.0, "transient_s": 0.2}, "road": {"kind": "bump", "start_s": 0.3}})
-    from qcsim.sim.experiments import run
+    from qcsim.sim.batch import run
 
     m = run(config).metrics
     rows = [row[0] for row in _metric_rows(m)]

@@ -13,7 +13,7 @@ from qcsim.studies import frequency, paper
 from qcsim.studies.reproduce import explain as explain_mod
 from qcsim.studies.calibrate import calibrate_amplitude
 from qcsim.sim.config import build_config
-from qcsim.sim.experiments import run
+from qcsim.sim.batch import run
 from qcsim.studies.tune import tune_sliding
 
 EXPECTED_FILES = {"table1_sine.md", "table1_sine.csv", "table1_sine.json", "table2_random.md", "table2_random.csv",

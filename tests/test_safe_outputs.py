@@ -10,7 +10,8 @@ import os
 import numpy as np
 import pytest
 
-import qcsim.sim.experiments as experiments
+import qcsim.outputs.run_files as run_files
+import qcsim.sim.batch as batch
 import qcsim.outputs.folders as output
 from qcsim.cli import main
 from qcsim.outputs.folders import LOCK, MANIFEST, read_manifest
@@ -37,7 +38,7 @@ def test_own_folder_keeps_the_users_files_and_replaces_only_qcsims(tmp_path, mon
     # From one method to several: qcsim's old files go, the user's stay, nothing temporary is left.
     assert _run(capsys, "run", "--method", "B,C", *SHORT, "--out", "out")[0] == 0
     assert _tree(tmp_path) == sorted(["out/my_notes.md", f"out/{MANIFEST}", f"out/{LOCK}",
-                                      *[f"out/{m}/{f}" for m in "BC" for f in experiments.RUN_FILES]])
+                                      *[f"out/{m}/{f}" for m in "BC" for f in run_files.RUN_FILES]])
     manifest = read_manifest(tmp_path / "out")
     assert manifest["complete"] and manifest["command"] == "run" and "my_notes.md" not in manifest["files"]
     assert set(manifest["versions"]) == {"qcsim", "mujoco", "numpy", "scipy", "python"}
@@ -59,7 +60,7 @@ def test_recording_inside_the_output_folder_is_one_of_its_files(tmp_path, monkey
         assert _run(capsys, "run", *SHORT, "--out", "out", "--rrd", "out/run.rrd")[0] == 0
     assert "run.rrd" in read_manifest(tmp_path / "out")["files"]
     assert output.is_qcsim_recording(tmp_path / "out" / "run.rrd")
-    assert _tree(tmp_path) == sorted([f"out/{f}" for f in (*experiments.RUN_FILES, MANIFEST, LOCK, "run.rrd")])
+    assert _tree(tmp_path) == sorted([f"out/{f}" for f in (*run_files.RUN_FILES, MANIFEST, LOCK, "run.rrd")])
 
 
 def test_recording_outside_may_replace_only_a_qcsim_recording(tmp_path, monkeypatch, capsys):
@@ -79,7 +80,7 @@ def test_failed_writing_commits_neither_outputs_nor_recording(tmp_path, monkeypa
         (folder / "metrics.json").write_text("{")
         raise OSError(28, "No space left on device", str(folder / "trajectory.csv"))
 
-    monkeypatch.setattr(experiments, "write_run_files", broken)
+    monkeypatch.setattr(run_files, "write_run_files", broken)
     code, cap = _run(capsys, "run", *SHORT, "--out", "deep/er/out", "--rrd", "rec/r.rrd")
     assert code == 2 and "No space left" in cap.err and len(cap.err.strip().splitlines()) == 1
     assert "Traceback" not in cap.err and list(tmp_path.iterdir()) == []  # no folder made, no temporary left
@@ -95,7 +96,7 @@ def test_ctrl_c_in_run_exits_130_and_leaves_the_folder_as_it_was(tmp_path, monke
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(experiments, "run" if stage == "while simulating" else "write_run_files", interrupted)
+    monkeypatch.setattr(*((batch, "run") if stage == "while simulating" else (run_files, "write_run_files")), interrupted)
     code, cap = _run(capsys, "run", *SHORT, "--amplitude", "0.003", "--out", "out")
     assert code == 130 and cap.err.strip().splitlines() == ["qcsim: interrupted; nothing half-written was left"]
     assert {p: (tmp_path / p).read_bytes() for p in _tree(tmp_path)} == before

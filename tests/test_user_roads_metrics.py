@@ -12,8 +12,9 @@ import pytest
 import qcsim
 from conftest import run_cli
 from qcsim.errors import QcsimInputError
-from qcsim.sim.config import build_config, load_toml, settings_tables, to_toml
-from qcsim.sim.experiments import run
+from qcsim.outputs.toml_writer import to_toml
+from qcsim.sim.config import build_config, load_toml, settings_tables
+from qcsim.sim.batch import run
 
 RUN = {"duration_s": 1.0, "transient_s": 0.3}
 USER_CODE = '''
@@ -150,7 +151,7 @@ def test_a_sweep_writes_user_metrics_as_columns_and_summarises_them(tmp_path, mi
 
 
 def test_the_recording_table_shows_user_metrics():
-    from qcsim.outputs.recording import _metric_rows
+    from qcsim.sim.results import metric_rows as _metric_rows
 
     m = run(build_config({"run": RUN})).metrics
     rows = _metric_rows({**m, "extra": {"mine": 1.5}})

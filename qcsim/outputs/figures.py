@@ -7,7 +7,7 @@ it (the same name). Legends sit outside the axes, off the data.
   Fig. 4 / 7: the road w against the observer's estimate ŵ (Method A)
 
 Each takes the runs as `qcsim.api.Result`s (what qcsim.run and qcsim.run_batch return) or as the
-internal `qcsim.sim.experiments.RunResult`s, and titles them with the road they ran on, its kind
+internal `qcsim.sim.results.RunResult`s, and titles them with the road they ran on, its kind
 and settings from the runs' own configs (road_label); a run that diverged says so in the legend.
 """
 

@@ -146,8 +146,9 @@ def log_static_rig(rec, geometry, n_methods: int, prefix: str = "") -> None:
 
 
 def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, psd, prefix: str = "",
-            n_methods: int = 1) -> None:
-    """Send one run's whole trajectory as columns, then its PSD and metrics table, under prefix + method.
+            n_methods: int = 1, rows=()) -> None:
+    """Send one run's whole trajectory as columns, then its PSD and metrics table (`rows`: its
+    (name, unit, value text) rows, qcsim.sim.results.metric_rows), under prefix + method.
 
     The PSD bars of the `n_methods` runs of a recording stand side by side within each frequency bin
     (run `index` in its own slot of the bin), so no method's bars hide another's."""
@@ -209,7 +210,7 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
         left = freq[shown] - 0.45 * bin_Hz + index * slot_Hz
         rec.log(f"{root}/psd/acc_z1", rr.BarChart(psd_decibels(density[shown]), abscissa=left + 0.5 * slot_Hz,
                                                     color=color, widths=np.full(len(left), slot_Hz)), static=True)
-    rec.log(f"{root}/metrics", rr.TextDocument(metrics_markdown(method, metrics), media_type="text/markdown"),
+    rec.log(f"{root}/metrics", rr.TextDocument(metrics_markdown(method, metrics, rows), media_type="text/markdown"),
             static=True)
 
 
@@ -221,35 +222,24 @@ def psd_decibels(density):
 
 
 def metrics_table_markdown(runs) -> str:
-    """The metrics of several runs as one Markdown table, a column per method (SI units): all of it
-    fits one view, where a tab per method showed one method at a time."""
-    rows = [_metric_rows(metrics) for _, metrics in runs]
-    lines = ["| metric | unit | " + " | ".join(label for label, _ in runs) + " |",
+    """The metrics of several (label, metrics, rows) runs as one Markdown table, a column per method
+    (SI units; `rows`: the run's (name, unit, value text) rows, qcsim.sim.results.metric_rows): all
+    of it fits one view, where a tab per method showed one method at a time."""
+    rows = [r for _, _, r in runs]
+    lines = ["| metric | unit | " + " | ".join(label for label, _, _ in runs) + " |",
              "|---|---|" + "---|" * len(runs)]
     for i, (name, unit, _) in enumerate(rows[0]):
         lines.append(f"| {name} | {unit} | " + " | ".join(r[i][2] if i < len(r) else "—" for r in rows) + " |")
     first = runs[0][1]
     lines.append(f"\nwindow {first['window_s'][0]}–{first['window_s'][1]} s; diverged: "
-                 + ", ".join(f"{label} {metrics['diverged']}" for label, metrics in runs))
+                 + ", ".join(f"{label} {metrics['diverged']}" for label, metrics, _ in runs))
     return "\n".join(lines)
 
 
-def _metric_rows(metrics: dict) -> list[tuple[str, str, str]]:
-    """(name, unit, value text) of one run's metrics: every metric of qcsim.sim.metrics.METRICS the
-    run has (a mean metric always, "diverged" if it diverged; ISO 2631-1 and an event's where
-    computed), then a user's metrics (`extra`)."""
-    from qcsim.sim.metrics import MEAN_METRICS, METRICS, value_text
-
-    rows = [(m.label, m.unit, value_text(m.value(metrics))) for m in METRICS
-            if m in MEAN_METRICS or m.value(metrics) is not None]
-    rows += [(name, "", value_text(value)) for name, value in (metrics.get("extra") or {}).items()]
-    return rows
-
-
-def metrics_markdown(method: str, metrics: dict) -> str:
-    """The metrics of one run as a Markdown table (SI units)."""
+def metrics_markdown(method: str, metrics: dict, rows) -> str:
+    """The metrics of one run as a Markdown table (SI units; `rows` as in metrics_table_markdown)."""
     lines = [f"### Method {method}", "", "| metric | value | unit |", "|---|---|---|"]
-    lines += [f"| {name} | {value} | {unit} |" for name, unit, value in _metric_rows(metrics)]
+    lines += [f"| {name} | {value} | {unit} |" for name, unit, value in rows]
     lines.append(f"\nwindow {metrics['window_s'][0]}–{metrics['window_s'][1]} s; diverged: {metrics['diverged']}")
     return "\n".join(lines)
 
@@ -301,15 +291,31 @@ def blueprint(groups) -> rrb.Blueprint:
 
 
 def record_runs(rec, runs, geometry, *, prefix: str = "", send_blueprint: bool = True) -> None:
-    """Log several (method, trajectory, metrics, psd) runs side by side under `prefix`, and their
-    metrics as one table at `prefix`metrics."""
+    """Log several (method, trajectory, metrics, psd, rows) runs side by side under `prefix`, and
+    their metrics as one table at `prefix`metrics (`rows`: the run's metrics table rows,
+    qcsim.sim.results.metric_rows: the caller's, so that this module needs nothing of qcsim.sim)."""
     log_static_rig(rec, geometry, len(runs), prefix)
-    for index, (method, trajectory, metrics, psd) in enumerate(runs):
-        log_run(rec, method, index, trajectory, geometry, metrics, psd, prefix, n_methods=len(runs))
-    rec.log(f"{prefix}metrics", rr.TextDocument(metrics_table_markdown([(r[0], r[2]) for r in runs]),
+    for index, (method, trajectory, metrics, psd, rows) in enumerate(runs):
+        log_run(rec, method, index, trajectory, geometry, metrics, psd, prefix, n_methods=len(runs), rows=rows)
+    rec.log(f"{prefix}metrics", rr.TextDocument(metrics_table_markdown([(r[0], r[2], r[4]) for r in runs]),
                                                 media_type="text/markdown"), static=True)
     if send_blueprint:
         rec.send_blueprint(blueprint([(prefix, [r[0] for r in runs])]))
+
+
+def record(groups: dict, recording: Recording) -> None:
+    """Log finished runs (qcsim.sim.results.RunResult) side by side into an open Recording:
+    {prefix: [results]}, one blueprint tab per prefix ("" for a single group)."""
+    first = next(iter(groups.values()))[0]
+    geometry = first.geometry
+    if geometry is None:  # a run without a compiled rig (the 2-DOF model): the MJCF's
+        from qcsim.rig.model import build_model, rig_geometry
+
+        geometry = rig_geometry(build_model(first.params))
+    for prefix, results in groups.items():
+        runs = [(r.config.label, r.trajectory, r.metrics, r.psd, r.metric_rows()) for r in results]
+        record_runs(recording.stream, runs, geometry, prefix=prefix, send_blueprint=False)
+    recording.stream.send_blueprint(blueprint([(p, [r.config.label for r in rs]) for p, rs in groups.items()]))
 
 
 # Run in a child Python by check_recording_file: Rerun's reader (rerun_bindings.RrdReaderInternal,

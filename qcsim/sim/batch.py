@@ -1,5 +1,5 @@
 """Configured runs through the one engine: N runs on the 3-DOF rig stepped together (`run_batch`);
-a single run is N = 1 (`qcsim.sim.experiments.run`), and the 2-DOF model runs through the same loop.
+a single run is N = 1 (`run`), and the 2-DOF model runs through the same loop.
 
 Each control tick: the N controllers are one array computation (`qcsim.controllers.pipeline`), then the
 physics of all N rigs advances one control period in MuJoCo's C code (`mujoco.rollout`, threads
@@ -36,7 +36,8 @@ from qcsim.sim import metrics as metrics_mod
 from qcsim.sim import plugins
 from qcsim.sim.config import RunConfig
 from qcsim.errors import QcsimInputError
-from qcsim.sim.experiments import RunResult, plant_description, solve_design, stability_report
+from qcsim.sim.design import plant_description, solve_design, stability_report
+from qcsim.sim.results import RunResult
 from qcsim.rig.model import build_model, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.simulation import Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
@@ -120,7 +121,7 @@ def _kind(config) -> str:
 
 def run_configs(configs, plant, *, stability: bool = False, record: bool = True) -> list[RunResult]:
     """Run `configs` (of one kind: paper methods, or one user SPEC) on `plant` (MujocoRigs of
-    their rigs, or a one-rig ScipyPlant) through the one loop; what `qcsim.sim.experiments.run`
+    their rigs, or a one-rig ScipyPlant) through the one loop; what `run`
     returns for each (with Trajectory.physics if the plant traced its physics steps)."""
     params = plant.params_list
     dt = params[0].control_period_s
@@ -165,7 +166,7 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True)
 def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: bool = True,
               physics_span_s: tuple[float, float] | None = None) -> list[RunResult]:
     """Run every config together on the MuJoCo rig (one MujocoRigs of N rigs); returns what
-    `qcsim.sim.experiments.run` returns for each.
+    `run` returns for each.
 
     stability: also compute each rig's LQ stability report (a few ms per rig; `run` always does).
     record: keep every sampled signal (trajectories, PSD); False keeps only the metrics' sums.
@@ -185,3 +186,13 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
         for k, result in zip(members, run_configs(group, plant, stability=stability, record=record)):
             results[k] = result
     return results
+
+
+def run(config: RunConfig) -> RunResult:
+    """Simulate one configured run and compute its metrics (nothing written): the one engine and
+    loop of batches, with one rig (the 2-DOF model on scipy's integrator, ScipyPlant)."""
+    from qcsim.rig.simulators import ScipyPlant
+
+    if config.plant == "3dof":
+        return run_batch([config], stability=True)[0]
+    return run_configs([config], ScipyPlant(config.rig, config.make_road(), dof=2), stability=True)[0]

@@ -32,6 +32,7 @@ from qcsim.outputs.recording import Recording, record_runs
 from qcsim.rig.params import RigParameters
 from qcsim.rig.simulators import MujocoPlant, ScipyPlant
 from qcsim.rig.roads import SineRoad
+from qcsim.sim.results import metric_rows
 from qcsim.sim.simulation import simulate
 
 
@@ -74,8 +75,9 @@ def run_benchmark(*, duration_s: float = 20.0, repeats: int = 3, progress=None) 
         trajectory = simulate(plant, PassiveController(), duration_s=duration_s)
         window = (min(5.0, duration_s / 2), duration_s)
         rec = Recording(rrd_path=os.path.join(tmpdir, "bench.rrd"))
-        record_runs(rec.stream, [("C", trajectory, compute_metrics(trajectory, window),
-                                  acceleration_psd(trajectory, window))], geometry)
+        metrics = compute_metrics(trajectory, window)
+        record_runs(rec.stream, [("C", trajectory, metrics, acceleration_psd(trajectory, window), metric_rows(metrics))],
+                    geometry)
         rec.close()
 
     contenders = {
@@ -171,7 +173,7 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     """
     from qcsim.sim.batch import run_batch
     from qcsim.sim.config import build_config
-    from qcsim.sim.experiments import run
+    from qcsim.sim.batch import run
     from qcsim.rig.model import build_model
 
     progress = progress or _NoProgress()

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 from qcsim.errors import QcsimInputError
 from qcsim.rig.roads import ROADS
 from qcsim.sim.config import RunConfig
-from qcsim.sim.experiments import run
+from qcsim.sim.batch import run
 
 # Each road kind's amplitude setting (its class's `amplitude_setting`, qcsim.rig.roads).
 AMPLITUDE_FIELD = {kind: cls.amplitude_setting for kind, cls in ROADS.items() if cls.amplitude_setting}
@@ -36,7 +36,7 @@ class Calibration:
 def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float = 1e-4, evaluate=None) -> Calibration:
     """Amplitude (sine amplitude or random RMS, m) at which Method C reaches `target_acc_rms`.
 
-    evaluate: config -> metrics dict (default: one `qcsim.sim.experiments.run`); `calibrate_amplitudes`
+    evaluate: config -> metrics dict (default: one `qcsim.sim.batch.run`); `calibrate_amplitudes`
     passes one that batches several calibrations' runs together.
     """
     evaluate = evaluate or (lambda c: run(c).metrics)

@@ -36,7 +36,7 @@ CURVE_HZ = np.geomspace(0.5, 20.0, 240)  # the model's curves in figures
 
 def _sampled_loop(params, config):
     """(A, b, Φ, b_w, M, applied_row) of the sampled loop of `config`'s method (B or C) on `params`."""
-    from qcsim.sim.experiments import plant_description, solve_design
+    from qcsim.sim.design import plant_description, solve_design
 
     A, b, C = linear_3dof_matrices(params)
     b_w = np.zeros(len(A))

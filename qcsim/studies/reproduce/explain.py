@@ -71,7 +71,7 @@ def _road(name: str, amplitude: float) -> dict:
 def _run_all(tables_list, *, record: bool):
     """Configs (as tables) run in as few batches as their timing allows; 2-DOF runs one by one."""
     from qcsim.sim.batch import run_batch
-    from qcsim.sim.experiments import run
+    from qcsim.sim.batch import run
 
     configs = [build_config(t) for t in tables_list]
     results = [None] * len(configs)

@@ -23,10 +23,10 @@ from tqdm import tqdm
 from qcsim.outputs import figures
 from qcsim.lifetime import signals_held
 from qcsim.outputs.folders import check_output_dir, output_dir, write_json
-from qcsim.outputs.recording import Recording
+from qcsim.outputs.recording import Recording, record
 from qcsim.sim.batch import run_batch
-from qcsim.sim.config import METHODS, build_config, settings_tables, to_toml
-from qcsim.sim.experiments import record
+from qcsim.sim.config import METHODS, build_config, settings_tables
+from qcsim.outputs.toml_writer import to_toml
 from qcsim.studies.calibrate import AMPLITUDE_FIELD, calibrate_amplitudes
 from qcsim.studies.reproduce.claims import observer_phase, verdicts
 from qcsim.studies.reproduce.report import report_markdown

@@ -15,7 +15,8 @@ from qcsim.lifetime import signals_held, worker_started
 from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
 from qcsim.sim.metrics import BRIEF_METRICS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for
-from qcsim.studies.sweep.summary import _write_parquet, plot_distributions, summarise, valid_rows
+from qcsim.outputs.tables import write_parquet
+from qcsim.studies.sweep.summary import plot_distributions, summarise, valid_rows
 
 # A row's results: the diverged flag, and every brief metric of qcsim.sim.metrics.METRICS by its name.
 RESULT_FIELDS = ("diverged", "diverged_at_s", "diverged_reason", *[m.name for m in BRIEF_METRICS])
@@ -148,7 +149,7 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
             with (tmp / "failures.csv").open("w", newline="") as f:
                 csv.writer(f).writerows([("row", "error"), *failures])
         write_json(tmp / "summary.json", summary)
-        _write_parquet(results_csv, tmp / "results.parquet")
+        write_parquet(results_csv, tmp / "results.parquet")
         plot_distributions(results_csv, tmp / "distribution.png")
     return summary
 

@@ -38,7 +38,8 @@ import pathlib
 import numpy as np
 
 from qcsim.errors import QcsimInputError, require_seed
-from qcsim.sim.config import TABLES, build_config, checked_tables, parse_toml, plain_value, to_toml, toml_writable
+from qcsim.outputs.toml_writer import to_toml, toml_writable
+from qcsim.sim.config import TABLES, build_config, checked_tables, parse_toml, plain_value
 
 SECTIONS = ("base", "grid", "random", "sweep")
 SWEEP_SETTINGS = {"batch_size": 1, "nthread": 0}  # each a whole number >= this

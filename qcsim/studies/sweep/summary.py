@@ -1,4 +1,5 @@
-"""A sweep's results read back: complete rows only, statistics per method, Parquet, box plots."""
+"""A sweep's results read back: complete rows only, statistics per method, box plots (the Parquet
+copy: qcsim.outputs.tables)."""
 
 from __future__ import annotations
 
@@ -69,12 +70,6 @@ def summarise(results_csv) -> dict:
                           if len(values) else None)
         summary["by_method"][method] = stats
     return summary
-
-def _write_parquet(results_csv, path):
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-
-    pq.write_table(pacsv.read_csv(results_csv), path)
 
 def plot_distributions(results_csv, path) -> None:
     """Box plots of body-acceleration RMS and J per method (diverged rows left out)."""

@@ -1,25 +1,24 @@
-"""One run wired together: road, plant, controller, the loop, metrics, and the files it writes.
+"""The LQ design and its stability: the plant description the controllers are designed on (eq. 6-8),
+the LQ gain (eq. 10, or its sampled-data form), the closed-loop spectral radius of the sampled,
+delayed loop, and a paper method's or a user's controller built on them.
 
-This is the composition layer: the only place that knows all of plant, controller and outputs.
+The equations' side of a run: parameters and settings in, designs and controllers out (no engine,
+no files).
 """
 
 from __future__ import annotations
 
-import dataclasses
+from typing import TYPE_CHECKING
 
 from qcsim.controllers.methods import METHODS
 from qcsim.controllers.lq import DESIGNS, design_lq
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription
 from qcsim.rig.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
-from qcsim.sim.config import ControlConfig, RunConfig, result_warnings, settings_tables, to_toml, warnings_for
 from qcsim.errors import QcsimInputError
-from qcsim.outputs.folders import check_output_dir, output_dir, write_columns_csv, write_json
-from qcsim.rig.model import rig_geometry
 
-
-# The files of one run's folder (`qcsim run --out`); settings.toml reruns it with --config.
-RUN_FILES = ("metrics.json", "trajectory.csv", "psd.csv", "settings.toml")
+if TYPE_CHECKING:
+    from qcsim.sim.config import ControlConfig
 
 
 def plant_description(params, weights: CostWeights) -> PlantDescription:
@@ -89,74 +88,3 @@ def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=
             entry[name] = {"spectral_radius": loop.spectral_radius, "stable": loop.stable}
         report[variant] = entry
     return report
-
-
-@dataclasses.dataclass
-class RunResult:
-    """A finished run: its settings, the rig parameters the plant actually used, the results."""
-
-    config: RunConfig
-    params: object
-    trajectory: object
-    metrics: dict
-    psd: tuple
-    stability: dict | None = None
-    geometry: object = None  # qcsim.rig.model.RigGeometry of the compiled rig, for drawing it
-
-    def metrics_document(self) -> dict:
-        """The `metrics.json` document (its fields: README, "Outputs"), SI units."""
-        road = self.config.make_road().describe()
-        doc = {"method": self.config.method, "plant": self.trajectory.plant, "road": road}
-        doc.update(self.metrics)
-        doc["duration_s"] = self.config.duration_s
-        doc["rig"] = dataclasses.asdict(self.params)
-        doc["controller"] = settings_tables(self.config)["controller"]
-        doc["noise"] = dataclasses.asdict(self.config.noise)
-        doc["warnings"] = warnings_for(self.config) + result_warnings(self.config, self.metrics)
-        if self.stability is not None:
-            doc["stability"] = self.stability
-        return doc
-
-
-def run(config: RunConfig) -> RunResult:
-    """Simulate one configured run and compute its metrics (nothing written): the one engine and
-    loop of batches, with one rig (qcsim.sim.batch)."""
-    from qcsim.rig.simulators import ScipyPlant
-    from qcsim.sim.batch import run_batch, run_configs
-
-    if config.plant == "3dof":
-        return run_batch([config], stability=True)[0]
-    return run_configs([config], ScipyPlant(config.rig, config.make_road(), dof=2), stability=True)[0]
-
-
-def write_run_files(result: RunResult, folder) -> None:
-    """RUN_FILES of one run into `folder` (made if missing); callers write into a temporary folder."""
-    folder.mkdir(exist_ok=True)
-    write_json(folder / "metrics.json", result.metrics_document())
-    header = ("The effective settings of this run, in full: `qcsim run --config settings.toml` reruns it\n"
-              "exactly (SI units; the tables and names of a qcsim settings file).")
-    (folder / "settings.toml").write_text(to_toml(settings_tables(result.config), header))
-    write_columns_csv(folder / "trajectory.csv", result.trajectory.columns)
-    if len(result.psd):
-        freq, psd = result.psd
-        write_columns_csv(folder / "psd.csv", {"frequency_Hz": freq, "psd_acc_z1_m2_per_s4_per_Hz": psd})
-
-
-def write_run(result: RunResult, out_dir) -> None:
-    """Write RUN_FILES into `out_dir` (new, empty, or qcsim's own: qcsim.outputs.folders), atomically."""
-    with output_dir(check_output_dir(out_dir, names=RUN_FILES)) as tmp:
-        write_run_files(result, tmp)
-
-
-def record(groups: dict[str, list[RunResult]], recording) -> None:
-    """Log runs side by side into an open `qcsim.outputs.recording.Recording`: {prefix: [results]}, one
-    blueprint tab per prefix ("" for a single group)."""
-    from qcsim.outputs import recording as rec_mod
-    from qcsim.rig.model import build_model
-
-    first = next(iter(groups.values()))[0]
-    geometry = first.geometry or rig_geometry(build_model(first.params))
-    for prefix, results in groups.items():
-        runs = [(r.config.label, r.trajectory, r.metrics, r.psd) for r in results]
-        rec_mod.record_runs(recording.stream, runs, geometry, prefix=prefix, send_blueprint=False)
-    recording.stream.send_blueprint(rec_mod.blueprint([(p, [r.config.label for r in rs]) for p, rs in groups.items()]))
