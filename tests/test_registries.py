@@ -75,7 +75,8 @@ class RampRoad(roads._Road):
 def test_a_new_road_kind_is_one_class(monkeypatch):
     """Registered in ROADS, its rules reach the command line, the default window, the seed of the Gym
     environment and the calibration without another file changing."""
-    from qcsim import cli, gym
+    from qcsim import gym
+    from qcsim.studies.commands import run as run_command
     from qcsim.studies import calibrate
 
     monkeypatch.setitem(roads.ROADS, "ramp", RampRoad)
@@ -84,7 +85,7 @@ def test_a_new_road_kind_is_one_class(monkeypatch):
     args = types.SimpleNamespace(amplitude=2e-3, frequency=None, bandwidth=None, seed=5, iso_class=None,
                                  speed=None, road_file=None)
     road = {"kind": "ramp"}
-    cli._apply_road_flags(args, road)
+    run_command._apply_road_flags(args, road)
     assert road == {"kind": "ramp", "slope_m_per_s": 2e-3, "seed": 5}
     assert gym._roads([config], [9])[0].seed == 9
     seen = []

@@ -1,0 +1,65 @@
+"""`qcsim bench`: throughput of the closed loop against raw MuJoCo rollout and scipy (qcsim.studies.bench)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from qcsim.errors import QcsimInputError
+from qcsim.studies.commands.flags import number, whole, require_count
+
+NAME = "bench"
+HELP = "throughput of the closed loop against raw MuJoCo rollout and scipy"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--duration", type=number, default=20.0, metavar="S", help="simulated seconds (default 20)")
+    parser.add_argument("--repeats", type=whole, default=3, metavar="N", help="timings per contender (default 3)")
+    parser.add_argument("--batch-rigs", type=whole, default=1000, metavar="N",
+                        help="rigs in the batch benchmark (default 1000; 0 skips it)")
+    parser.add_argument("--batch-duration", type=number, default=10.0, metavar="S",
+                        help="seconds per batch run (default 10)")
+    parser.add_argument("--threads", type=whole, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
+    parser.add_argument("--small-batch-rigs", type=whole, default=200, metavar="N",
+                        help="rigs in the small batch benchmark, 5 s each (default 200; 0 skips it)")
+    parser.add_argument("--env-rigs", type=whole, default=32, metavar="N",
+                        help="rigs in the Gymnasium vector-env benchmark, 5 s each or --duration if shorter (default 32; 0 skips it; "
+                             "needs the gym extra)")
+
+
+def run(args) -> int:
+    from qcsim.studies.bench import run_benchmark, format_benchmark
+
+    from qcsim.errors import require_finite
+
+    require_finite("--duration", args.duration, "a finite number of seconds > 0 and <= 3600", lambda v: 0 < v <= 3600)
+    require_finite("--batch-duration", args.batch_duration, "a finite number of seconds > 0 and <= 3600",
+                   lambda v: 0 < v <= 3600)
+    for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-rigs", args.batch_rigs, 0),
+                             ("--threads", args.threads, 1), ("--small-batch-rigs", args.small_batch_rigs, 0),
+                             ("--env-rigs", args.env_rigs, 0)):
+        require_count(flag, value, low)
+    from tqdm import tqdm
+
+    steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 3 if args.batch_rigs > 0 else 0)
+    with tqdm(total=steps, desc="bench", disable=not sys.stderr.isatty(), leave=False) as bar:
+        result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
+        if args.batch_rigs > 0:
+            from qcsim.studies.bench import run_closed_loop_benchmark
+
+            result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
+                                                    batch_duration_s=args.batch_duration, nthread=args.threads,
+                                                    progress=bar, small_batch_rigs=args.small_batch_rigs,
+                                                    repeats=args.repeats))
+        if args.env_rigs > 0:
+            import importlib.util
+
+            if importlib.util.find_spec("gymnasium") is None:
+                raise QcsimInputError("--env-rigs", args.env_rigs, "0, or install the gym extra: "
+                                                                   "pip install 'qcsim[gym]'") from None
+            from qcsim.studies.bench import run_env_benchmark
+
+            result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration), nthread=args.threads))
+    print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
+    return 0
