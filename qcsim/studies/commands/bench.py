@@ -13,6 +13,7 @@ HELP = "throughput of the closed loop against raw MuJoCo rollout and scipy"
 
 
 def add_arguments(parser) -> None:
+    """`qcsim bench`'s flags."""
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--duration", type=number, default=20.0, metavar="S", help="simulated seconds (default 20)")
     parser.add_argument("--repeats", type=whole, default=3, metavar="N", help="timings per contender (default 3)")
@@ -29,6 +30,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """Every count and duration checked, then the benchmarks (qcsim.studies.bench), printed as text or JSON."""
     from qcsim.studies.bench import run_benchmark, format_benchmark
 
     from qcsim.errors import require_finite

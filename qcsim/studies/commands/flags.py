@@ -27,6 +27,7 @@ def whole(text: str) -> int:
 
 
 def add_viewer_flags(parser) -> None:
+    """The recording and viewer flags of a command that records (`qcsim run`)."""
     parser.add_argument("--rrd", metavar="FILE", help="save a Rerun recording (headless)")
     parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer and stream to it")
     parser.add_argument("--connect", metavar="URL", help="stream to a running Rerun viewer, "
@@ -38,17 +39,20 @@ def add_viewer_flags(parser) -> None:
 
 
 def add_port_flags(parser) -> None:
+    """The web viewer's two ports (`--web-port`, `--grpc-port`)."""
     parser.add_argument("--web-port", type=whole, metavar="PORT", help="the web viewer's port (default: a free one)")
     parser.add_argument("--grpc-port", type=whole, metavar="PORT",
                         help="the port the page loads the recording from (default: a free one)")
 
 
 def require_count(flag: str, value: int, low: int = 1) -> None:
+    """A count flag of at least `low`, or a QcsimInputError naming the flag."""
     if value < low:
         raise QcsimInputError(flag, value, f"a whole number >= {low}")
 
 
 def method_list(text) -> list[str]:
+    """A --method value (default C) as its list of methods, each at most once."""
     if text is None:
         text = "C"
     if not isinstance(text, str):
@@ -74,6 +78,7 @@ def rig_overrides(items) -> dict:
 
 
 def strict(text: str) -> float | None:
+    """A NAME=VALUE value as a number (qcsim.rig.csv_input's rule), or None."""
     from qcsim.rig.csv_input import parse_number
 
     return parse_number(text)

@@ -12,6 +12,7 @@ HELP = "transmissibility road → z̈1, z1 − z2, tyre: model and engine"
 
 
 def add_arguments(parser) -> None:
+    """`qcsim frequency-response`'s flags."""
     parser.add_argument("--method", default="A,B,C,D", help="methods, comma-separated (default A,B,C,D)")
     parser.add_argument("--controller", action="append", default=[], metavar="SPEC", help="a controller of your own too")
     parser.add_argument("--amplitude", type=number, default=1e-4, metavar="M",

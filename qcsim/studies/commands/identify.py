@@ -11,6 +11,7 @@ HELP = "fit rig parameters to a measured run (system identification)"
 
 
 def add_arguments(parser) -> None:
+    """`qcsim identify`'s flags."""
     parser.add_argument("--data", required=True, metavar="FILE.csv",
                         help="a measured run with the columns of trajectory.csv: time_s, road_w_m, u_command_N, "
                              "z1_m, z2_m, and optionally w_prime_m, acc_z1_m_per_s2")
@@ -23,6 +24,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """The data, the names to fit and the output folder checked, then the fit, its files and its estimates."""
     from qcsim.outputs.folders import check_output_dir, output_dir
     from qcsim.sim.config import build_config, load_toml
     from qcsim.studies import identify as ident

@@ -11,6 +11,7 @@ HELP = "the paper's Tables 1-2 and Figures 2-7, a report, recordings"
 
 
 def add_arguments(parser) -> None:
+    """`qcsim reproduce`'s flags."""
     parser.add_argument("--out", default="runs/reproduce", metavar="DIR", help="output directory (default runs/reproduce)")
     parser.add_argument("--duration", type=number, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
     parser.add_argument("--transient", type=number, default=5.0, metavar="S", help="metrics window start (default 5)")
@@ -25,6 +26,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """The settings and users' controllers checked, then the reproduction; exit 1 if a user's controller diverged."""
     from qcsim.sim.config import RunConfig
     from qcsim.studies.reproduce import reproduce
 

@@ -18,6 +18,7 @@ HELP = "simulate one run and write metrics.json and trajectory.csv"
 
 
 def add_arguments(parser) -> None:
+    """`qcsim run`'s flags, in the order of its help."""
     _add_what_flags(parser)
     _add_road_flags(parser)
     _add_setting_flags(parser)
@@ -80,6 +81,7 @@ _TEXT_SETTINGS = {"design", "observer", "predictor"}
 
 
 def _control_overrides(items) -> dict:
+    """--control NAME=VALUE flags → the [controller] table."""
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -121,6 +123,7 @@ def _apply_road_flags(args, road: dict) -> None:
 
 
 def _required(cls, field: str) -> bool:
+    """Whether the road class `cls` has no default for `field`."""
     import dataclasses
 
     return any(f.name == field and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
@@ -128,6 +131,7 @@ def _required(cls, field: str) -> bool:
 
 
 def run(args) -> int:
+    """The settings, then the outputs checked; the runs; their files (and recording); the report."""
     from qcsim.sim import batch
     from qcsim.sim.config import warnings_for
 
@@ -221,6 +225,7 @@ def _write(args, results, out, rrd, urls) -> None:
 
 
 def _record(args, results, path, urls) -> None:
+    """The runs into a Recording: the file at `path` (or none), a spawned viewer, viewers at `urls`."""
     from qcsim.outputs.recording import Recording, record
 
     if path is not None:
@@ -249,6 +254,7 @@ def _check_viewer_flags(args) -> None:
 
 
 def _report(config, m) -> int:
+    """One run's metrics (and its warnings) on the terminal; 1 if it diverged."""
     if m["diverged"]:
         print(f"qcsim: method {config.label} DIVERGED at t = {m['diverged_at_s']:.3f} s: {m['diverged_reason']}",
               file=sys.stderr)
@@ -273,6 +279,7 @@ def _report(config, m) -> int:
 
 
 def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
+    """The stability report of both LQ designs (with --stability), and a warning if the chosen one is unstable."""
     for variant in ("continuous", "discrete"):
         entry = report[variant]
         line = (f"LQ {variant} design (r = {report['design_r']:g}, predictor {report['predictor']}, observer "

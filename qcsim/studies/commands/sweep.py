@@ -12,6 +12,7 @@ HELP = "many runs from a sweep TOML (grid and Monte Carlo), in batches"
 
 
 def add_arguments(parser) -> None:
+    """`qcsim sweep`'s flags."""
     parser.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (format: qcsim/studies/sweep/plan.py)")
     parser.add_argument("--out", default="runs/sweep", metavar="DIR", help="output directory (default runs/sweep)")
     parser.add_argument("--workers", type=whole, default=2, metavar="N", help="local worker processes (default 2)")
@@ -20,6 +21,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """The plan and folder checked, then the sweep (Ctrl-C keeps the finished rows); exit 1 if rows failed."""
     from qcsim.studies.sweep import completed_rows, load_plan, prepare_sweep, run_sweep
 
     require_count("--workers", args.workers)

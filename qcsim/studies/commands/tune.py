@@ -12,6 +12,7 @@ HELP = "tune u_s*, ε (min J) and the observer T (min RMS of w − ŵ) in simula
 
 
 def add_arguments(parser) -> None:
+    """`qcsim tune`'s flags."""
     parser.add_argument("--what", choices=("sliding", "observer", "both"), default="both")
     parser.add_argument("--road", default="sine", choices=("sine", "random"), help="road (default sine)")
     parser.add_argument("--amplitude", type=number, metavar="M",
@@ -23,6 +24,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """The tunings asked for (qcsim.studies.tune), printed as text or JSON."""
     from qcsim.studies import tune
 
     require_count("--max-evals", args.max_evals)

@@ -11,6 +11,7 @@ HELP = "open a saved .rrd recording in the Rerun viewer, or serve it to a browse
 
 
 def add_arguments(parser) -> None:
+    """`qcsim view`'s flags."""
     parser.add_argument("file", metavar="FILE", help="a recording written with --rrd")
     parser.add_argument("--web", action="store_true", help="serve the Rerun web viewer with FILE on 127.0.0.1 "
                                                            "(no display needed); prints the address; Ctrl-C stops")
@@ -18,6 +19,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """The recording opened in the Rerun viewer, or served to a browser (--web)."""
     from qcsim.outputs.recording import check_recording_file, view
 
     if not args.web:
