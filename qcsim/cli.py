@@ -13,6 +13,7 @@ import contextlib
 import sys
 
 from qcsim.errors import QcsimInputError
+from qcsim.studies.commands import command_modules
 
 EXIT_CODES = {0: "success", 1: "a run diverged, or sweep rows failed (the outputs say which and when)",
               2: "bad input: a setting, file or path (one line names it; nothing was run or changed)",
@@ -32,7 +33,6 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     """`qcsim` and a subparser per command of qcsim.studies.commands.COMMANDS, with its own flags."""
     from qcsim import __version__
-    from qcsim.studies.commands import command_modules
 
     epilog = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
     parser = _Parser(prog="qcsim", description="Quarter-car active-suspension rig simulator "
@@ -110,8 +110,6 @@ def _main(argv) -> int:
         except SystemExit as e:  # argparse's --help and --version, and only theirs
             return e.code if isinstance(e.code, int) else 0
         args.argv = argv
-        from qcsim.studies.commands import command_modules
-
         return command_modules()[args.command].run(args)
     except (QcsimInputError, UsageError, MissingViewer) as e:
         print(f"qcsim: error: {e}", file=sys.stderr)
