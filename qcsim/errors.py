@@ -58,3 +58,25 @@ def require_seed(name: str, value) -> None:
     """Raise QcsimInputError unless `value` is a whole number >= 0 (a seed for default_rng)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
         raise QcsimInputError(name, value, "a whole number >= 0")
+
+
+def describe_exception(error: BaseException, limit: int = 300) -> str:
+    """`Type: message` of a user's exception, on one line and at most `limit` characters, whatever
+    its str() does (it may raise, or span lines)."""
+    message = one_line(error, limit)
+    return f"{type(error).__name__}: {message}" if message else type(error).__name__
+
+
+def one_line(value, limit: int = 300, text=str) -> str:
+    """text(value) (str or repr) on one line (whitespace runs become one space), cut at `limit`
+    characters; a text() that raises reads as "<unprintable>"."""
+    try:
+        words = text(value)
+        if not isinstance(words, str):
+            raise TypeError
+    except KeyboardInterrupt:
+        raise
+    except BaseException:  # noqa: BLE001 - the user's __str__ / __repr__
+        return "<unprintable>"
+    words = " ".join(words.split())
+    return words if len(words) <= limit else words[:limit - 1] + "…"

@@ -5,7 +5,8 @@ every import runs down the layers, never up.
 The layers, bottom to top (qcsim/__init__.py names them), and what each may import besides itself:
   base         qcsim._version, qcsim.errors, qcsim.lifetime: nothing of qcsim's.
   controllers  the control laws (the repository's controllers/): base only; pure numpy and scipy.
-  outputs      files, figures, recordings of plain data (arrays, dicts, text): base only, so any
+  outputs      files, figures, recordings of plain data (arrays, dicts, text): the methods'
+               registry (controllers.methods: each method's label and colour) and base, so any
                layer above can write with them.
   rig          the rig and its physics: controllers (the design model, the delay line), base.
   sim          one run and batches: rig, controllers, outputs, base.
@@ -25,16 +26,12 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ORDER = ("base", "controllers", "outputs", "rig", "sim", "gym", "studies", "api", "cli")
-# Which layers each may import (itself included): ORDER's rank, except that controllers and
-# outputs sit side by side and neither imports the other.
+# Which layers each may import (itself included): ORDER's rank.
 ALLOWED = {layer: set(ORDER[:i + 1]) for i, layer in enumerate(ORDER)}
-ALLOWED["outputs"] = {"base", "outputs"}
 # Circles still in the code, each with its reason; none may be added.
-KNOWN_CIRCLES = {
-    # sim.batch imports RunResult and the design from sim.experiments, whose run() calls the batch
-    # engine (inside the function): the split of sim/experiments.py (issue 21) removes it.
-    frozenset({"qcsim.sim.batch", "qcsim.sim.experiments"}),
-}
+# None today: sim/experiments.py was split into sim.design, sim.results, sim.batch.run and
+# outputs.run_files, so the batch no longer imports what calls it.
+KNOWN_CIRCLES: set[frozenset] = set()
 # Imports up the layers still in the code, (importer, imported) with the reason; none may be added.
 # None today: the rig's parameters read from the MJCF beside their class (no rig/model <-> rig/params
 # circle), outputs stamp the version from qcsim._version, the Gym environment builds its settings
@@ -137,7 +134,7 @@ def _circles(graph) -> list[list[str]]:
 def test_the_graph_is_read_from_every_module():
     # A few imports known to be there, at module level and inside functions.
     assert "qcsim.rig.params" in GRAPH["qcsim.rig.model"]  # module level
-    assert "qcsim.sim.batch" in GRAPH["qcsim.sim.experiments"]  # inside run()
+    assert "qcsim.sim.plugins" in GRAPH["qcsim.sim.design"]  # inside make_controller()
     assert "qcsim.outputs.figures" in GRAPH["qcsim"]  # importlib.import_module in __getattr__
     assert "qcsim.controllers.replay" in GRAPH["qcsim.studies.identify"]
     assert {layer(m) for m in MODULES} == set(ORDER)

@@ -33,7 +33,7 @@ import re
 import sys
 
 from qcsim.controllers.methods import METHODS
-from qcsim.errors import QcsimInputError
+from qcsim.errors import QcsimInputError, describe_exception, one_line  # noqa: F401 - their home is errors
 
 ENTRY_POINT_GROUP = "qcsim.controllers"
 
@@ -287,23 +287,3 @@ def _signal_name_problem(name) -> str:
     return ""
 
 
-def describe_exception(error: BaseException, limit: int = 300) -> str:
-    """`Type: message` of a user's exception, on one line and at most `limit` characters, whatever
-    its str() does (it may raise, or span lines)."""
-    message = one_line(error, limit)
-    return f"{type(error).__name__}: {message}" if message else type(error).__name__
-
-
-def one_line(value, limit: int = 300, text=str) -> str:
-    """text(value) (str or repr) on one line (whitespace runs become one space), cut at `limit`
-    characters; a text() that raises reads as "<unprintable>"."""
-    try:
-        words = text(value)
-        if not isinstance(words, str):
-            raise TypeError
-    except KeyboardInterrupt:
-        raise
-    except BaseException:  # noqa: BLE001 - the user's __str__ / __repr__
-        return "<unprintable>"
-    words = " ".join(words.split())
-    return words if len(words) <= limit else words[:limit - 1] + "…"
