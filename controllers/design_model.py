@@ -6,7 +6,7 @@ All SI: A (1/s, 1/s²), b (1/kg), state x = [ż1, z1, ż2, z2, w] (eq. 6).
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -55,7 +55,7 @@ class PipelineArrays:
     observer_on: np.ndarray  # (N,) bool
 
     @classmethod
-    def stack(cls, rows: list["PipelineArrays"]) -> "PipelineArrays":
+    def stack(cls, rows: list[PipelineArrays]) -> PipelineArrays:
         return cls(**{f.name: np.concatenate([getattr(r, f.name) for r in rows]) for f in dataclasses.fields(cls)})
 
 

@@ -51,8 +51,7 @@ def test_diverged_run_writes_valid_json(tmp_path):
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path):
-    with pytest.raises(RuntimeError):
-        with output_dir(check_output_dir(tmp_path / "out")) as tmp:
-            (tmp / "metrics.json").write_text("{}")
-            raise RuntimeError("interrupted")
+    with pytest.raises(RuntimeError), output_dir(check_output_dir(tmp_path / "out")) as tmp:
+        (tmp / "metrics.json").write_text("{}")
+        raise RuntimeError("interrupted")
     assert not any(tmp_path.iterdir())

@@ -616,7 +616,7 @@ class Appender:
     def close(self) -> None:
         os.close(self.fd)
 
-    def __enter__(self) -> "Appender":
+    def __enter__(self) -> Appender:
         return self
 
     def __exit__(self, *exc) -> None:

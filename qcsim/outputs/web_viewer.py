@@ -97,7 +97,7 @@ class WebViewer:
     def tunnel_hint(self) -> str:
         return f"ssh -L {self.web_port}:{HOST}:{self.web_port} -L {self.grpc_port}:{HOST}:{self.grpc_port} HOST"
 
-    def start(self) -> "WebViewer":
+    def start(self) -> WebViewer:
         command = [*rerun_command(), "--serve-web", "--bind", HOST, "--port", str(self.grpc_port),
                    "--web-viewer-port", str(self.web_port)]
         if self.rrd is not None:  # absolute: a file named `--version` is a file, not an option
@@ -155,7 +155,7 @@ class WebViewer:
         lines = [line for line in text.splitlines() if line.strip()]
         return lines[-1].strip() if lines else f"exit code {self.process.returncode}, nothing on stderr"
 
-    def __enter__(self) -> "WebViewer":
+    def __enter__(self) -> WebViewer:
         return self.start()
 
     def __exit__(self, *exc) -> None:

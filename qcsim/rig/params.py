@@ -99,7 +99,7 @@ class RigParameters:
     valve_time_constant_s: float
 
     @classmethod
-    def default(cls) -> "RigParameters":
+    def default(cls) -> RigParameters:
         """The rig of models/quarter_car.xml, the one source of its numbers (read once)."""
         return default_parameters()
 
@@ -151,7 +151,7 @@ class RigParameters:
     def has_pole_friction(self) -> bool:
         return self.pole_friction_z1_N > 0 or self.pole_friction_z2_N > 0
 
-    def replace(self, **changes) -> "RigParameters":
+    def replace(self, **changes) -> RigParameters:
         """A copy with some fields changed; unknown names are a clear error."""
         known = {f.name for f in dataclasses.fields(self)}
         for name in changes:

@@ -402,7 +402,7 @@ class UserRoad(_Road):
     shareable = False  # its settings do not say its numbers: only itself
 
     @classmethod
-    def wrapping(cls, kind: str, options: dict, w, bandwidth_hz: float) -> "UserRoad":
+    def wrapping(cls, kind: str, options: dict, w, bandwidth_hz: float) -> UserRoad:
         road = cls(kind, dict(options))
         object.__setattr__(road, "_w", w)
         object.__setattr__(road, "_bandwidth_hz", bandwidth_hz)

@@ -147,7 +147,7 @@ class ControlConfig:
         object.__setattr__(self, "options", checked_options("controller.options", self.options))
 
     @classmethod
-    def from_table(cls, values: dict) -> "ControlConfig":
+    def from_table(cls, values: dict) -> ControlConfig:
         values = dict(values)
         weight_names = {f.name for f in dataclasses.fields(CostWeights)}
         setting_names = {f.name for f in dataclasses.fields(ControlSettings)}

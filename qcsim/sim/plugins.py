@@ -126,7 +126,7 @@ def load_factory(spec: str, group: Group = CONTROLLERS):
     return _import_factory(spec, group)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _import_factory(spec: str, group: Group = CONTROLLERS):
     target, sep, _ = spec.rpartition(":")
     if not sep:

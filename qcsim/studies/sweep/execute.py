@@ -6,7 +6,6 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import io
-import os
 import pathlib
 import sys
 
