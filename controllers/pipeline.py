@@ -126,11 +126,11 @@ class Pipeline:
         x = x1 + [w_hat]
         pending = [min(max(v, -limit), limit) for v in self._queue]  # np.clip, as DelayLine.pending
         x_hat = []
-        for S_i, P_i in zip(k["S"], k["P"]):  # dot(S_i, x) + dot(P_i, pending), inlined: the hot path
+        for S_i, P_i in zip(k["S"], k["P"], strict=True):  # dot(S_i, x) + dot(P_i, pending), inlined: the hot path
             a = b = 0.0
-            for m, v in zip(S_i, x):
+            for m, v in zip(S_i, x, strict=True):
                 a += m * v
-            for m, v in zip(P_i, pending):
+            for m, v in zip(P_i, pending, strict=True):
                 b += m * v
             x_hat.append(a + b)
         s = laws.sliding_variable(k["g"], x_hat)

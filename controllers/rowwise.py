@@ -18,7 +18,7 @@ def dot(a, b):
     """Σ a_j b_j along the last axis: (a * b).sum(-1) for arrays, in numpy's order for lists."""
     if type(b) is list:
         total = 0.0
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=True):
             total += x * y
         return total
     return (a * b).sum(-1)

@@ -174,7 +174,7 @@ def _check_options(max_force_N, reward, nthread) -> None:
 def _roads(configs, seeds):
     """Each config's road, with its seed replaced where one is given and the road has one."""
     out = []
-    for c, seed in zip(configs, seeds):
+    for c, seed in zip(configs, seeds, strict=True):
         road = dict(c.road)
         if seed is not None and c.make_road().takes_seed():
             road["seed"] = int(seed)
@@ -184,7 +184,7 @@ def _roads(configs, seeds):
 
 def _user_reward(reward_fn, row, u_N) -> float:
     """A reward function of your own on one sampled row: the observation by name, and the road."""
-    return float(reward_fn(dict(zip(OBSERVATION, row[_OBS].tolist())) | {"road_w_m": float(row[COL["road_w_m"]])}, u_N))
+    return float(reward_fn(dict(zip(OBSERVATION, row[_OBS].tolist(), strict=True)) | {"road_w_m": float(row[COL["road_w_m"]])}, u_N))
 
 
 def _bound(config, max_force_N):

@@ -50,7 +50,7 @@ def main(argv=None) -> int:
         grid = [(t3, t4) for t3 in t3s for t4 in t4s]
         settings = [{"run": {**run, "method": "A"}, "road": road, "controller": {"T": [0.0, 0.0, t3, t4]}}
                     for t3, t4 in grid]
-        for (t3, t4), r in zip(grid, qcsim.run_batch(settings)):
+        for (t3, t4), r in zip(grid, qcsim.run_batch(settings), strict=True):
             rows.append({"road": road_name, "T3": t3, "T4": t4, "diverged": r.diverged,
                          "estimation_error_rms_m": None if r.diverged else estimation_error_rms(r),
                          "acc_z1_rms_m_per_s2": None if r.diverged else r.metrics["rms"]["acc_z1"]})

@@ -79,7 +79,7 @@ def main(argv=None) -> int:
     env.close()
 
     paper = {m: r.metrics["J"] for m, r in zip("ABC", qcsim.run_batch(
-        [{"run": {"duration_s": duration, "transient_s": 0.0, "method": m}, "road": ROAD} for m in "ABC"], record=False))}
+        [{"run": {"duration_s": duration, "transient_s": 0.0, "method": m}, "road": ROAD} for m in "ABC"], record=False), strict=True)}
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "policy_search.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(history[0]))
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
 
     fig, ax = plt.subplots(figsize=(7, 3.4))
     ax.semilogy([h["generation"] for h in history], [h["J_of_theta"] for h in history], "o-", label="policy θ")
-    for m, color in zip("ABC", ("#d62728", "#1f77b4", "#7f7f7f")):
+    for m, color in zip("ABC", ("#d62728", "#1f77b4", "#7f7f7f"), strict=True):
         ax.axhline(paper[m], color=color, ls="--", label=f"Method {m}")
     ax.set(xlabel="generation", ylabel="J (eq. 8)", title="random search over linear feedback")
     ax.grid(alpha=0.3)

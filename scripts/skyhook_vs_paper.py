@@ -46,8 +46,8 @@ def main(argv=None) -> int:
         settings = [{"run": run_table, "road": road, "controller": {"options": {"c_sky_Ns_per_m": c}}} for c in gains]
         results = qcsim.run_batch(settings, controller=SKYHOOK, record=False)
         paper = {m: r.metrics for m, r in zip("ABC", qcsim.run_batch(
-            [{"run": {**run_table, "method": m}, "road": road} for m in "ABC"], record=False))}
-        for c, r in zip(gains, results):
+            [{"run": {**run_table, "method": m}, "road": road} for m in "ABC"], record=False), strict=True)}
+        for c, r in zip(gains, results, strict=True):
             m = r.metrics
             rows.append({"road": road_name, "c_sky_Ns_per_m": c, "diverged": m["diverged"],
                          "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"], "J": m["J"], "u_rms_N": m["rms"]["u"],
@@ -70,11 +70,11 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for ax, road_name in zip(axes, roads):
+    for ax, road_name in zip(axes, roads, strict=True):
         mine = [r for r in rows if r["road"] == road_name]
         ax.plot([r["c_sky_Ns_per_m"] for r in mine], [r["acc_z1_rms_m_per_s2"] or float("nan") for r in mine], "o-",
                 label="skyhook (gaps: diverged)")
-        for m, style in zip("ABC", ("r--", "b--", "k:")):
+        for m, style in zip("ABC", ("r--", "b--", "k:"), strict=True):
             ax.axhline(mine[0][f"{m}_acc_z1_rms_m_per_s2"], color=style[0], ls=style[1:], label=f"Method {m}")
         ax.set(title=f"{road_name} road", xlabel="c_sky [N s/m]", ylabel="z̈1 RMS [m/s²]")
         ax.grid(alpha=0.3)

@@ -36,7 +36,7 @@ def _configs(duration_s=3.0):
 def test_batch_equals_single_runs_bit_for_bit(nthread):
     configs = _configs()
     batch = run_batch(configs, nthread=nthread, stability=True)
-    for config, b in zip(configs, batch):
+    for config, b in zip(configs, batch, strict=True):
         single = run(config)
         assert b.trajectory.columns.keys() == single.trajectory.columns.keys()
         for name, values in single.trajectory.columns.items():
@@ -67,7 +67,7 @@ def test_metrics_only_batches_match_single_runs_to_rounding():
     sums accumulate tick by tick, numpy's mean pairwise), and the same divergence times."""
     configs = _configs() + [build_config({"run": {"method": "B", "duration_s": 3.0, "transient_s": 1.0},
                                           "controller": {"design": "continuous"}})]  # diverges
-    for config, b in zip(configs, run_batch(configs, nthread=2, record=False)):
+    for config, b in zip(configs, run_batch(configs, nthread=2, record=False), strict=True):
         single = run(config).metrics
         assert b.trajectory.columns == {} and b.psd == ()
         assert b.metrics["diverged"] == single["diverged"] and b.metrics["diverged_at_s"] == single["diverged_at_s"]
@@ -102,7 +102,7 @@ def test_physics_trace_is_the_engines_own_steps_and_changes_no_bit():
     configs = _configs(2.0)[:3]
     plain = run_batch(configs)
     traced = run_batch(configs, physics_span_s=(0.5, 1.5))
-    for a, b in zip(plain, traced):
+    for a, b in zip(plain, traced, strict=True):
         for name, column in a.trajectory.columns.items():
             np.testing.assert_array_equal(column, b.trajectory.columns[name], err_msg=name)
         trace = b.trajectory.physics
@@ -153,7 +153,7 @@ def test_open_loop_chunks_equal_the_tick_by_tick_loop(rigs):
             assert (plant.chunk > 1) == open_loop
             plant.trace_physics((0.5, 2.5))
             out[open_loop] = run_configs(configs, plant, record=record, divergence_limit_m=2.5e-3)
-        for chunked, ticked in zip(out[True], out[False]):
+        for chunked, ticked in zip(out[True], out[False], strict=True):
             assert chunked.metrics == ticked.metrics
             for name, column in ticked.trajectory.columns.items():
                 np.testing.assert_array_equal(chunked.trajectory.columns[name], column, err_msg=name)
@@ -216,7 +216,7 @@ def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(
     single = [run(c) for c in configs]
     assert _ThreadRecorder.threads.count("qcsim-control") == 100 and _ThreadRecorder.threads.count("MainThread") == 1
     batch = run_batch(configs[1:]) + run_batch(configs[:1] * 2)
-    for result, reference in zip(single + batch, in_turn + in_turn[1:] + in_turn[:1] * 2):
+    for result, reference in zip(single + batch, in_turn + in_turn[1:] + in_turn[:1] * 2, strict=True):
         for name, column in reference.trajectory.columns.items():
             np.testing.assert_array_equal(result.trajectory.columns[name] + 0.0, column + 0.0, err_msg=name)
 
@@ -236,7 +236,7 @@ def test_rigs_on_one_road_build_it_once_and_equal_single_runs_bit_for_bit(monkey
     monkeypatch.setattr(RandomRoad, "__call__", lambda self, t: calls.append(self.seed) or real(self, t))
     batch = run_batch(configs, nthread=2)
     assert sorted(calls) == [2, 2, 2, 2, 3, 3]  # w at the ticks and one block of forces, per (road, K)
-    for single, result in zip(singles, batch):
+    for single, result in zip(singles, batch, strict=True):
         for name, values in single.trajectory.columns.items():
             assert (values + 0.0).tobytes() == (result.trajectory.columns[name] + 0.0).tobytes(), name
         assert result.metrics == single.metrics

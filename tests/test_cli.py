@@ -41,7 +41,7 @@ def test_run_writes_metrics_and_trajectory(tmp_path, plant):
     # The RMS in metrics.json is the RMS of the trajectory's own samples over the window.
     t = [float(r[0]) for r in rows[1:]]
     acc = [float(r[header.index("acc_z1_m_per_s2")]) for r in rows[1:]]
-    window = [a for ti, a in zip(t, acc) if ti >= 2.0 - 1e-9]
+    window = [a for ti, a in zip(t, acc, strict=True) if ti >= 2.0 - 1e-9]
     assert math.sqrt(sum(a * a for a in window) / len(window)) == pytest.approx(metrics["rms"]["acc_z1"], rel=1e-12)
     assert (out / "psd.csv").read_text().startswith("frequency_Hz,psd_acc_z1_m2_per_s4_per_Hz")
 

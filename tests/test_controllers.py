@@ -188,7 +188,7 @@ def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
     factors += list(np.random.default_rng(2001).uniform(0.8, 1.2, (300, len(names))))
 
     def radii(base):
-        return np.array([stability_report(base.replace(**{n: getattr(base, n) * f for n, f in zip(names, fs)}),
+        return np.array([stability_report(base.replace(**{n: getattr(base, n) * f for n, f in zip(names, fs, strict=True)}),
                                           ControlConfig(), variants=("discrete",), loops=("3dof",))
                          ["discrete"]["3dof"]["spectral_radius"] for fs in factors])
 

@@ -109,12 +109,12 @@ def test_linear_regime_frequency_response_matches_transfer_function(params):
     configs = [build_config({"run": {"method": "C", "duration_s": 16.0},
                              "road": {"kind": "sine", "amplitude_m": amplitude, "frequency_hz": f, "fade_in_s": 2.0}})
                for f in FREQUENCIES_HZ]
-    for f, result in zip(FREQUENCIES_HZ, run_batch(configs, nthread=2)):
+    for f, result in zip(FREQUENCIES_HZ, run_batch(configs, nthread=2), strict=True):
         tr = result.trajectory
         assert np.max(np.abs(tr.columns["susp_m"])) < params.a_m  # linear regime
         t = tr.time_s
         steady = t >= 16.0 - 8.0  # whole periods of every frequency listed
-        for name, expected in zip(("z1_m", "susp_m"), _linear_3dof_response(params, f)):
+        for name, expected in zip(("z1_m", "susp_m"), _linear_3dof_response(params, f), strict=True):
             got = _fit_phasor(t[steady], tr.columns[name][steady], f) / amplitude
             amp_err = abs(abs(got) / abs(expected) - 1)
             phase_err = abs(np.angle(got / expected))

@@ -448,7 +448,7 @@ def test_ctrl_c_and_sigterm_end_a_controller_that_never_returns(tmp_path):
                                        "--controller", "hang.py:Hang", "--out", f"out{k}"],
                                       cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
     try:
-        for k, ((where, sig, _), proc) in enumerate(zip(cases, procs)):
+        for k, ((where, sig, _), proc) in enumerate(zip(cases, procs, strict=True)):
             deadline = time.monotonic() + 60
             while not (marks / str(k)).exists() and proc.poll() is None and time.monotonic() < deadline:
                 time.sleep(0.02)

@@ -44,7 +44,7 @@ def _measure(path, rig, *, road=None, controller=Commands, noise_m=1e-5, duratio
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(columns)
-        writer.writerows(zip(*columns.values()))
+        writer.writerows(zip(*columns.values(), strict=True))
     return path
 
 

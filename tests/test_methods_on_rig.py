@@ -21,7 +21,7 @@ def rig_runs():
     # One batch: the same engine as eight single runs, bit for bit (test_batch), on both cores.
     keys = [(road_name, method) for road_name in ROADS for method in "ABCD"]
     configs = [build_config({"run": {"method": m, "duration_s": 20.0}, "road": ROADS[r]}) for r, m in keys]
-    return dict(zip(keys, run_batch(configs, nthread=2)))
+    return dict(zip(keys, run_batch(configs, nthread=2), strict=True))
 
 
 @pytest.mark.slow

@@ -48,7 +48,7 @@ def _column(batches, name):
 def test_documented_entity_paths(recorded):
     _, results, _, chunks = recorded
     expected = {"/rig/guide_poles"}
-    for method, result in zip("AC", results):
+    for method, result in zip("AC", results, strict=True):
         expected |= {f"/{method}/rig/{part}" for part in RIG_PARTS}
         expected |= {f"/{method}/series/{entity}" for column, (entity, _) in SERIES.items()
                      if column in result.trajectory.columns}

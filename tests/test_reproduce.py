@@ -124,7 +124,7 @@ def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
     jobs = [(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}, "road": {"kind": kind}}), target)
             for kind, target in (("sine", 1.74), ("random", 1.32))]
     together = calibrate_amplitudes(jobs, nthread=2)
-    for (config, target), cal in zip(jobs, together):
+    for (config, target), cal in zip(jobs, together, strict=True):
         assert cal == calibrate_amplitude(config, target)
         field = "amplitude_m" if config.road["kind"] == "sine" else "rms_m"
         check = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0},

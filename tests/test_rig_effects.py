@@ -40,7 +40,7 @@ def test_pole_friction_against_the_closed_form_of_coulomb_damping(params):
     turns = [z1[i] for i in range(1, len(z1) - 1) if (z1[i] - z1[i - 1]) * (z1[i + 1] - z1[i]) < 0]
     k = p.k1_N_per_m
     assert len(turns) >= 3
-    for before, after in zip([x0] + turns, turns[:3]):
+    for before, after in zip([x0] + turns, turns[:3], strict=False):
         assert abs(before) - abs(after) == pytest.approx(2 * F / k, rel=0.04)
         assert np.sign(before) != np.sign(after)
     assert abs(z1[-1]) < F / k and abs(data.qvel[0]) < 1e-4  # at rest inside the stiction band
@@ -75,7 +75,7 @@ def test_rig_effects_run_everywhere_and_the_stability_report_says_what_it_omits(
     plain = {"run": {"method": "A", "duration_s": 2.0}}
     rigs = [rig, {"valve_time_constant_s": 0.02}, {"pole_friction_z1_N": 3.0}, {}]
     batch = qcsim.run_batch([{**plain, "rig": r} for r in rigs], nthread=2)
-    for r, b in zip(rigs, batch):  # a batch mixing rigs with and without each effect equals the single runs
+    for r, b in zip(rigs, batch, strict=True):  # a batch mixing rigs with and without each effect equals the single runs
         single = qcsim.run({**plain, "rig": r})
         for name in ("z1_m", "u_applied_N", "u_command_N", "acc_z1_m_per_s2"):
             assert np.array_equal(b.trajectory[name], single.trajectory[name]), (r, name)

@@ -13,7 +13,7 @@ def plot_fit(time_s, measured: dict, fitted, estimates: dict, path=None):
     names = list(measured)
     fig = new_figure(figsize=(8, 2.2 * len(names)))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)
-    for ax, name, line in zip(axes[:, 0], names, fitted):
+    for ax, name, line in zip(axes[:, 0], names, fitted, strict=True):
         ax.plot(time_s, measured[name], "k-", lw=0.8, label="measured")
         ax.plot(time_s, line, "r--", lw=0.8, label="fitted")
         ax.set_ylabel(name)

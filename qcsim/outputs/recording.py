@@ -165,7 +165,7 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
     z = {"car_body": geometry.heights_m[0] + scale * c["z1_m"],
          "wheel": geometry.heights_m[1] + scale * c["z2_m"],
          "vibrator_table": geometry.heights_m[2] + scale * wp}
-    half = dict(zip(("car_body", "wheel", "vibrator_table"), geometry.half_sizes_m))
+    half = dict(zip(("car_body", "wheel", "vibrator_table"), geometry.half_sizes_m, strict=True))
     centers = {}
     for name, height in z.items():
         centers[name] = np.column_stack([np.full(n, x0), np.zeros(n), height])

@@ -52,7 +52,7 @@ def spring_preloads_m(params: RigParameters) -> dict[str, float]:
 
 def apply_parameters(spec: mujoco.MjSpec, params: RigParameters) -> mujoco.MjSpec:
     """Write `params` into the spec in place (masses, springs, damping, gap, delay, timestep)."""
-    for body, mass in zip(BODIES, (params.m1_kg, params.m2_kg, params.m3_kg)):
+    for body, mass in zip(BODIES, (params.m1_kg, params.m2_kg, params.m3_kg), strict=True):
         _element(spec.body, body).mass = mass
     preload = spring_preloads_m(params)
     suspension = _element(spec.tendon, "suspension")

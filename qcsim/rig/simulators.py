@@ -337,7 +337,7 @@ def _same_road(roads, params_list) -> list[list[int]]:
     seed: the same numbers) and an equal K. A road whose class is not `shareable` (one read from a
     file), or an object that is no qcsim road class (a user's), is only itself."""
     groups: dict = {}
-    for k, (road, params) in enumerate(zip(roads, params_list)):
+    for k, (road, params) in enumerate(zip(roads, params_list, strict=True)):
         known = shareable(road)
         groups.setdefault((road if known else id(road), params.K_support_N_per_m), []).append(k)
     return list(groups.values())

@@ -101,10 +101,10 @@ def _loop_controller(configs, params):
     or a controller whose interface is wrong is a QcsimInputError naming the SPEC, before the run).
     Also each run's LQ design (None for a user's controller)."""
     if configs[0].builtin:
-        arrays, designs = zip(*[_arrays(c, p) for c, p in zip(configs, params)])
+        arrays, designs = zip(*[_arrays(c, p) for c, p in zip(configs, params, strict=True)], strict=True)
         return PipelineControllers(PipelineArrays.stack(list(arrays)), params[0].delay_periods), designs
     objects = [plugins.make_controller(c.method, plant_description(p, c.control.design_weights), c.control.options)
-               for c, p in zip(configs, params)]
+               for c, p in zip(configs, params, strict=True)]
     # PerRigControllers checks their interfaces (one set of signal_names for all) before the run.
     return PerRigControllers(objects, names=[c.method for c in configs]), [None] * len(configs)
 
@@ -185,7 +185,7 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
                            models=[build_model(c.rig) for c in group], open_loop=all(_passive(c) for c in group))
         if physics_span_s is not None:
             plant.trace_physics(physics_span_s)
-        for k, result in zip(members, run_configs(group, plant, stability=stability, record=record)):
+        for k, result in zip(members, run_configs(group, plant, stability=stability, record=record), strict=True):
             results[k] = result
     return results
 

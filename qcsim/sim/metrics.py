@@ -91,7 +91,7 @@ class Metric:
 METRICS: tuple[Metric, ...] = (
     *[Metric(f"rms_{key}", ("rms", key), unit, f"RMS {key}", columns=(column,), integrand=_square, finish=np.sqrt,
              elementwise=True)
-      for (key, column), unit in zip(RMS_COLUMNS.items(), ("m/s²", "m/s", "m", "m", "m", "N"))],
+      for (key, column), unit in zip(RMS_COLUMNS.items(), ("m/s²", "m/s", "m", "m", "m", "N"), strict=True)],
     Metric("J", ("J",), "—", "J (eq. 8)", columns=J_COLUMNS, integrand=cost_integrand),
     Metric("iso2631_a_w_m_per_s2", ("iso2631", "a_w_m_per_s2"), "m/s²", "a_w (ISO 2631-1)"),
     Metric("iso2631_vdv_m_per_s1_75", ("iso2631", "vdv_m_per_s1_75"), "m/s^1.75", "VDV"),
@@ -226,7 +226,7 @@ class _SumGroup:
 
     def values(self, k: int, count) -> dict:
         means = self.total[k] / count if self.elementwise else [self.total[k] / count]
-        return {m.name: float(v if m.finish is None else m.finish(v)) for m, v in zip(self.metrics, means)}
+        return {m.name: float(v if m.finish is None else m.finish(v)) for m, v in zip(self.metrics, means, strict=True)}
 
 
 class RunningSums:

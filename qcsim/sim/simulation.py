@@ -158,8 +158,8 @@ class PerRigControllers:
     def __init__(self, controllers, names=None):
         self.controllers = list(controllers)
         self.names = list(names) if names is not None else ["" for _ in self.controllers]
-        self._who = [n or type(c).__name__ for c, n in zip(self.controllers, self.names)]
-        interfaces = [check_interface(c, who) for c, who in zip(self.controllers, self._who)]
+        self._who = [n or type(c).__name__ for c, n in zip(self.controllers, self.names, strict=True)]
+        interfaces = [check_interface(c, who) for c, who in zip(self.controllers, self._who, strict=True)]
         signal_names = {i.signal_names for i in interfaces}
         if len(signal_names) > 1:
             raise QcsimInputError("controller", self._who[0], "a factory whose controllers all have the same "

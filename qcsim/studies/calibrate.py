@@ -135,5 +135,5 @@ class Lockstep:
             metrics = [r.metrics for r in run_batch(configs, nthread=self.nthread)]
         except BaseException as e:  # noqa: BLE001 - every waiting thread gets the error
             metrics = [e] * len(keys)
-        self.results.update(zip(keys, metrics))
+        self.results.update(zip(keys, metrics, strict=True))
         self.cv.notify_all()

@@ -108,7 +108,7 @@ def parse_frequencies(text: str, nyquist_hz: float) -> tuple:
 
     items = text.split(",")
     values = [parse_number(item) for item in items]
-    for item, value in zip(items, values):
+    for item, value in zip(items, values, strict=True):
         if value is None:
             problem = "an empty item" if not item.strip() else f"{item.strip()!r} is not a plain decimal number"
             raise QcsimInputError("--frequencies", text, f"{_frequency_rule(nyquist_hz)}, comma-separated ({problem})")
@@ -153,7 +153,7 @@ def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGIN
 def engine_divergences(results, frequencies_hz) -> list[dict]:
     """The stepped-sine runs that diverged: [{"frequency_hz", "diverged_at_s", "reason"}]."""
     return [{"frequency_hz": float(f), "diverged_at_s": r.trajectory.diverged_at_s, "reason": r.trajectory.diverged_reason}
-            for f, r in zip(frequencies_hz, results) if r.trajectory.diverged]
+            for f, r in zip(frequencies_hz, results, strict=True) if r.trajectory.diverged]
 
 
 def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITUDE_M) -> dict:
@@ -161,7 +161,7 @@ def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITU
     window, its last `fit_s` (engine_configs), NaN where one diverged (engine_divergences says
     where, when and why)."""
     out = {k: np.full(len(frequencies_hz), np.nan + 0j) for k in OUTPUTS}
-    for i, (f, r) in enumerate(zip(frequencies_hz, results)):
+    for i, (f, r) in enumerate(zip(frequencies_hz, results, strict=True)):
         if r.trajectory.diverged:
             continue
         c = r.trajectory.columns
@@ -289,7 +289,7 @@ def plot(doc: dict, path=None):
     fig = new_figure(figsize=(13, 3.8))
     axes = fig.subplots(1, len(OUTPUTS))
     unstable, diverged = doc.get("unstable_model", {}), doc.get("diverged", {})
-    for ax, y in zip(axes, OUTPUTS):
+    for ax, y in zip(axes, OUTPUTS, strict=True):
         for m, st in styles.items():
             if m in doc["curves"]:
                 note = f": unstable loop, spectral radius {unstable[m]:.4g}" if m in unstable else ""

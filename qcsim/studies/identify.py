@@ -82,7 +82,7 @@ def read_data(path) -> Measured:
     wanted = [*REQUIRED, *(c for c in OPTIONAL_SIGNALS if c in columns)]
     if len(table.rows) < MIN_ROWS:
         raise QcsimInputError("--data", str(table.path), f"at least {MIN_ROWS} rows (this file has {len(table.rows)})")
-    arrays = dict(zip(wanted, table.numbers(wanted).T))
+    arrays = dict(zip(wanted, table.numbers(wanted).T, strict=True))
     signals = {c: arrays[c] for c in ("z1_m", "z2_m", *OPTIONAL_SIGNALS) if c in arrays}
     data = Measured(arrays["time_s"], arrays["road_w_m"], arrays["u_command_N"], signals, source=str(table.path))
     check_measured(data, where=table.where)
@@ -261,7 +261,7 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
         overrides = {"delay_s": delay_periods * base.control_period_s}
 
         def residual(x):  # x (n, k): k candidates, one batch
-            cands = [{**overrides, **dict(zip(continuous, map(float, col)))} for col in np.atleast_2d(x.T)]
+            cands = [{**overrides, **dict(zip(continuous, map(float, col), strict=True))} for col in np.atleast_2d(x.T)]
             return _residuals(simulate_candidates(base, data, cands, nthread=nthread), data, scale).T
 
         if not continuous:
@@ -300,8 +300,8 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
     measured = np.stack(list(data.signals.values()))
     rms = np.sqrt(np.nanmean(np.square(fitted - measured), axis=1))
     signals = list(data.signals)
-    return Identification(names, estimates, intervals, identifiable, dict(zip(signals, map(float, rms))),
-                          dict(zip(signals, map(float, rms / scale))), float(r @ r), iterations, fitted,
+    return Identification(names, estimates, intervals, identifiable, dict(zip(signals, map(float, rms), strict=True)),
+                          dict(zip(signals, map(float, rms / scale), strict=True)), float(r @ r), iterations, fitted,
                           profile)
 
 
@@ -309,7 +309,7 @@ def at_bounds(names, x, low, high) -> dict:
     """Which estimates sit on a bound of the box (their intervals, from the Jacobian, mean little)."""
     span = np.maximum(np.asarray(high) - np.asarray(low), 1e-300)
     return {n: ("lower" if v - lo <= 1e-6 * s else "upper" if hi - v <= 1e-6 * s else None)
-            for n, v, lo, hi, s in zip(names, x, low, high, span)}
+            for n, v, lo, hi, s in zip(names, x, low, high, span, strict=True)}
 
 
 def forward_jacobian(residual, x, steps):
@@ -350,7 +350,7 @@ def confidence_intervals(names, x, r, jac, typical, *, extra_parameters: int = 0
 def _delay_profile(base, data, continuous, x, top, scale, nthread) -> dict:
     """The cost |r|² for each delay of 0..top periods with the other parameters at x (one run each:
     a batch shares one delay line)."""
-    fixed = dict(zip(continuous, map(float, x)))
+    fixed = dict(zip(continuous, map(float, x), strict=True))
     costs = {}
     for l in range(top + 1):
         r = _residuals(simulate_candidates(base, data, [{"delay_s": l * base.control_period_s, **fixed}],
@@ -360,7 +360,7 @@ def _delay_profile(base, data, continuous, x, top, scale, nthread) -> dict:
 
 
 def _fitted(base, data, continuous, x, delay_periods, nthread):
-    overrides = {"delay_s": delay_periods * base.control_period_s, **dict(zip(continuous, map(float, x)))}
+    overrides = {"delay_s": delay_periods * base.control_period_s, **dict(zip(continuous, map(float, x), strict=True))}
     return simulate_candidates(base, data, [overrides], nthread=nthread)[0]
 
 
@@ -371,7 +371,7 @@ def write_outputs(folder, data: Measured, result: Identification, command_line=N
 
     write_json(folder / "identify.json", {**result.as_dict(), "command_line": command_line})
     columns = {"time_s": data.time_s}
-    for name, fitted in zip(data.signals, result.fitted):
+    for name, fitted in zip(data.signals, result.fitted, strict=True):
         columns[f"measured_{name}"] = data.signals[name]
         columns[f"fitted_{name}"] = fitted
     write_columns_csv(folder / "fit.csv", columns)

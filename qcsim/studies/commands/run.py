@@ -151,7 +151,7 @@ def run(args) -> int:
         urls = ([args.connect] if args.connect else []) + ([server.grpc_url] if server else [])
         _write(args, results, out, rrd, urls)
         code = 0
-        for config, result in zip(configs, results):
+        for config, result in zip(configs, results, strict=True):
             if result.stability is not None:
                 _print_stability(result.stability, config.control.design, verbose=args.stability)
             code = max(code, _report(config, result.metrics))

@@ -24,7 +24,7 @@ def _ordered(values: dict) -> tuple[bool, str]:
     """Whether the values are strictly increasing in the given order; a diverged run breaks any claim."""
     text = ", ".join(f"{k} {'diverged' if v is None else format(v, '.3g')}" for k, v in values.items())
     numbers = list(values.values())
-    ok = None not in numbers and all(x < y for x, y in zip(numbers, numbers[1:]))
+    ok = None not in numbers and all(x < y for x, y in zip(numbers, numbers[1:], strict=False))
     return ok, text
 
 def verdicts(results: dict, phase: dict | None, extra=()) -> list[dict]:

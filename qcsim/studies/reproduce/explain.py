@@ -84,7 +84,7 @@ def _run_all(tables_list, *, record: bool):
             for k in members:
                 results[k] = run(configs[k])
         else:
-            for k, r in zip(members, run_batch([configs[k] for k in members], nthread=NTHREAD, record=record)):
+            for k, r in zip(members, run_batch([configs[k] for k in members], nthread=NTHREAD, record=record), strict=True):
                 results[k] = r
     return results
 
@@ -109,7 +109,7 @@ def fit_to_paper(amplitudes: dict, run_table: dict, *, max_iter: int = 30) -> di
                 for j, name in enumerate(ROADS)]
 
     def rows_of(results):
-        return {name: r.metrics for name, r in zip(ROADS, results)}
+        return {name: r.metrics for name, r in zip(ROADS, results, strict=True)}
 
     def residual(x):  # x (6, k) → (10, k): log(Sim/Paper) of every passive row
         cols = np.atleast_2d(np.asarray(x).T)
@@ -165,7 +165,7 @@ def explain(amplitudes: dict, run_table: dict, *, fit_iterations: int = 30, prog
     VARIANTS (default: all of VARIANTS); the fitted rig is always added."""
     fit = fit_to_paper(amplitudes, run_table, max_iter=fit_iterations)
     _tick(progress)
-    x = dict(zip(FIT_NAMES, fit["x"]))
+    x = dict(zip(FIT_NAMES, fit["x"], strict=True))
     variants = dict(VARIANTS if variants is None else variants)
     variants["fitted rig"] = ({"rig": {k: x[k] for k in FIT_NAMES[2:]}}, False)
     amps = _recalibrate(variants, amplitudes, run_table)
@@ -178,7 +178,7 @@ def explain(amplitudes: dict, run_table: dict, *, fit_iterations: int = 30, prog
                 keys.append((name, road, method))
                 tables.append(_merge(overrides, {"run": {**run_table, "method": method},
                                                  "road": _road(road, amps[name][road])}))
-    results = dict(zip(keys, _run_all(tables, record=True)))
+    results = dict(zip(keys, _run_all(tables, record=True), strict=True))
     _tick(progress)
     out = {"fit": fit, "variants": {}, "frequency_ratios": {
         "paper": frequency_ratios(paper.TABLE_1_SINE["C"])}}

@@ -55,7 +55,7 @@ def report_markdown(summary, tables, results) -> str:
     for road_name in ROADS:
         spec = ROADS[road_name]
         lines += ["", f"## {spec['table']}: {road_name} road", "", tables_markdown(road_name, tables[road_name]), ""]
-        for fig, name in zip(spec["figs"], spec["fig_files"]):
+        for fig, name in zip(spec["figs"], spec["fig_files"], strict=True):
             lines.append(f"![{fig}]({name})")
         lines.append("")
 

@@ -143,7 +143,7 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
         # 1. Both roads' amplitudes, their Brent steps batched together.
         jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
                  spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
-        calibrations = dict(zip(ROADS, calibrate_amplitudes(jobs, nthread=NTHREAD)))
+        calibrations = dict(zip(ROADS, calibrate_amplitudes(jobs, nthread=NTHREAD), strict=True))
         bar.update(2)
         road_settings = {name: {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: calibrations[name].amplitude_m}
                          for name, spec in ROADS.items()}
@@ -170,7 +170,7 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
         # The time-response figures' spans, traced at every physics step (no bit of a run changes).
         trace_span = (duration_s - max(FIGURE_SPAN_S.values()), duration_s)
         for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD,
-                                                                         physics_span_s=trace_span)):
+                                                                         physics_span_s=trace_span), strict=True):
             if variant is None:
                 results[road_name][method] = result
             else:

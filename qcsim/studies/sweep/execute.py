@@ -28,7 +28,7 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
 
     configs = [_config_for(base, settings) for _, settings in rows]
     out = []
-    for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False)):
+    for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False), strict=True):
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
                     "diverged_reason": m["diverged_reason"], **{metric.name: metric.value(m) for metric in BRIEF_METRICS},

@@ -134,7 +134,7 @@ def plan_from_tables(data: dict, text: str | None = None) -> SweepPlan:
     rows = []
     for point in itertools.product(*grid.values()) if grid else [()]:
         for i in range(samples):
-            settings = dict(zip(grid, point))
+            settings = dict(zip(grid, point, strict=True))
             settings.update({k: v[i] for k, v in draws.items()})
             rows.append((len(rows), settings))
     from qcsim.sim.batch import check_batchable
