@@ -65,7 +65,8 @@ def pipeline_arrays(plant: PlantDescription, design: LQDesign, settings: laws.Co
     road_observer = observer.RoadObserver(plant.A, plant.b, plant.dt_s, settings.T)
     predictor = Predictor(plant.A, plant.b, plant.dt_s, plant.delay_periods, settings.predictor)
     g = np.asarray(design.g, dtype=float)
-    one = lambda v: np.array([v], dtype=float)
+    def one(v):
+        return np.array([v], dtype=float)
     return PipelineArrays(
         g=g[None], h=(plant.A.T @ g)[None], gb=one(g @ plant.b),
         q_bump=one(-g[0] / plant.m1_kg + g[2] / plant.m2_kg), k_bump=one(plant.k_bump_N_per_m), gap=one(plant.gap_m),

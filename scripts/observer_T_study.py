@@ -59,7 +59,8 @@ def main(argv=None) -> int:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    fmt = lambda v: "diverged" if v is None else f"{v:.3g}"
+    def fmt(v):
+        return "diverged" if v is None else f"{v:.3g}"
     lines = ["| road | T3 | T4 | RMS(w − ŵ) [m] | z̈1 RMS [m/s²] |", "|---|---|---|---|---|"]
     lines += [f"| {r['road']} | {r['T3']:g} | {r['T4']:g} | {fmt(r['estimation_error_rms_m'])} | "
               f"{fmt(r['acc_z1_rms_m_per_s2'])} |" for r in rows]

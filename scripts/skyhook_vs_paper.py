@@ -57,7 +57,8 @@ def main(argv=None) -> int:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    fmt = lambda v: "diverged" if v is None else f"{v:.3g}"
+    def fmt(v):
+        return "diverged" if v is None else f"{v:.3g}"
     lines = ["| road | c_sky [N s/m] | z̈1 RMS [m/s²] | J | u RMS [N] | A | B | C (z̈1 RMS) |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['road']} | {r['c_sky_Ns_per_m']:g} | {fmt(r['acc_z1_rms_m_per_s2'])} | {fmt(r['J'])} | "

@@ -209,7 +209,8 @@ def test_sliding_surface_zeros():
 
     plant = plant_description(PARAMS, CostWeights())
     A_r, b_r, _ = relative_model(plant)
-    order = lambda z: z[np.lexsort((z.imag, np.round(z.real, 6)))]  # conjugate pairs in a fixed order
+    def order(z):
+        return z[np.lexsort((z.imag, np.round(z.real, 6)))]  # conjugate pairs in a fixed order
     for variant, stable in (("continuous", True), ("discrete", False)):
         g = design_lq(plant, variant).g_r
         k_E = (g @ A_r) / (g @ b_r)

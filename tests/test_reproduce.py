@@ -164,8 +164,9 @@ def test_verdict_rules_on_known_values():
     from qcsim.studies.reproduce import verdicts
 
     base = run(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}}))
-    with_value = lambda v: dataclasses.replace(base, metrics={**base.metrics, "J": v,
-                                                              "rms": {k: v for k in base.metrics["rms"]}})
+    def with_value(v):
+        return dataclasses.replace(base, metrics={**base.metrics, "J": v,
+                                                  "rms": {k: v for k in base.metrics["rms"]}})
     results = {"sine": {"A": with_value(1.0), "B": with_value(0.5), "C": with_value(2.0), "D": with_value(3.0)},
                "random": {"A": with_value(1.0), "B": with_value(2.5), "C": with_value(2.0), "D": with_value(1.1)}}
     claims = {c["claim"]: c["reproduced"] for c in verdicts(results, None)}

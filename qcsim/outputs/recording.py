@@ -173,8 +173,10 @@ def log_run(rec, method: str, index: int, trajectory, geometry, metrics: dict, p
         rec.send_columns(f"{base}/{name}", indexes=time, columns=rr.Boxes3D.columns(centers=centers[name]))
 
     ground = np.column_stack([np.full(n, x0), np.zeros(n), np.zeros(n)])
-    top = lambda part: centers[part] + [0, 0, half[part][2]]
-    bottom = lambda part: centers[part] - [0, 0, half[part][2]]
+    def top(part):
+        return centers[part] + [0, 0, half[part][2]]
+    def bottom(part):
+        return centers[part] - [0, 0, half[part][2]]
     engaged = np.abs(c["susp_m"]) > geometry.gap_m
     bump_colors = np.where(engaged[:, None], np.array([230, 30, 30]), np.array([150, 150, 150])).astype(np.uint8)
     springs = {  # entity: (lower end, upper end, zig-zag settings, per-time colours)
@@ -253,7 +255,8 @@ def _layout(methods, prefix="", name=None):
     methods = list(methods)
     middle = 0.5 * (len(methods) - 1) * METHOD_SPACING_M
     roots = [f"/{prefix}{m}" for m in methods]
-    series = lambda entity: [f"+ {r}/series/{entity}" for r in roots]
+    def series(entity):
+        return [f"+ {r}/series/{entity}" for r in roots]
     window = rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.cursor_relative(seconds=-SERIES_WINDOW_S),
                                                   end=rr.TimeRangeBoundary.cursor_relative(seconds=0.0)))
     legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop, visible=True)

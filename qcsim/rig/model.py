@@ -129,8 +129,10 @@ class RigGeometry:
 
 def rig_geometry(model: mujoco.MjModel) -> RigGeometry:
     """Read the drawing geometry from the compiled rig."""
-    body = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
-    geom = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
+    def body(n):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+    def geom(n):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
     poles = [geom("guide_pole_left"), geom("guide_pole_right")]
     return RigGeometry(
         heights_m=tuple(float(model.body_pos[body(b)][2]) for b in BODIES),

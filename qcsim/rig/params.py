@@ -169,11 +169,15 @@ def default_parameters() -> RigParameters:
 def read_parameters(model: mujoco.MjModel) -> RigParameters:
     """Read the rig's parameters back from a compiled model (the MJCF is the one source)."""
     _check_names(model)
-    bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
-    tid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, n)
-    jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
+    def bid(n):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+    def tid(n):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, n)
+    def jid(n):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
     pneumatic = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pneumatic")
-    numeric = lambda n: model.numeric_data[model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, n)]]
+    def numeric(n):
+        return model.numeric_data[model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, n)]]
     bump_low, bump_high = _bump_band_m(model)
     if abs(bump_low + bump_high) > 1e-12:
         raise QcsimInputError("bump_springs.springlength", (bump_low, bump_high),

@@ -51,7 +51,8 @@ def check_batchable(configs, *, name: str = "configs") -> None:
         raise QcsimInputError(name, configs, "a list of RunConfigs (qcsim.config makes them from settings)")
     if not configs:
         raise QcsimInputError(name, [], "at least one run")
-    timing = lambda c: (c.duration_s, c.rig.timestep_s, c.rig.control_period_s, c.rig.delay_periods)
+    def timing(c):
+        return (c.duration_s, c.rig.timestep_s, c.rig.control_period_s, c.rig.delay_periods)
     for c in configs:
         if c.plant != "3dof":
             raise QcsimInputError("run.plant", c.plant, "3dof for batches and sweeps (they run in batches)")

@@ -39,7 +39,8 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 def make_road(spec: str, options: dict, probe_t_s) -> UserRoad:
     """The user's road of `spec` built with `options`, checked (module docstring) on `probe_t_s`."""
     source = plugins.call_factory(spec, ROADS, "a road", **options)
-    fail = lambda allowed: QcsimInputError(ROADS.setting, spec, allowed)
+    def fail(allowed):
+        return QcsimInputError(ROADS.setting, spec, allowed)
     try:
         w_m, bandwidth = getattr(source, "w_m", None), getattr(source, "bandwidth_hz", None)
     except KeyboardInterrupt:
@@ -84,7 +85,8 @@ def extra_metrics(specs, columns: dict, taken=()) -> dict:
     (module docstring); `taken`: names that are not theirs to use (the built-in metrics')."""
     out: dict = {}
     for spec in specs:
-        fail = lambda allowed, spec=spec: QcsimInputError(METRICS.setting, spec, allowed)
+        def fail(allowed, spec=spec):
+            return QcsimInputError(METRICS.setting, spec, allowed)
         metric = plugins.load_factory(spec, METRICS)
         try:
             values = metric({k: v.copy() for k, v in columns.items()})  # copies: the run's own stay as they are

@@ -53,7 +53,8 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
             cache[log_amplitude] = evaluate(dataclasses.replace(passive, road=road))["rms"]["acc_z1"]
         return cache[log_amplitude]
 
-    miss = lambda x: acc_rms(x) / target_acc_rms - 1.0
+    def miss(x):
+        return acc_rms(x) / target_acc_rms - 1.0
     guess = math.log(1e-3) - math.log1p(miss(math.log(1e-3)))  # linear in amplitude
     low, high = guess - 0.25, guess + 0.25
     f_low, f_high = miss(low), miss(high)

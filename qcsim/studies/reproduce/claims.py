@@ -16,7 +16,8 @@ def observer_phase(result, frequency_hz: float, window_s) -> dict:
     mask = window_mask(c["time_s"], window_s)
     t = c["time_s"][mask]
     basis = np.column_stack([np.sin(2 * np.pi * frequency_hz * t), np.cos(2 * np.pi * frequency_hz * t)])
-    phasor = lambda x: complex(np.linalg.lstsq(basis, x, rcond=None)[0] @ np.array([1, 1j]))  # sin + j·cos
+    def phasor(x):
+        return complex(np.linalg.lstsq(basis, x, rcond=None)[0] @ np.array([1, 1j]))  # sin + j·cos
     ratio = phasor(c["w_hat_m"][mask]) / phasor(c["road_w_m"][mask])
     return {"amplitude_ratio": abs(ratio), "phase_lag_deg": float(-np.degrees(np.angle(ratio)))}
 
@@ -30,7 +31,8 @@ def _ordered(values: dict) -> tuple[bool, str]:
 def verdicts(results: dict, phase: dict | None, extra=()) -> list[dict]:
     """The paper's claims, then for each user controller in `extra` (labels in `results`) whether
     it beats A, B and C on z̈1 and on J, road by road."""
-    value = lambda road, m, row: None if results[road][m].metrics["diverged"] else _sim_value(results[road][m], row)
+    def value(road, m, row):
+        return None if results[road][m].metrics["diverged"] else _sim_value(results[road][m], row)
     out = []
     for road_name in results:
         for row in ("acc_z1", "vel_z1", "z1", "susp", "tire", "J"):
