@@ -34,22 +34,22 @@ class LoopStability:
 def closed_loop(A_p, b_p, C, description: PlantDescription, g, *, T, predictor: str, observer: str = "on"):
     """The loop over one period (see the module docstring): its transition matrix M, z_{k+1} = M z_k,
     and the row a with a·z_k the force applied over the period (the delayed command, or u if l = 0)."""
-    n_p, l = A_p.shape[0], description.delay_periods
+    n_p, n_delay = A_p.shape[0], description.delay_periods  # n_delay: the paper's l
     Phi, Gam = zoh(A_p, b_p[:, None], description.dt_s)
     obs = road_observer.RoadObserver(description.A, description.b, description.dt_s, T)
-    pred = Predictor(description.A, description.b, description.dt_s, l, predictor)
-    n = n_p + 1 + l
+    pred = Predictor(description.A, description.b, description.dt_s, n_delay, predictor)
+    n = n_p + 1 + n_delay
 
     def tick(z):
         x_p, w_star, pending = z[:n_p], z[n_p], z[n_p + 1:]
         x1 = C @ x_p
         w_hat = road_observer.estimate(w_star, x1, obs.T) if observer == "on" else 0.0  # the true road is zero here
         u = laws.lq(laws.sliding_variable(g, pred.predict(np.append(x1, w_hat), pending)))  # eq. 9 on x̂
-        applied = pending[0] if l else u
+        applied = pending[0] if n_delay else u
         out = np.empty(n + 1)
         out[:n_p] = Phi @ x_p + Gam[:, 0] * applied
         out[n_p] = road_observer.advance(w_star, x1, applied, obs.decay, obs.gain, obs.beta, obs.gamma)
-        out[n_p + 1:n] = np.append(pending[1:], u) if l else []
+        out[n_p + 1:n] = np.append(pending[1:], u) if n_delay else []
         out[n] = applied
         return out
 

@@ -96,16 +96,16 @@ def test_observer_on_a_sine_road_is_the_first_order_filter(paper_plant):
 
 
 def test_exact_predictor_is_the_state_l_steps_ahead(paper_plant):
-    A, b, dt, l = paper_plant.A, paper_plant.b, paper_plant.dt_s, paper_plant.delay_periods
+    A, b, dt, n_delay = paper_plant.A, paper_plant.b, paper_plant.dt_s, paper_plant.delay_periods
     Phi, Gam = zoh(A, b[:, None], dt)
     rng = np.random.default_rng(2)
-    x0, pending = rng.normal(size=5) * 1e-3, rng.normal(size=l) * 50
+    x0, pending = rng.normal(size=5) * 1e-3, rng.normal(size=n_delay) * 50
     x = x0.copy()
     for u in pending:
         x = Phi @ x + Gam[:, 0] * u
-    exact = Predictor(A, b, dt, l, "exact").predict(x0, pending)
+    exact = Predictor(A, b, dt, n_delay, "exact").predict(x0, pending)
     assert np.max(np.abs(exact - x)) < 1e-9 * max(1.0, np.max(np.abs(x)))
-    rect = Predictor(A, b, dt, l, "rectangle").predict(x0, pending)
+    rect = Predictor(A, b, dt, n_delay, "rectangle").predict(x0, pending)
     print(f"eq. 27 (rectangle) vs exact: relative error {np.linalg.norm(rect - x) / np.linalg.norm(x):.2e}")
     assert not np.allclose(rect, x)
 
@@ -142,8 +142,8 @@ def test_method_A_bound_and_delay():
     assert not tr.diverged
     u, u_E = tr.columns["u_command_N"], tr.columns["u_E_N"]
     assert np.all(np.abs(u) <= 1.01 * (np.abs(u_E) + 0.01) * (1 + 1e-12))
-    l = PARAMS.delay_periods
-    np.testing.assert_array_equal(tr.columns["u_applied_N"][l:], u[:-l])
+    n_delay = PARAMS.delay_periods
+    np.testing.assert_array_equal(tr.columns["u_applied_N"][n_delay:], u[:-n_delay])
 
 
 def test_stability_report_flags_the_printed_continuous_design(paper_plant):

@@ -55,7 +55,7 @@ def test_applied_force_is_the_command_l_periods_earlier(make_plant):
         def signals(self): return ()
 
     tr = simulate(make_plant(params, SineRoad(amplitude_m=5e-4)), Replay(), duration_s=0.5)
-    l = params.delay_periods
-    expected = np.clip(np.r_[np.zeros(l), commands[:len(tr.time_s) - l]], -100, 100)
+    n_delay = params.delay_periods
+    expected = np.clip(np.r_[np.zeros(n_delay), commands[:len(tr.time_s) - n_delay]], -100, 100)
     np.testing.assert_array_equal(tr.columns["u_applied_N"], expected)
     np.testing.assert_array_equal(tr.columns["u_command_N"], commands[:len(tr.time_s)])

@@ -291,7 +291,7 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
         from scipy.stats import f as f_dist
 
         bound = profile[best_l] * (1 + n / max(m - n, 1) * f_dist.ppf(0.95, n, max(m - n, 1)))
-        inside = [l for l, c in profile.items() if c <= bound]
+        inside = [d for d, c in profile.items() if c <= bound]
         identifiable["delay_s"] = len(inside) < len(profile)
         dt_s = base.control_period_s
         estimates["delay_s"] = best_l * dt_s if identifiable["delay_s"] else None
@@ -352,10 +352,10 @@ def _delay_profile(base, data, continuous, x, top, scale, nthread) -> dict:
     a batch shares one delay line)."""
     fixed = dict(zip(continuous, map(float, x), strict=True))
     costs = {}
-    for l in range(top + 1):
-        r = _residuals(simulate_candidates(base, data, [{"delay_s": l * base.control_period_s, **fixed}],
+    for periods in range(top + 1):
+        r = _residuals(simulate_candidates(base, data, [{"delay_s": periods * base.control_period_s, **fixed}],
                                            nthread=0), data, scale)[0]
-        costs[l] = float(r @ r)
+        costs[periods] = float(r @ r)
     return costs
 
 
