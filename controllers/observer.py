@@ -44,7 +44,7 @@ class RoadObserver:
         self.gain = (1.0 - self.decay) / self.alpha
         self.w_star = 0.0
 
-    def reset(self, w_initial_m: float = 0.0, x1=np.zeros(4)) -> None:
+    def reset(self, w_initial_m: float = 0.0, x1=(0.0, 0.0, 0.0, 0.0)) -> None:
         self.w_star = w_initial_m - float(self.T @ x1)
 
     def estimate(self, x1) -> float:

@@ -442,7 +442,7 @@ def test_ctrl_c_and_sigterm_end_a_controller_that_never_returns(tmp_path):
     before = tree_snapshot(work)
     cases = [("call", signal.SIGINT, []), ("reset", signal.SIGTERM, ["--config", "reset.toml"])]
     procs = []
-    for k, (where, sig, extra) in enumerate(cases):
+    for k, (_, _, extra) in enumerate(cases):
         env = {**os.environ, "HANG_MARK": str(marks / str(k))}
         procs.append(subprocess.Popen([sys.executable, "-m", "qcsim.cli", "run", "--duration", "1", *extra,
                                        "--controller", "hang.py:Hang", "--out", f"out{k}"],

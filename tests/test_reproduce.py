@@ -77,7 +77,7 @@ def test_markdown_csv_and_json_tables_hold_the_same_numbers(reproduction, stem):
             for key in ("paper", "sim", "ratio"):
                 assert (line[key] == "" and entry[key] is None) or float(line[key]) == entry[key]
     markdown = (reproduction / f"{stem}.md").read_text()
-    for (row, method), entry in rows.items():
+    for entry in rows.values():
         if entry["sim"] is not None:
             assert f"{entry['sim']:.3g}" in markdown
         if entry["paper"] is not None:

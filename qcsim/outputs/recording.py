@@ -391,7 +391,8 @@ def check_recording_file(path) -> pathlib.Path:
                                text=True, errors="replace", timeout=VERIFY_TIMEOUT_S, stdin=subprocess.DEVNULL,
                                env={**os.environ, "RUST_BACKTRACE": "0"})
     except subprocess.TimeoutExpired:
-        raise QcsimInputError("FILE", str(path), f"a Rerun recording its reader checks within {VERIFY_TIMEOUT_S:g} s")
+        raise QcsimInputError("FILE", str(path),
+                              f"a Rerun recording its reader checks within {VERIFY_TIMEOUT_S:g} s") from None
     if check.returncode != 0:
         said = check.stdout.strip() or _panic_message(check.stderr) or f"its reader ended with code {check.returncode}"
         said = said.replace(f"Failed to read RRD file at {absolute}: ", "")

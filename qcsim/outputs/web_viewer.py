@@ -103,7 +103,7 @@ class WebViewer:
         if self.rrd is not None:  # absolute: a file named `--version` is a file, not an option
             command.append(os.path.abspath(self.rrd))
         # Its log goes to a file, not a pipe: a pipe nobody reads would stall a server that runs for days.
-        self._log = tempfile.TemporaryFile()
+        self._log = tempfile.TemporaryFile()  # noqa: SIM115 - open while the server runs; close() closes it
         # Its own process group (a wrapper's child ends with it), and a signal from the kernel should
         # qcsim die without a word (kill -9): the server never outlives qcsim.
         self.process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,

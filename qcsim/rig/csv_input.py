@@ -112,12 +112,12 @@ def read_csv(path, setting: str, expected: str, *, header: str, columns: int | N
     if "\0" in text:
         raise QcsimInputError(setting, str(path), f"a CSV text file ({expected}); this one holds NUL bytes")
     records = _records(path, setting, text.removeprefix("\ufeff"))
-    names, line = None, 0
+    names, header_line = None, 0
     if records and (header == "required" or not any(parse_number(cell) is not None for cell in records[0][1])):
-        line, cells = records.pop(0)
-        names = _header_names(path, setting, line, cells)
+        header_line, cells = records.pop(0)
+        names = _header_names(path, setting, header_line, cells)
     width = len(names) if names is not None else (len(records[0][1]) if records else 0)
-    for line, cells in ([(line, names)] if names is not None else []) + records:
+    for line, cells in ([(header_line, names)] if names is not None else []) + records:
         if columns is not None and len(cells) != columns:
             raise QcsimInputError(setting, f"{path}:{line}", f"{_WORDS.get(columns, columns)} columns per row "
                                                              f"({expected}; this row has {len(cells)})")

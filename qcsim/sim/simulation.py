@@ -11,6 +11,7 @@ time it happened and why; the others go on.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import numbers
@@ -343,10 +344,9 @@ class _ControlThread:
             self._thread.join()
             return
         _raise_in(self._thread, _Abandoned)  # before the worker can take _go and end (see _serve)
-        try:
+        # A RuntimeError: not yet taken for the job, it is there already.
+        with contextlib.suppress(RuntimeError):
             self._go.release()  # the worker takes it after its job, sees no job and ends
-        except RuntimeError:  # not yet taken for the job: it is there already
-            pass
 
 
 class _Abandoned(BaseException):
@@ -439,7 +439,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             sample = None if overlap and not controller.needs_acceleration else plant.sample(controller.needs_acceleration)
             engine = plant.failures()  # after the sample's forward pass, before this period's rollout
             if overlap:  # this period's physics here, the tick's work there
-                thread.start(lambda: tick(i, engine, sample))
+                thread.start(lambda i=i, engine=engine, sample=sample: tick(i, engine, sample))  # result() below, this period
                 plant.step_ahead()
                 u = thread.result()
             else:
