@@ -33,7 +33,9 @@ class DelayLine:
     def _clip(self, u):
         if self.unbounded:  # np.clip to ±inf changes no value (not NaN, not −0.0): skip it on the hot path
             return u.copy()
-        return np.clip(u, -self.limit, self.limit) if u.ndim == 1 else np.clip(u, -self.limit[:, None], self.limit[:, None])
+        if u.ndim == 1:
+            return np.clip(u, -self.limit, self.limit)
+        return np.clip(u, -self.limit[:, None], self.limit[:, None])
 
     def push(self, u_command):
         """Enter this tick's commands (n,); return the forces applied over this period (n,)."""

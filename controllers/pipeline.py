@@ -168,7 +168,8 @@ class _StatePipeline:
     signal_names = SIGNALS
     law = laws.PASSIVE
 
-    def __init__(self, plant: PlantDescription, design: LQDesign, settings: laws.ControlSettings = laws.ControlSettings()):
+    def __init__(self, plant: PlantDescription, design: LQDesign,
+                 settings: laws.ControlSettings = laws.ControlSettings()):
         if settings.observer not in ("on", "true"):
             raise ValueError(f"observer={settings.observer!r} is invalid: on or true")
         self.plant, self.design, self.settings = plant, design, settings

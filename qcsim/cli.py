@@ -130,7 +130,8 @@ def _main(argv) -> int:
             raise
         from qcsim.errors import describe_exception  # numpy-free: an import that failed may be why
 
-        print(f"qcsim: internal error: {describe_exception(e, 1000)} (QCSIM_DEBUG=1 shows the traceback)", file=sys.stderr)
+        print(f"qcsim: internal error: {describe_exception(e, 1000)} (QCSIM_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
         return 70
 
 

@@ -184,7 +184,8 @@ def _roads(configs, seeds):
 
 def _user_reward(reward_fn, row, u_N) -> float:
     """A reward function of your own on one sampled row: the observation by name, and the road."""
-    return float(reward_fn(dict(zip(OBSERVATION, row[_OBS].tolist(), strict=True)) | {"road_w_m": float(row[COL["road_w_m"]])}, u_N))
+    observation = dict(zip(OBSERVATION, row[_OBS].tolist(), strict=True))
+    return float(reward_fn(observation | {"road_w_m": float(row[COL["road_w_m"]])}, u_N))
 
 
 def _bound(config, max_force_N):
@@ -261,10 +262,10 @@ class QuarterCarVectorEnv(VectorEnv):
                  max_force_N: float = DEFAULT_MAX_FORCE_N):
         _check_options(max_force_N, reward, nthread)
         many = isinstance(settings, (list, tuple))
-        if num_envs is not None and (isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or num_envs < 1
-                                     or (many and num_envs != len(settings))):
-            raise QcsimInputError("num_envs", num_envs, "a whole number >= 1" + (f", the length of the settings "
-                                                                                 f"list ({len(settings)})" if many else ""))
+        if num_envs is not None and (isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral)
+                                     or num_envs < 1 or (many and num_envs != len(settings))):
+            raise QcsimInputError("num_envs", num_envs, "a whole number >= 1"
+                                  + (f", the length of the settings list ({len(settings)})" if many else ""))
         if many:
             self.configs = [make_config(s) for s in settings]
         else:
@@ -297,8 +298,8 @@ class QuarterCarVectorEnv(VectorEnv):
         if not isinstance(seed, (list, tuple)):
             require_seed("seed", seed)
             return [int(seed) + k for k in range(self.num_envs)]
-        if len(seed) != self.num_envs or not all(s is None or (isinstance(s, numbers.Integral) and not isinstance(s, bool)
-                                                              and s >= 0) for s in seed):
+        if len(seed) != self.num_envs or not all(s is None or (isinstance(s, numbers.Integral)
+                                                              and not isinstance(s, bool) and s >= 0) for s in seed):
             raise QcsimInputError("seed", seed, allowed)
         return list(seed)
 
@@ -334,4 +335,5 @@ class QuarterCarVectorEnv(VectorEnv):
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="qcsim.gym:QuarterCarEnv", vector_entry_point="qcsim.gym:QuarterCarVectorEnv")
+    gymnasium.register(id=ENV_ID, entry_point="qcsim.gym:QuarterCarEnv",
+                       vector_entry_point="qcsim.gym:QuarterCarVectorEnv")

@@ -530,7 +530,8 @@ def manifest_document(target: OutputDir, files: dict, *, complete: bool, extra: 
                       replaced: dict | None = None) -> dict:
     """files: {name: {"size", "sha256"}, or None while it is being written}."""
     return {"qcsim_manifest": MANIFEST_FORMAT, "command": target.command, "complete": complete,
-            "versions": versions(), "files": dict(sorted(files.items())), "replaced": dict(sorted((replaced or {}).items())),
+            "versions": versions(), "files": dict(sorted(files.items())),
+            "replaced": dict(sorted((replaced or {}).items())),
             **(extra or {})}
 
 
@@ -655,7 +656,8 @@ def _commit(target: OutputDir, tmp: pathlib.Path, files, extra, kept) -> None:
     for name in files:  # a file or folder of the user's in the way: stop before anything moves
         _check_way(target, name, lambda n: n in owned)
         if (path / name).is_dir():
-            raise QcsimInputError(target.flag, str(path), f"a folder where qcsim can write {name} ({name} {_IN_THE_WAY})")
+            raise QcsimInputError(target.flag, str(path),
+                                  f"a folder where qcsim can write {name} ({name} {_IN_THE_WAY})")
     kept_records = {name: digest(path / name) for name in kept}
     old_doc, wrote_before = target.manifest, target.wrote
     old_bytes = (path / MANIFEST).read_bytes() if old_doc is not None else None

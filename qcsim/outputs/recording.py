@@ -82,7 +82,8 @@ class Recording:
     def __init__(self, *, rrd_path=None, spawn=False, connect_urls=(), application_id="qcsim"):
         if spawn and not has_display():
             raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
-                                "use --serve-web for a browser, or save with --rrd FILE and open it with `qcsim view FILE`")
+                                "use --serve-web for a browser, or save with --rrd FILE and open it with "
+                                "`qcsim view FILE`")
         self.stream = rr.RecordingStream(application_id)
         sinks = [] if rrd_path is None else [rr.FileSink(str(rrd_path))]
         urls = list(connect_urls)

@@ -215,7 +215,8 @@ def _bump_band_m(model: mujoco.MjModel) -> tuple[float, float]:
 def _check_names(model: mujoco.MjModel):
     for kind, names in ((mujoco.mjtObj.mjOBJ_BODY, BODIES), (mujoco.mjtObj.mjOBJ_JOINT, JOINTS),
                         (mujoco.mjtObj.mjOBJ_TENDON, TENDONS), (mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATORS),
-                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS), (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD, DELAY, VALVE))):
+                        (mujoco.mjtObj.mjOBJ_SENSOR, SENSORS),
+                        (mujoco.mjtObj.mjOBJ_NUMERIC, (CONTROL_PERIOD, DELAY, VALVE))):
         for name in names:
             if mujoco.mj_name2id(model, kind, name) < 0:
                 raise QcsimInputError("model", name, f"the rig MJCF must name this {kind.name[6:].lower()}")

@@ -253,14 +253,17 @@ class Iso8608Road(_Multisine):
         return f"ISO 8608 class {self.road_class.upper()} road at {self.speed_m_per_s:g} m/s, seed {self.seed}"
 
     def __post_init__(self):
-        if not isinstance(self.road_class, str) or self.road_class.upper() not in ISO8608_CLASSES or len(self.road_class) != 1:
+        if (not isinstance(self.road_class, str) or self.road_class.upper() not in ISO8608_CLASSES
+                or len(self.road_class) != 1):
             raise QcsimInputError("road.road_class", self.road_class, "one of A, B, C, D, E, F, G, H")
-        _finite("road.speed_m_per_s", self.speed_m_per_s, "a finite number > 0 and <= 100 (m/s)", lambda v: 0 < v <= 100)
+        _finite("road.speed_m_per_s", self.speed_m_per_s, "a finite number > 0 and <= 100 (m/s)",
+                lambda v: 0 < v <= 100)
         _finite("road.n_min_per_m", self.n_min_per_m, "a finite number > 0 (cycles/m)", lambda v: v > 0)
         _finite("road.n_max_per_m", self.n_max_per_m, f"a finite number > n_min={self.n_min_per_m} (cycles/m)",
                 lambda v: v > self.n_min_per_m)
         _finite("road.fade_in_s", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
-        if isinstance(self.n_components, bool) or not isinstance(self.n_components, int) or not 1 <= self.n_components <= 100_000:
+        if (isinstance(self.n_components, bool) or not isinstance(self.n_components, int)
+                or not 1 <= self.n_components <= 100_000):
             raise QcsimInputError("road.n_components", self.n_components, "a whole number from 1 to 100000")
         require_seed("road.seed", self.seed)
         gd0 = self.gd_n0_m3
@@ -315,7 +318,8 @@ class BumpRoad(_Road):
         end = self.start_s + self.duration_s
         if end <= t0:
             raise QcsimInputError("run.transient_s", t0, f"a metrics window that starts before the bump ends "
-                                                         f"({end:g} s); after it, the event metrics would miss the bump")
+                                                         f"({end:g} s); after it, the event metrics would miss "
+                                                         "the bump")
 
     def __post_init__(self):
         _finite("road.height_m", self.height_m, f"a finite bump height within ±{MAX_ROAD_M} (metres)",

@@ -75,8 +75,9 @@ class MujocoRigs:
       reset(n_periods); sample(acceleration) -> (N, len(PLANT_COLUMNS)) rows at this tick, the
       body acceleration computed only if asked (else 0, and `advance` returns it); failures() ->
       None when every rig is well, else a reason or None per rig; step_ahead() steps this
-      period before its commands are known (if can_step_ahead); advance(u (N,)) -> the acceleration of the tick just sampled (the
-      rollout's sensors at its first step); finish() -> the acceleration at the last tick.
+      period before its commands are known (if can_step_ahead); advance(u (N,)) -> the acceleration
+      of the tick just sampled (the rollout's sensors at its first step); finish() -> the
+      acceleration at the last tick.
     """
 
     name = "3dof"
@@ -267,7 +268,8 @@ class MujocoRigs:
         span = min(self.chunk, self.ticks - i)
         self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
         if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
-            self._control[:, :self.steps, self._pneu] = applied[:, None] + (self.valve - applied)[:, None] * self._lag_mid
+            self._control[:, :self.steps, self._pneu] = (applied[:, None]
+                                                         + (self.valve - applied)[:, None] * self._lag_mid)
             # the valve's force at the next tick, taken on by advance (sample() may read this tick's meanwhile)
             self._valve_next = applied + (self.valve - applied) * self._lag_end
         else:

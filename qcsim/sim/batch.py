@@ -149,7 +149,8 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True,
         if not record:
             trajectory = Trajectory({}, out["diverged_at"][k] is not None, out["diverged_at"][k], plant.name,
                                     out["reasons"][k])
-            results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report(k), geometry))
+            results.append(RunResult(config, params[k], trajectory, sums.metrics(k, trajectory), (), report(k),
+                                     geometry))
             continue
         names = controller.signal_names if not _passive(config) else ()
         trajectory = trajectory_of(out, k, dt, names, plant.name)

@@ -65,6 +65,7 @@ def iso2631(acc_m_per_s2, dt_s: float, mask) -> dict:
     vdv = float((np.sum(a ** 4) * dt_s) ** 0.25)
     span = max(1, int(round(MTVV_WINDOW_S / dt_s)))
     running = np.sqrt(np.convolve(np.square(a), np.ones(span) / span, mode="valid")) if len(a) >= span else [a_w]
-    return {"a_w_m_per_s2": a_w, "vdv_m_per_s1_75": vdv, "crest_factor": float(np.max(np.abs(a)) / a_w) if a_w > 0 else None,
+    return {"a_w_m_per_s2": a_w, "vdv_m_per_s1_75": vdv,
+            "crest_factor": float(np.max(np.abs(a)) / a_w) if a_w > 0 else None,
             "mtvv_m_per_s2": float(np.max(running)), "comfort": comfort_reactions(a_w),
             "weighting": "Wk, ISO 2631-1 (vertical, seated), on the body acceleration z̈1"}

@@ -154,7 +154,8 @@ class ControlConfig:
         known = weight_names | setting_names | {"design", "design_r", "options"}
         for key in values:
             if key not in known:
-                raise QcsimInputError(f"controller.{key}", values[key], "controller settings are " + ", ".join(sorted(known)))
+                raise QcsimInputError(f"controller.{key}", values[key],
+                                      "controller settings are " + ", ".join(sorted(known)))
         weights = CostWeights(**{k: values[k] for k in weight_names if k in values})
         settings = {k: values[k] for k in setting_names if k in values}
         if isinstance(settings.get("T"), list):
@@ -246,7 +247,8 @@ class RunConfig:
             raise QcsimInputError("run.plant", self.plant, "3dof for pole friction or valve lag (the MuJoCo rig models "
                                                           "them; the analytic 2-DOF model does not)")
         if self.rig.delay_s >= self.duration_s:
-            raise QcsimInputError("rig.delay_s", self.rig.delay_s, f"a delay shorter than the run ({self.duration_s} s)")
+            raise QcsimInputError("rig.delay_s", self.rig.delay_s,
+                                  f"a delay shorter than the run ({self.duration_s} s)")
 
     def _check_road_table(self) -> None:
         if not isinstance(self.road, dict):

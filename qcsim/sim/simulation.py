@@ -436,10 +436,12 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             overlap = thread is not None and i < ticks
             # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first;
             # a sample without one the other thread takes itself.
-            sample = None if overlap and not controller.needs_acceleration else plant.sample(controller.needs_acceleration)
+            sample = (None if overlap and not controller.needs_acceleration
+                      else plant.sample(controller.needs_acceleration))
             engine = plant.failures()  # after the sample's forward pass, before this period's rollout
             if overlap:  # this period's physics here, the tick's work there
-                thread.start(lambda i=i, engine=engine, sample=sample: tick(i, engine, sample))  # result() below, this period
+                # Run within this period (result() below waits for it): this period's values, bound.
+                thread.start(lambda i=i, engine=engine, sample=sample: tick(i, engine, sample))
                 plant.step_ahead()
                 u = thread.result()
             else:

@@ -46,12 +46,14 @@ def make_road(spec: str, options: dict, probe_t_s) -> UserRoad:
     except KeyboardInterrupt:
         raise
     except BaseException as e:  # noqa: BLE001 - a property of the user's that raises
-        raise fail(f"a road with w_m(t_s) and bandwidth_hz; reading them raised {plugins.describe_exception(e)}") from None
+        raise fail(f"a road with w_m(t_s) and bandwidth_hz; reading them raised "
+                   f"{plugins.describe_exception(e)}") from None
     if not callable(w_m):
         raise fail("a factory returning a road with a method w_m(t_s) (metres for an array of seconds)")
     if isinstance(bandwidth, bool) or not isinstance(bandwidth, numbers.Real) or not math.isfinite(bandwidth) \
             or bandwidth <= 0:
-        raise fail(f"a road whose bandwidth_hz is a finite number > 0 (hertz; got {plugins.one_line(bandwidth, 40, repr)})")
+        raise fail(f"a road whose bandwidth_hz is a finite number > 0 "
+                   f"(hertz; got {plugins.one_line(bandwidth, 40, repr)})")
 
     def w(t_s):
         t = np.asarray(t_s, dtype=float)
@@ -94,7 +96,8 @@ def extra_metrics(specs, columns: dict, taken=()) -> dict:
         except KeyboardInterrupt:
             raise
         except BaseException as e:  # noqa: BLE001 - the user's code, sys.exit() too
-            raise fail(f"a metric that runs on the windowed trajectory; it raised {plugins.describe_exception(e)}") from None
+            raise fail(f"a metric that runs on the windowed trajectory; it raised "
+                       f"{plugins.describe_exception(e)}") from None
         if items is None:
             raise fail(f"a metric returning a dict of name: number (got {type(values).__name__})")
         for name, value in items:

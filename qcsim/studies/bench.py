@@ -76,7 +76,8 @@ def run_benchmark(*, duration_s: float = 20.0, repeats: int = 3, progress=None) 
         window = (min(5.0, duration_s / 2), duration_s)
         rec = Recording(rrd_path=os.path.join(tmpdir, "bench.rrd"))
         metrics = compute_metrics(trajectory, window)
-        record_runs(rec.stream, [("C", trajectory, metrics, acceleration_psd(trajectory, window), metric_rows(metrics))],
+        record_runs(rec.stream,
+                    [("C", trajectory, metrics, acceleration_psd(trajectory, window), metric_rows(metrics))],
                     geometry)
         rec.close()
 
@@ -118,7 +119,8 @@ def format_benchmark(r: dict) -> str:
     return "\n".join([
         f"{r['duration_s']:g} s passive run, {r['physics_steps']} steps of {r['timestep_s']*1e3:g} ms "
         f"({r['integrator']}), best of interleaved repeats:",
-        f"  closed loop (qcsim.simulate)   {s['closed_loop']*1e3:8.1f} ms  {r['us_per_step']['closed_loop']:6.2f} us/step",
+        f"  closed loop (qcsim.simulate)   {s['closed_loop']*1e3:8.1f} ms  "
+        f"{r['us_per_step']['closed_loop']:6.2f} us/step",
         f"  raw mujoco.rollout (floor)     {s['rollout']*1e3:8.1f} ms  {r['us_per_step']['rollout']:6.2f} us/step",
         f"  scipy 3-DOF (DOP853)           {s['scipy_3dof']*1e3:8.1f} ms",
         f"  closed loop + Rerun recording  {s['closed_loop_recorded']*1e3:8.1f} ms  "
@@ -136,11 +138,13 @@ def format_benchmark(r: dict) -> str:
         f"  batch scaling from 1 thread: {r['batch_scaling_1_to_n_threads']:.2f}x",
     ]) + ([] if "vector_env_vs_separate_envs" not in r else [
         f"Gymnasium: {r['env_rigs']} rigs x {r['env_duration_s']:g} s, vector env "
-        f"{r['env_rig_steps_per_s']['vector_env']:.0f} rig-steps/s against {r['env_rig_steps_per_s']['separate_envs']:.0f} "
+        f"{r['env_rig_steps_per_s']['vector_env']:.0f} rig-steps/s against "
+        f"{r['env_rig_steps_per_s']['separate_envs']:.0f} "
         f"for separate envs: vector_env_vs_separate_envs = {r['vector_env_vs_separate_envs']:.2f}",
     ]) + ([] if "small_batch_vs_rollout" not in r else [
         f"  batch of {r['small_batch_seconds']['rigs']} x {r['small_batch_seconds']['duration_s']:g} s: "
-        f"{r['small_batch_seconds']['closed_loop_method_A']:.1f} s against {r['small_batch_seconds']['rollout']:.1f} s, "
+        f"{r['small_batch_seconds']['closed_loop_method_A']:.1f} s against "
+        f"{r['small_batch_seconds']['rollout']:.1f} s, "
         f"small_batch_vs_rollout = {r['small_batch_vs_rollout']:.2f}",
     ]))
 

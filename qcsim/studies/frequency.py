@@ -152,7 +152,8 @@ def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGIN
 
 def engine_divergences(results, frequencies_hz) -> list[dict]:
     """The stepped-sine runs that diverged: [{"frequency_hz", "diverged_at_s", "reason"}]."""
-    return [{"frequency_hz": float(f), "diverged_at_s": r.trajectory.diverged_at_s, "reason": r.trajectory.diverged_reason}
+    return [{"frequency_hz": float(f), "diverged_at_s": r.trajectory.diverged_at_s,
+             "reason": r.trajectory.diverged_reason}
             for f, r in zip(frequencies_hz, results, strict=True) if r.trajectory.diverged]
 
 
@@ -243,7 +244,8 @@ def _cells(doc: dict, source: str, method: str, output: str, i: int) -> list:
     h = doc[source].get(method, {}).get(output)
     if h is None:
         return ["", ""]
-    if source == "engine" and doc["frequencies_hz"][i] in {d["frequency_hz"] for d in doc.get("diverged", {}).get(method, [])}:
+    if source == "engine" and doc["frequencies_hz"][i] in {d["frequency_hz"]
+                                                            for d in doc.get("diverged", {}).get(method, [])}:
         return ["diverged", "diverged"]
     if source == "model" and method in doc.get("unstable_model", {}):
         return ["unstable", "unstable"]

@@ -159,7 +159,8 @@ def _residuals(sim, data: Measured, scale) -> np.ndarray:
     """(k, m) residuals (simulated − measured) / RMS, signals concatenated; a divergence is large."""
     measured = np.stack(list(data.signals.values()))
     r = (sim - measured[None]) / scale[None, :, None]
-    return np.nan_to_num(r, nan=DIVERGED_RESIDUAL, posinf=DIVERGED_RESIDUAL, neginf=-DIVERGED_RESIDUAL).reshape(len(sim), -1)
+    return np.nan_to_num(r, nan=DIVERGED_RESIDUAL, posinf=DIVERGED_RESIDUAL,
+                         neginf=-DIVERGED_RESIDUAL).reshape(len(sim), -1)
 
 
 @dataclasses.dataclass
@@ -179,7 +180,8 @@ class Identification:
     def as_dict(self) -> dict:
         doc = dataclasses.asdict(self)
         doc.pop("fitted")
-        doc["delay_profile"] = None if self.delay_profile is None else {str(k): v for k, v in self.delay_profile.items()}
+        doc["delay_profile"] = (None if self.delay_profile is None
+                                else {str(k): v for k, v in self.delay_profile.items()})
         return doc
 
 
@@ -208,8 +210,8 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
     base = base or RigParameters.default()
     dt = float(data.time_s[1] - data.time_s[0])
     if abs(dt - base.control_period_s) > 1e-9:
-        raise QcsimInputError("--data", data.source, f"rows every control period of the rig ({base.control_period_s:g} s; "
-                                                     f"these are {dt:g} s apart)")
+        raise QcsimInputError("--data", data.source, f"rows every control period of the rig "
+                                                     f"({base.control_period_s:g} s; these are {dt:g} s apart)")
     try:
         result = _fit(data, names, base, max_iter, nthread, max_delay_periods)
     except QcsimInputError:
@@ -286,7 +288,8 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
             profile = _delay_profile(base, data, continuous, x, top, scale, nthread)
 
     m, n = len(r), len(continuous) + ("delay_s" in names)
-    estimates, intervals, identifiable = confidence_intervals(continuous, x, r, jac, typical, extra_parameters=n - len(x))
+    estimates, intervals, identifiable = confidence_intervals(continuous, x, r, jac, typical,
+                                                              extra_parameters=n - len(x))
     if "delay_s" in names:
         from scipy.stats import f as f_dist
 

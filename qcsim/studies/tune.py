@@ -80,8 +80,8 @@ def _optimise(target, names, start, bounds, score_batch, max_evals, objective, p
     if size < MIN_POPULATION:  # too small a budget for evolution: the paper's values and a few samples
         scores(init[:size].T)
     else:
-        differential_evolution(scores, list(zip(low, high, strict=True)), init=init, maxiter=max_evals // size - 1, polish=False,
-                               vectorized=True, updating="deferred", seed=0, tol=0.0, atol=0.0)
+        differential_evolution(scores, list(zip(low, high, strict=True)), init=init, maxiter=max_evals // size - 1,
+                               polish=False, vectorized=True, updating="deferred", seed=0, tol=0.0, atol=0.0)
     best_score, best = seen["best"]
     return TuneResult(target, tuple(names), tuple(float(v) for v in start), seen["start"], best, best_score,
                       seen["evaluations"], time.perf_counter() - t0, objective)

@@ -21,12 +21,13 @@ def add_arguments(parser) -> None:
                         help="rigs in the batch benchmark (default 1000; 0 skips it)")
     parser.add_argument("--batch-duration", type=number, default=10.0, metavar="S",
                         help="seconds per batch run (default 10)")
-    parser.add_argument("--threads", type=whole, default=2, metavar="N", help="MuJoCo threads for the batch (default 2)")
+    parser.add_argument("--threads", type=whole, default=2, metavar="N",
+                        help="MuJoCo threads for the batch (default 2)")
     parser.add_argument("--small-batch-rigs", type=whole, default=200, metavar="N",
                         help="rigs in the small batch benchmark, 5 s each (default 200; 0 skips it)")
     parser.add_argument("--env-rigs", type=whole, default=32, metavar="N",
-                        help="rigs in the Gymnasium vector-env benchmark, 5 s each or --duration if shorter (default 32; 0 skips it; "
-                             "needs the gym extra)")
+                        help="rigs in the Gymnasium vector-env benchmark, 5 s each or --duration if shorter "
+                             "(default 32; 0 skips it; needs the gym extra)")
 
 
 def run(args) -> int:
@@ -62,6 +63,7 @@ def run(args) -> int:
                                                                    "pip install 'qcsim[gym]'") from None
             from qcsim.studies.bench import run_env_benchmark
 
-            result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration), nthread=args.threads))
+            result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration),
+                                            nthread=args.threads))
     print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
     return 0

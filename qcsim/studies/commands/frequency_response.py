@@ -14,7 +14,8 @@ HELP = "transmissibility road → z̈1, z1 − z2, tyre: model and engine"
 def add_arguments(parser) -> None:
     """`qcsim frequency-response`'s flags."""
     parser.add_argument("--method", default="A,B,C,D", help="methods, comma-separated (default A,B,C,D)")
-    parser.add_argument("--controller", action="append", default=[], metavar="SPEC", help="a controller of your own too")
+    parser.add_argument("--controller", action="append", default=[], metavar="SPEC",
+                        help="a controller of your own too")
     parser.add_argument("--amplitude", type=number, default=1e-4, metavar="M",
                         help="stepped-sine road amplitude, metres (default 1e-4, below the bump-spring gap)")
     parser.add_argument("--frequencies", metavar="HZ,...", help="stepped-sine frequencies, comma-separated "
@@ -38,8 +39,9 @@ def run(args) -> int:
     file_data = load_toml(args.config) if args.config else {}
     base = {k: v for k, v in file_data.items() if k in ("rig", "controller", "noise")}
     names = ("frequency_response.csv", "frequency_response.png", "frequency_response.svg", "frequency_response.json")
+    # Every setting checked before any run.
     configs = [frequency.engine_configs({**base, "run": {"method": method}}, frequency.FREQUENCIES_HZ[:1],
-                                        args.amplitude)[0] for method in methods]  # every setting checked before any run
+                                        args.amplitude)[0] for method in methods]
     freqs = frequency.FREQUENCIES_HZ
     if args.frequencies is not None:  # given, even empty: '' is a mistake, not "the defaults"
         freqs = frequency.parse_frequencies(args.frequencies, 0.5 / configs[0].rig.control_period_s)

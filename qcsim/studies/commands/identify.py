@@ -20,7 +20,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--config", metavar="FILE.toml", help="the rig to start from ([rig] table; default the MJCF's)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a starting rig value")
     parser.add_argument("--max-iter", type=whole, default=50, metavar="N", help="least-squares iterations (default 50)")
-    parser.add_argument("--out", default="runs/identify", metavar="DIR", help="output directory (default runs/identify)")
+    parser.add_argument("--out", default="runs/identify", metavar="DIR",
+                        help="output directory (default runs/identify)")
 
 
 def run(args) -> int:

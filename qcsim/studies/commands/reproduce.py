@@ -12,8 +12,10 @@ HELP = "the paper's Tables 1-2 and Figures 2-7, a report, recordings"
 
 def add_arguments(parser) -> None:
     """`qcsim reproduce`'s flags."""
-    parser.add_argument("--out", default="runs/reproduce", metavar="DIR", help="output directory (default runs/reproduce)")
-    parser.add_argument("--duration", type=number, default=25.0, metavar="S", help="simulated seconds per run (default 25)")
+    parser.add_argument("--out", default="runs/reproduce", metavar="DIR",
+                        help="output directory (default runs/reproduce)")
+    parser.add_argument("--duration", type=number, default=25.0, metavar="S",
+                        help="simulated seconds per run (default 25)")
     parser.add_argument("--transient", type=number, default=5.0, metavar="S", help="metrics window start (default 5)")
     parser.add_argument("--controller", action="append", default=[], metavar="SPEC",
                         help="a controller of your own beside A-D on both roads (one more column in every table and "

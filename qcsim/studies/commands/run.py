@@ -35,10 +35,11 @@ def _add_what_flags(parser) -> None:
                         help="a controller of your own: package.module:NAME, path/to/file.py:NAME or an installed "
                              "entry point's NAME (group qcsim.controllers); repeatable, and runs beside --method's")
     parser.add_argument("--road", help="sine, random, iso8608, bump or csv (default sine), or a road of your own: "
-                                       "package.module:NAME, path/to/file.py:NAME or an entry point (group qcsim.roads)")
+                                       "package.module:NAME, path/to/file.py:NAME or an entry point "
+                                       "(group qcsim.roads)")
     parser.add_argument("--metric", action="append", default=[], metavar="SPEC",
-                        help="a metric of your own, beside the built-in ones: package.module:NAME, path/to/file.py:NAME "
-                             "or an entry point (group qcsim.metrics); repeatable")
+                        help="a metric of your own, beside the built-in ones: package.module:NAME, "
+                             "path/to/file.py:NAME or an entry point (group qcsim.metrics); repeatable")
 
 
 def _add_road_flags(parser) -> None:
@@ -66,7 +67,8 @@ def _add_setting_flags(parser) -> None:
                              "predictor=rectangle, observer=true, T=0,0,0.007,0.012 (repeatable)")
     parser.add_argument("--stability", action="store_true",
                         help="print the closed-loop stability report of the LQ designs")
-    parser.add_argument("--config", metavar="FILE.toml", help="settings file ([run], [road], [rig], [noise], [controller])")
+    parser.add_argument("--config", metavar="FILE.toml",
+                        help="settings file ([run], [road], [rig], [noise], [controller])")
 
 
 def _run_overrides(args) -> dict:
@@ -92,7 +94,8 @@ def _control_overrides(items) -> dict:
             continue
         numbers = [strict(v) for v in value.split(",")] if name == "T" else [strict(value)]
         if None in numbers:
-            raise QcsimInputError(f"controller.{name}", value, "a plain decimal number (T: four comma-separated numbers)")
+            raise QcsimInputError(f"controller.{name}", value,
+                                  "a plain decimal number (T: four comma-separated numbers)")
         out[name] = numbers if name == "T" else numbers[0]
     return out
 
@@ -190,7 +193,8 @@ def _configs(args) -> list:
         configs.append(build_config(file_data, overrides))  # every setting checked before any run
     labels = [c.label for c in configs]
     if len(set(labels)) != len(labels):
-        raise QcsimInputError("--controller", ",".join(labels), "controllers with different names (each gets DIR/NAME/)")
+        raise QcsimInputError("--controller", ",".join(labels),
+                              "controllers with different names (each gets DIR/NAME/)")
     return configs
 
 
@@ -203,7 +207,8 @@ def _check_outputs(args, configs) -> tuple:
     labels = [c.label for c in configs]
     names = RUN_FILES if len(configs) == 1 else tuple(f"{label}/{name}" for label in labels for name in RUN_FILES)
     out = check_output_dir(args.out, command="run", names=names)
-    rrd = check_output_file(args.rrd, out=out, reserved=RUN_FILES if len(configs) == 1 else labels) if args.rrd else None
+    rrd = (check_output_file(args.rrd, out=out, reserved=RUN_FILES if len(configs) == 1 else labels)
+           if args.rrd else None)
     _check_viewer_flags(args)
     return out, rrd
 
@@ -263,8 +268,9 @@ def _report(config, m) -> int:
     from qcsim.sim.metrics import METRICS, value_text
 
     def words(metrics) -> str:  # every metric the run has (qcsim.sim.metrics.METRICS), units in ASCII
-        return ", ".join(f"{metric.label.removeprefix('event: ')} {value_text(value)}" + ("" if metric.unit == "—" else " " + metric.unit
-                         .replace("²", "^2")) for metric, value in ((x, x.value(m)) for x in metrics) if value is not None)
+        return ", ".join(f"{metric.label.removeprefix('event: ')} {value_text(value)}"
+                         + ("" if metric.unit == "—" else " " + metric.unit.replace("²", "^2"))
+                         for metric, value in ((x, x.value(m)) for x in metrics) if value is not None)
 
     print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
           + words([x for x in METRICS if x.path[0] != "event"]))

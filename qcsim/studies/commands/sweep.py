@@ -13,7 +13,8 @@ HELP = "many runs from a sweep TOML (grid and Monte Carlo), in batches"
 
 def add_arguments(parser) -> None:
     """`qcsim sweep`'s flags."""
-    parser.add_argument("--config", required=True, metavar="FILE.toml", help="the sweep (format: qcsim/studies/sweep/plan.py)")
+    parser.add_argument("--config", required=True, metavar="FILE.toml",
+                        help="the sweep (format: qcsim/studies/sweep/plan.py)")
     parser.add_argument("--out", default="runs/sweep", metavar="DIR", help="output directory (default runs/sweep)")
     parser.add_argument("--workers", type=whole, default=2, metavar="N", help="local worker processes (default 2)")
     parser.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
@@ -32,11 +33,13 @@ def run(args) -> int:
         try:
             from dask.distributed import Client
         except ImportError:
-            raise QcsimInputError("--scheduler", args.scheduler, "needs Dask: pip install 'dask[distributed]'") from None
+            raise QcsimInputError("--scheduler", args.scheduler,
+                                  "needs Dask: pip install 'dask[distributed]'") from None
         try:
             client = Client(args.scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as e:
-            raise QcsimInputError("--scheduler", args.scheduler, f"the address of a running Dask scheduler ({e})") from None
+            raise QcsimInputError("--scheduler", args.scheduler,
+                                  f"the address of a running Dask scheduler ({e})") from None
         executor = client.get_executor()
     try:
         summary = run_sweep(plan, target, executor=executor, workers=args.workers, resume=args.resume,

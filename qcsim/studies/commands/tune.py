@@ -19,7 +19,8 @@ def add_arguments(parser) -> None:
                         help="road amplitude (sine) or RMS (random), m (default: calibrated as in reproduce)")
     parser.add_argument("--duration", type=number, metavar="S", help="seconds per run (default 12)")
     parser.add_argument("--transient", type=number, metavar="S", help="window start (default 4)")
-    parser.add_argument("--max-evals", type=whole, default=24, metavar="N", help="runs per tuning, in generations of 8 (default 24)")
+    parser.add_argument("--max-evals", type=whole, default=24, metavar="N",
+                        help="runs per tuning, in generations of 8 (default 24)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

@@ -25,7 +25,8 @@ def run(args) -> int:
     if not args.web:
         if args.web_port is not None or args.grpc_port is not None:
             raise QcsimInputError("--web-port" if args.web_port is not None else "--grpc-port",
-                                  args.web_port if args.web_port is not None else args.grpc_port, "used with --web only")
+                                  args.web_port if args.web_port is not None else args.grpc_port,
+                                  "used with --web only")
         return view(args.file)
     from qcsim.outputs.web_viewer import WebViewer
 

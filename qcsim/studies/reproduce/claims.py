@@ -45,7 +45,8 @@ def verdicts(results: dict, phase: dict | None, extra=()) -> list[dict]:
                     "reproduced": None not in (a, b, c) and a < c and b < c, "numbers": text})
     ok, text = _ordered({m: value("random", m, "u") for m in "AB"})
     out.append({"claim": "A's u below B's on the random road", "reproduced": ok,
-                "numbers": f"u [N]: {text} (Paper {paper.TABLE_2_RANDOM['A']['u']:g} N, {paper.TABLE_2_RANDOM['B']['u']:g} N)"})
+                "numbers": f"u [N]: {text} (Paper {paper.TABLE_2_RANDOM['A']['u']:g} N, "
+                           f"{paper.TABLE_2_RANDOM['B']['u']:g} N)"})
     if phase is None:
         out.append({"claim": "on the sine road ŵ has w's amplitude, with a slight phase shift (Fig. 4)",
                     "reproduced": False, "numbers": "Method A diverged on the sine road"})

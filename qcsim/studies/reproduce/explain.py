@@ -30,7 +30,8 @@ PASSIVE_ROWS = ("acc_z1", "vel_z1", "z1", "susp", "tire")
 FIT_NAMES = ("sine_amplitude_m", "random_rms_m", "c_Ns_per_m", "pole_friction_z1_N", "pole_friction_z2_N",
              "c3_table_Ns_per_m")
 FIT_BOUNDS = {"sine_amplitude_m": (1e-4, 2e-2), "random_rms_m": (1e-4, 2e-2), "c_Ns_per_m": (0.0, 2000.0),
-              "pole_friction_z1_N": (0.0, 100.0), "pole_friction_z2_N": (0.0, 100.0), "c3_table_Ns_per_m": (0.0, 1000.0)}
+              "pole_friction_z1_N": (0.0, 100.0), "pole_friction_z2_N": (0.0, 100.0),
+              "c3_table_Ns_per_m": (0.0, 1000.0)}
 RECALIBRATION_STEPS = 3  # amplitude ← amplitude · target / achieved (module docstring)
 MAX_RECALIBRATION_STEP = 3.0  # friction's stiction can make a step overshoot: bound each one
 
@@ -77,14 +78,16 @@ def _run_all(tables_list, *, record: bool):
     results = [None] * len(configs)
     groups: dict = {}
     for k, c in enumerate(configs):
-        key = None if c.plant != "3dof" else (c.duration_s, c.rig.timestep_s, c.rig.control_period_s, c.rig.delay_periods)
+        key = (None if c.plant != "3dof"
+               else (c.duration_s, c.rig.timestep_s, c.rig.control_period_s, c.rig.delay_periods))
         groups.setdefault(key, []).append(k)
     for key, members in groups.items():
         if key is None:
             for k in members:
                 results[k] = run(configs[k])
         else:
-            for k, r in zip(members, run_batch([configs[k] for k in members], nthread=NTHREAD, record=record), strict=True):
+            batch = run_batch([configs[k] for k in members], nthread=NTHREAD, record=record)
+            for k, r in zip(members, batch, strict=True):
                 results[k] = r
     return results
 
@@ -129,7 +132,8 @@ def fit_to_paper(amplitudes: dict, run_table: dict, *, max_iter: int = 30) -> di
                          "ratio": fitted[road]["rms"][row] / paper_passive(road, row)} for row in PASSIVE_ROWS}
             for road in ROADS}
     return {"names": list(FIT_NAMES), "x": [float(v) for v in x], "estimates": estimates, "intervals": intervals,
-            "identifiable": identifiable, "at_bound": at_bounds(FIT_NAMES, x, low, high), "iterations": len(trace), "rows": rows,
+            "identifiable": identifiable, "at_bound": at_bounds(FIT_NAMES, x, low, high), "iterations": len(trace),
+            "rows": rows,
             "rms_log_residual": float(np.sqrt(np.mean(np.square(r)))),
             "valve_time_constant_s": "not identifiable from the passive rows: the valve acts only through u, "
                                      "and u = 0 there"}
@@ -145,7 +149,8 @@ def _recalibrate(variants: dict, amplitudes: dict, run_table: dict) -> dict:
     amps = {name: dict(amplitudes) for name in variants}
     todo = [name for name, (_, changes) in variants.items() if changes]
     for _ in range(RECALIBRATION_STEPS if todo else 0):
-        tables = [_merge(variants[name][0], {"run": {**run_table, "method": "C"}, "road": _road(road, amps[name][road])})
+        tables = [_merge(variants[name][0],
+                         {"run": {**run_table, "method": "C"}, "road": _road(road, amps[name][road])})
                   for name in todo for road in ROADS]
         results = _run_all(tables, record=False)
         for i, (name, road) in enumerate((n, r) for n in todo for r in ROADS):

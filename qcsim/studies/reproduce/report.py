@@ -29,7 +29,8 @@ def report_markdown(summary, tables, results) -> str:
              "## Assumptions (every one labelled Assumed)", "",
              f"- **Road amplitudes** (not printed): the amplitude at which the passive rig has the paper's passive "
              f"body-acceleration RMS, found by Brent's method. Sine 4 Hz: {1e3 * cal['sine']['amplitude_m']:.4g} mm "
-             f"(acc RMS {cal['sine']['achieved_acc_rms']:.5g} against {targets['sine']:g} m/s²). Random (flat PSD to 5 Hz, seed 0): "
+             f"(acc RMS {cal['sine']['achieved_acc_rms']:.5g} against {targets['sine']:g} m/s²). "
+             "Random (flat PSD to 5 Hz, seed 0): "
              f"RMS {1e3 * cal['random']['amplitude_m']:.4g} mm (acc RMS {cal['random']['achieved_acc_rms']:.5g} "
              f"against {targets['random']:g} m/s²).",
              f"- **LQ design variant: {control.design}** (sampled-data: the discrete-time Riccati equation on the "
@@ -40,11 +41,13 @@ def report_markdown(summary, tables, results) -> str:
              f"- **Table damping c3 = {rig.c3_table_Ns_per_m:g} N s/m** (3 % of critical for m3 on k2' + K). "
              "Eq. 4 has none, which leaves m3's table mode all but undamped, and that is the mode the printed gain "
              "destabilises on the 3-DOF rig (the models README).",
-             f"- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = {law.switch_gain_N:g} N. u_E,lin is the equivalent "
+             f"- **Method D's law:** u = u_E,lin − k_sw·sign(s) with k_sw = {law.switch_gain_N:g} N. "
+             "u_E,lin is the equivalent "
              "control of the linear design model; with eq. 12's F, D diverges.",
              "- **Table 1's passive suspension entry:** the paper prints 1.89×10⁻² m, but q1·ż1² alone already "
              "makes its J. The ratio is given against both, and 1.89×10⁻³ is Assumed.",
-             f"- **Observer T, u_s*, ε:** the paper's values {tuple(law.T)}, {law.us_star:g}, {law.epsilon_N:g}. Their tuned "
+             f"- **Observer T, u_s*, ε:** the paper's values {tuple(law.T)}, {law.us_star:g}, {law.epsilon_N:g}. "
+             "Their tuned "
              "counterparts are below.", "",
              "## The printed settings run as printed", "",
              "Each of the two Assumed changes undone in turn (road/method/variant):", ""]
@@ -77,7 +80,8 @@ def report_markdown(summary, tables, results) -> str:
                       + ".")
     lines += ["", f"![transmissibility]({TRANSMISSIBILITY_FIGURE})"]
     lines += ["", "All runs of both roads are in the Rerun recording `reproduce.rrd` (`qcsim view reproduce.rrd`; "
-              "a tab per road, entity paths `sine/A/...`, `random/A/...`).", "", "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
+              "a tab per road, entity paths `sine/A/...`, `random/A/...`).", "",
+              "## Verdicts on the paper's claims", "", "| claim | verdict | numbers (Sim) |", "|---|---|---|"]
     for v in summary["verdicts"]:
         if "user_controller" in v:  # a comparison, not one of the paper's claims
             verdict = "yes" if v["reproduced"] else "**no**"
@@ -88,7 +92,8 @@ def report_markdown(summary, tables, results) -> str:
               f"Differential evolution, each generation of candidates one batch; every candidate a "
               f"{summary['tune_run_s'][1]:g} s run, its objective over {summary['tune_run_s'][0]:g}-"
               f"{summary['tune_run_s'][1]:g} s.", "",
-              "| setting | Paper | tuned (Sim) | objective: start → best | evaluations | time |", "|---|---|---|---|---|---|"]
+              "| setting | Paper | tuned (Sim) | objective: start → best | evaluations | time |",
+              "|---|---|---|---|---|---|"]
     for tuned in summary["tuned"].values():
         names = ", ".join(tuned["names"])
         lines.append(f"| {names} | {', '.join(f'{v:.4g}' for v in tuned['start'])} | "

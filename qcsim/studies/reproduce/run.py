@@ -32,7 +32,8 @@ from qcsim.studies.reproduce.claims import observer_phase, verdicts
 from qcsim.studies.reproduce.report import report_markdown
 from qcsim.studies.reproduce.spec import NTHREAD, OUTPUT_NAMES, PRINTED_VARIANTS, ROADS, TRANSMISSIBILITY_FIGURE
 from qcsim.studies.reproduce.tables import table_rows, write_tables
-from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S, tune_observer, tune_sliding
+from qcsim.studies.tune import DURATION_S as TUNE_DURATION_S, TRANSIENT_S as TUNE_TRANSIENT_S
+from qcsim.studies.tune import tune_observer, tune_sliding
 
 # Each road's time-response figure (Fig. 2, Fig. 5): the last this many seconds of its run,
 # drawn at every physics step.

@@ -7,7 +7,8 @@ from qcsim.studies import paper
 ROADS = {
     "sine": {"table": "Table 1", "file": "table1_sine", "paper": paper.TABLE_1_SINE,
              "road": paper.ROADS["sine"], "figs": ("Fig. 2", "Fig. 3", "Fig. 4"),
-             "fig_files": ("fig2_sine_acceleration.png", "fig3_sine_spectral_density.png", "fig4_sine_road_estimate.png")},
+             "fig_files": ("fig2_sine_acceleration.png", "fig3_sine_spectral_density.png",
+                           "fig4_sine_road_estimate.png")},
     "random": {"table": "Table 2", "file": "table2_random", "paper": paper.TABLE_2_RANDOM,
                "road": paper.ROADS["random"], "figs": ("Fig. 5", "Fig. 6", "Fig. 7"),
                "fig_files": ("fig5_random_acceleration.png", "fig6_random_spectral_density.png",

@@ -5,5 +5,5 @@ from qcsim.studies.sweep.execute import OUTPUT_NAMES, RESULT_FIELDS, completed_r
 from qcsim.studies.sweep.plan import SweepPlan, load_plan, plan_from_tables
 from qcsim.studies.sweep.summary import summarise
 
-__all__ = ["OUTPUT_NAMES", "RESULT_FIELDS", "SweepPlan", "completed_rows", "load_plan", "plan_from_tables", "prepare_sweep", "run_sweep",
-           "summarise"]
+__all__ = ["OUTPUT_NAMES", "RESULT_FIELDS", "SweepPlan", "completed_rows", "load_plan", "plan_from_tables",
+           "prepare_sweep", "run_sweep", "summarise"]

@@ -31,7 +31,8 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
     for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False), strict=True):
         m = result.metrics
         out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
-                    "diverged_reason": m["diverged_reason"], **{metric.name: metric.value(m) for metric in BRIEF_METRICS},
+                    "diverged_reason": m["diverged_reason"],
+                    **{metric.name: metric.value(m) for metric in BRIEF_METRICS},
                     **(m.get("extra") or {})})  # users' metrics (qcsim.sim.user_code), a column each
     return out
 

@@ -139,7 +139,8 @@ def plan_from_tables(data: dict, text: str | None = None) -> SweepPlan:
             rows.append((len(rows), settings))
     from qcsim.sim.batch import check_batchable
 
-    check_batchable([_config_for(base, settings) for _, settings in rows], name="sweep")  # every row valid and batchable
+    # Every row valid and batchable.
+    check_batchable([_config_for(base, settings) for _, settings in rows], name="sweep")
     return SweepPlan(base, rows, paths, batch_size, nthread, to_toml(data) if text is None else text)
 
 def _base_value(config, table, field):
