@@ -64,7 +64,8 @@ def main(argv=None) -> int:
         deltas = rng.standard_normal((directions, len(SCALE)))
         thetas = np.vstack([theta, theta + sigma * deltas, theta - sigma * deltas])
         returns = episode_returns(env, thetas, seed=ROAD["seed"])
-        history.append({"generation": generation, "J_of_theta": -returns[0], **{f"theta{j}": v for j, v in enumerate(theta)}})
+        history.append({"generation": generation, "J_of_theta": -returns[0],
+                        **{f"theta{j}": v for j, v in enumerate(theta)}})
         plus, minus = returns[1:directions + 1], returns[directions + 1:]
         finite = np.isfinite(plus) & np.isfinite(minus)
         if not finite.any():
@@ -79,7 +80,8 @@ def main(argv=None) -> int:
     env.close()
 
     paper = {m: r.metrics["J"] for m, r in zip("ABC", qcsim.run_batch(
-        [{"run": {"duration_s": duration, "transient_s": 0.0, "method": m}, "road": ROAD} for m in "ABC"], record=False), strict=True)}
+        [{"run": {"duration_s": duration, "transient_s": 0.0, "method": m}, "road": ROAD} for m in "ABC"],
+        record=False), strict=True)}
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "policy_search.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(history[0]))
@@ -88,7 +90,8 @@ def main(argv=None) -> int:
     best = min(history, key=lambda h: h["J_of_theta"])
     lines = [f"Linear policy by random search, {generations} generations x {2 * directions + 1} rigs, "
              f"{duration:g} s episodes on the random road (seed {ROAD['seed']}). J over the whole episode (eq. 8).", "",
-             "| controller | J |", "|---|---|", f"| best policy (generation {best['generation']}) | {best['J_of_theta']:.4g} |"]
+             "| controller | J |", "|---|---|",
+             f"| best policy (generation {best['generation']}) | {best['J_of_theta']:.4g} |"]
     lines += [f"| Method {m} | {paper[m]:.4g} |" for m in "ABC"]
     (out / "policy_search.md").write_text("\n".join(lines) + "\n")
 

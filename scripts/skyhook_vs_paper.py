@@ -59,7 +59,8 @@ def main(argv=None) -> int:
         writer.writerows(rows)
     def fmt(v):
         return "diverged" if v is None else f"{v:.3g}"
-    lines = ["| road | c_sky [N s/m] | z̈1 RMS [m/s²] | J | u RMS [N] | A | B | C (z̈1 RMS) |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| road | c_sky [N s/m] | z̈1 RMS [m/s²] | J | u RMS [N] | A | B | C (z̈1 RMS) |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['road']} | {r['c_sky_Ns_per_m']:g} | {fmt(r['acc_z1_rms_m_per_s2'])} | {fmt(r['J'])} | "
                      f"{fmt(r['u_rms_N'])} | {fmt(r['A_acc_z1_rms_m_per_s2'])} | {fmt(r['B_acc_z1_rms_m_per_s2'])} | "
@@ -83,11 +84,13 @@ def main(argv=None) -> int:
     fig.tight_layout()
     fig.savefig(out / "gain_scan.png", dpi=110)
 
-    best = {road: min((r for r in rows if r["road"] == road and not r["diverged"]), key=lambda r: r["acc_z1_rms_m_per_s2"])
+    best = {road: min((r for r in rows if r["road"] == road and not r["diverged"]),
+                      key=lambda r: r["acc_z1_rms_m_per_s2"])
             for road in roads}
     for road, r in best.items():
         print(f"{road}: best skyhook c_sky = {r['c_sky_Ns_per_m']:g} N s/m, z̈1 RMS {r['acc_z1_rms_m_per_s2']:.3g} m/s² "
-              f"(A {r['A_acc_z1_rms_m_per_s2']:.3g}, B {r['B_acc_z1_rms_m_per_s2']:.3g}, C {r['C_acc_z1_rms_m_per_s2']:.3g})")
+              f"(A {r['A_acc_z1_rms_m_per_s2']:.3g}, B {r['B_acc_z1_rms_m_per_s2']:.3g}, "
+              f"C {r['C_acc_z1_rms_m_per_s2']:.3g})")
     print(f"{sum(r['diverged'] for r in rows)} of {len(rows)} skyhook runs diverged (gain_scan.md)")
     print(f"wrote {out}: reproduction/ (Tables 1-2 with a Skyhook column), gain_scan.csv/.md/.png")
     return 0

@@ -127,7 +127,8 @@ def test_a_controller_failing_mid_run_ends_that_run_only(factory, at, words):
 
 
 def test_failing_controller_on_the_command_line_exits_1_with_files_written(tmp_path):
-    (tmp_path / "nan.py").write_text("import math\nclass C:\n    signal_names = ()\n    def __init__(self, plant): pass\n"
+    (tmp_path / "nan.py").write_text("import math\nclass C:\n    signal_names = ()\n"
+                                     "    def __init__(self, plant): pass\n"
                                      "    def reset(self): pass\n    def __call__(self, m): return math.nan\n"
                                      "    def signals(self): return ()\n")
     proc = run_cli("run", "--duration", "1", "--controller", "nan.py:C", "--out", "out", cwd=tmp_path)
@@ -158,7 +159,8 @@ def test_sweep_mixes_methods_and_factories_and_records(tmp_path):
     assert all(s["rows"] == 2 and s["diverged"] == 0 for s in summary["by_method"].values())
     assert "run.method" in (tmp_path / "sweep" / "sweep.toml").read_text()
     # the user's controller in a Rerun recording, beside a paper method
-    results = qcsim.run_batch([qcsim.config(SHORT, controller=SKYHOOK), {**SHORT, "run": {**SHORT["run"], "method": "C"}}])
+    results = qcsim.run_batch([qcsim.config(SHORT, controller=SKYHOOK),
+                               {**SHORT, "run": {**SHORT["run"], "method": "C"}}])
     path = qcsim.record(results, tmp_path / "mixed.rrd")
     assert is_qcsim_recording(path) and b"Skyhook" in path.read_bytes()
     assert results[0].record(tmp_path / "one.rrd").is_file()
@@ -175,7 +177,8 @@ def test_figures_are_matplotlib_figures():
         assert isinstance(fig, Figure) and fig.axes[0].lines
     assert len(qcsim.figures.time_response(results).axes[0].lines) == 3
     marked = qcsim.figures.time_response(results, paper_rms={"A": 0.476, "B": 0.521})  # B is not in results: unmarked
-    assert len(marked.axes[0].lines) == 3 + 2 and "Paper RMS of A" in [t.get_text() for t in marked.axes[0].get_legend().texts][3]
+    legend = [t.get_text() for t in marked.axes[0].get_legend().texts]
+    assert len(marked.axes[0].lines) == 3 + 2 and "Paper RMS of A" in legend[3]
 
 
 def test_every_public_name_is_documented():

@@ -20,7 +20,8 @@ MIXED = [("A", {"kind": "sine", "amplitude_m": 2e-3}, {}, {}, NOISE),
          ("C", {"kind": "sine", "amplitude_m": 3e-3}, {"k1_N_per_m": 17000.0}, {}, {}),
          ("D", {"kind": "random", "rms_m": 1e-3, "seed": 5}, {"m2_kg": 12.0, "force_limit_N": 30.0}, {},
           {"vel_m_per_s": 2e-4, "seed": 7}),
-         ("A", {"kind": "iso8608", "road_class": "B", "speed_m_per_s": 12.0, "n_components": 250},  # a direct sum per component
+         # A direct sum per component.
+         ("A", {"kind": "iso8608", "road_class": "B", "speed_m_per_s": 12.0, "n_components": 250},
           {"c3_table_Ns_per_m": 20.0},
           {"us_star": 1.3, "T": [0.0, 0.0, 0.02, 0.0], "predictor": "rectangle"}, {}),
          ("B", {"kind": "sine", "amplitude_m": 1e-3}, {}, {"observer": "true", "design_r": 1e-6}, {**NOISE, "seed": 4})]

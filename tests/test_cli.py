@@ -71,8 +71,8 @@ def test_rerun_replaces_the_directory_whole(tmp_path):
 
 @pytest.mark.slow
 def test_bench_json(tmp_path):
-    proc = _process("bench", "--json", "--duration", "1", "--repeats", "1", "--batch-rigs", "4", "--batch-duration", "1",
-                    "--small-batch-rigs", "3", "--env-rigs", "2", cwd=tmp_path)
+    proc = _process("bench", "--json", "--duration", "1", "--repeats", "1", "--batch-rigs", "4",
+                    "--batch-duration", "1", "--small-batch-rigs", "3", "--env-rigs", "2", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     for key in ("closed_loop_vs_rollout", "closed_loop_vs_scipy", "realtime_factor", "single_vs_rollout",

@@ -188,7 +188,8 @@ def test_default_loop_is_stable_across_the_monte_carlo_parameter_box():
     factors += list(np.random.default_rng(2001).uniform(0.8, 1.2, (300, len(names))))
 
     def radii(base):
-        return np.array([stability_report(base.replace(**{n: getattr(base, n) * f for n, f in zip(names, fs, strict=True)}),
+        return np.array([stability_report(base.replace(**{n: getattr(base, n) * f
+                                                           for n, f in zip(names, fs, strict=True)}),
                                           ControlConfig(), variants=("discrete",), loops=("3dof",))
                          ["discrete"]["3dof"]["spectral_radius"] for fs in factors])
 
@@ -241,7 +242,8 @@ def test_lq_controller_is_minus_g_x_hat(paper_plant):
 
 def test_default_design_is_the_printed_r_with_the_sampled_data_design():
     """Defaults: r = 1e-8 as printed, the sampled-data design (Assumed), stable on the reduced and
-    3-DOF loops; eq. 10's continuous design at the same r is unstable on both (its pole near −233 rad/s cannot be sampled at 0.01 s)."""
+    3-DOF loops; eq. 10's continuous design at the same r is unstable on both (its pole near
+    −233 rad/s cannot be sampled at 0.01 s)."""
     from qcsim.sim.config import ControlConfig
     from qcsim.sim.design import stability_report
 

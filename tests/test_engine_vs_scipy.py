@@ -118,7 +118,8 @@ def test_linear_regime_frequency_response_matches_transfer_function(params):
             got = _fit_phasor(t[steady], tr.columns[name][steady], f) / amplitude
             amp_err = abs(abs(got) / abs(expected) - 1)
             phase_err = abs(np.angle(got / expected))
-            print(f"{f:5.1f} Hz {name}: |H| {abs(expected):.4g}, amplitude error {amp_err:.1e}, phase error {phase_err:.1e} rad")
+            print(f"{f:5.1f} Hz {name}: |H| {abs(expected):.4g}, amplitude error {amp_err:.1e}, "
+                  f"phase error {phase_err:.1e} rad")
             assert amp_err < 5e-3, (f, name, amp_err)
             assert phase_err < 5e-3, (f, name, phase_err)
 
@@ -129,7 +130,8 @@ def test_reduced_2dof_model_against_3dof_rig(params):
     1-2 % on every RMS row, on the sine and the random road. Bounded at 5 %; it must not vanish
     either (that would mean the two plants are secretly the same)."""
     for road in (SineRoad(amplitude_m=2e-3, frequency_hz=4.0), RandomRoad(rms_m=2e-3, seed=1)):
-        full = compute_metrics(simulate(MujocoPlant(params, road), PassiveController(), duration_s=DURATION_S), WINDOW_S)
+        full = compute_metrics(simulate(MujocoPlant(params, road), PassiveController(), duration_s=DURATION_S),
+                               WINDOW_S)
         reduced = compute_metrics(simulate(ScipyPlant(params, road, dof=2), PassiveController(),
                                            duration_s=DURATION_S), WINDOW_S)
         for key in ("acc_z1", "vel_z1", "z1", "susp", "tire"):

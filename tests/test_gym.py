@@ -50,7 +50,8 @@ def test_the_action_reaches_the_rig_after_the_delay_and_is_clipped():
     env = qcsim.gym.QuarterCarEnv(SETTINGS, max_force_N=100.0)
     rows, *_ = _episode(env, np.full(1000, 250.0))
     n_delay = qcsim.run(SETTINGS).config.rig.delay_periods
-    assert np.all(rows[:n_delay, 5] == 0.0) and np.all(rows[n_delay:, 5] == 100.0)  # tick i applies the command of i − l
+    # Tick i applies the command of i − l (l = n_delay).
+    assert np.all(rows[:n_delay, 5] == 0.0) and np.all(rows[n_delay:, 5] == 100.0)
 
 
 def test_divergence_terminates_with_its_reason():

@@ -67,9 +67,11 @@ SETTINGS_CASES = [
     ("noise-seed-negative", {"run": RUN, "noise": {"seed": -1}}, ["noise.seed", "whole number"], None),
     ("noise-seed-numpy-float", {"run": RUN, "noise": {"seed": np.float64(1.5)}}, ["noise.seed"], ""),
     ("controller-T-three", {"run": RUN, "controller": {"T": [0.0, 0.0, 0.007]}}, ["controller.T", "four"], None),
-    ("options-none", {"run": RUN, "controller": {"options": {"gain": None}}}, ["controller.options.gain", "no None"], ""),
+    ("options-none", {"run": RUN, "controller": {"options": {"gain": None}}},
+     ["controller.options.gain", "no None"], ""),
     ("road-kind-unknown", {"run": RUN, "road": {"kind": "gravel"}}, ["road.kind", '"sine"'], None),
-    ("road-above-physics-nyquist", {"run": RUN, "road": {"frequency_hz": 5000.0}}, ["road.frequency_hz", "Nyquist"], None),
+    ("road-above-physics-nyquist", {"run": RUN, "road": {"frequency_hz": 5000.0}},
+     ["road.frequency_hz", "Nyquist"], None),
     ("csv-road-shorter-than-run", {"run": {"duration_s": 2.0}, "road": {"kind": "csv", "path": "{tmp}/short.csv"}},
      ["run.duration_s", "road file's length, 0.5 s"], None),
     ("bump-after-the-run", {"run": RUN, "road": {"kind": "bump", "start_s": 2.0}},
@@ -204,8 +206,9 @@ API_CASES = [
      ["sweep.batch_sise", "sweep settings are"]),
     ("sweep-section-misspelt", lambda tmp: qcsim.sweep({**PLAN, "gird": {}}, tmp / "new"), ["sweep.gird"]),
     ("sweep-base-misspelt", lambda tmp: qcsim.sweep({"base": {"raod": {}}}, tmp / "new"), ["base.raod"]),
-    ("sweep-bump-after-the-run", lambda tmp: qcsim.sweep({"base": {"run": RUN, "road": {"kind": "bump", "start_s": 0.5}},
-                                                          "grid": {"road.start_s": [0.5, 1.5]}}, tmp / "new"),
+    ("sweep-bump-after-the-run",
+     lambda tmp: qcsim.sweep({"base": {"run": RUN, "road": {"kind": "bump", "start_s": 0.5}},
+                              "grid": {"road.start_s": [0.5, 1.5]}}, tmp / "new"),
      ["road.start_s=1.5"]),
     ("reproduce-between-periods", lambda tmp: qcsim.reproduce(tmp / "new", duration_s=1.237),
      ["run.duration_s", "1.23 s or 1.24 s"]),
@@ -251,7 +254,8 @@ def _ended():
 # The environments' own arguments: (id, call, exception, words).
 GYM_CASES = [
     ("max-force-negative", lambda: qcsim.gym.QuarterCarEnv(SHORT, max_force_N=-1), QcsimInputError, ["max_force_N=-1"]),
-    ("max-force-nan", lambda: qcsim.gym.QuarterCarEnv(SHORT, max_force_N=math.nan), QcsimInputError, ["max_force_N=nan"]),
+    ("max-force-nan", lambda: qcsim.gym.QuarterCarEnv(SHORT, max_force_N=math.nan), QcsimInputError,
+     ["max_force_N=nan"]),
     ("max-force-inf", lambda: qcsim.gym.QuarterCarEnv(SHORT, max_force_N=math.inf), QcsimInputError, ["max_force_N"]),
     ("max-force-beyond-mujoco", lambda: qcsim.gym.QuarterCarEnv(SHORT, max_force_N=1e11), QcsimInputError,
      ["max_force_N", "1e+10"]),
@@ -365,7 +369,8 @@ def test_numpy_values_are_taken_as_plain_numbers_everywhere(tmp_path):
     settings = tomllib.loads((folder / "settings.toml").read_text())
     assert settings["road"]["seed"] == 3 and type(settings["noise"]["seed"]) is int
     json.loads((folder / "metrics.json").read_text())
-    direct = RunConfig(duration_s=np.int64(1), transient_s=np.float64(0.5), road={"kind": "sine", "amplitude_m": np.float64(1e-3)},
+    direct = RunConfig(duration_s=np.int64(1), transient_s=np.float64(0.5),
+                       road={"kind": "sine", "amplitude_m": np.float64(1e-3)},
                        rig=RigParameters.default().replace(m1_kg=np.float64(40.0)))
     assert type(direct.duration_s) is int and type(direct.transient_s) is float
     assert type(direct.road["amplitude_m"]) is float and type(direct.rig.m1_kg) is float

@@ -78,7 +78,8 @@ def test_a_link_anywhere_below_is_refused_before_anything_runs(written, outside,
     assert tree_snapshot(tmp_path) == before
 
 
-@pytest.mark.parametrize("command", [["reproduce"], ["frequency-response", "--method", "C"], ["sweep", "--config", "s.toml"],
+@pytest.mark.parametrize("command", [["reproduce"], ["frequency-response", "--method", "C"],
+                                     ["sweep", "--config", "s.toml"],
                                      ["identify", "--data", "r/B/trajectory.csv", "--fit", "c_Ns_per_m"]])
 def test_every_command_refuses_a_folder_with_a_link(written, outside, tmp_path, capsys, command):
     (tmp_path / "s.toml").write_text('[base]\nrun = { duration_s = 0.5 }\n[grid]\n"run.method" = ["C"]\n')
@@ -333,7 +334,8 @@ def test_only_qcsims_own_leftovers_are_removed(written, outside, tmp_path, capsy
 
 
 @pytest.mark.parametrize("text", ['{"qcsim_manifest": 2, "files": {"x": ' + "[" * 100000 + "]" * 100000 + "}}",
-                                  '{"qcsim_manifest": 2, "files": {"\\ud800.csv": {"size": 1, "sha256": "' + "0" * 64 + '"}}}'])
+                                  '{"qcsim_manifest": 2, "files": {"\\ud800.csv": {"size": 1, "sha256": "'
+                                  + "0" * 64 + '"}}}'])
 def test_a_manifest_that_breaks_a_parser_is_one_line(written, tmp_path, capsys, text):
     (written / MANIFEST).write_text(text)
     code, cap = _run(capsys, "run", *SHORT, "--out", "r")

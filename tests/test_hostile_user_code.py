@@ -505,7 +505,8 @@ def test_reproduce_names_a_users_controller_that_failed_and_exits_1(monkeypatch,
     import qcsim.studies.reproduce as reproduce_mod
     from qcsim.cli import main
 
-    failed = {"diverged": True, "diverged_at_s": 1.5, "diverged_reason": "the controller x.py:Bad raised RuntimeError: boom"}
+    failed = {"diverged": True, "diverged_at_s": 1.5,
+              "diverged_reason": "the controller x.py:Bad raised RuntimeError: boom"}
     summary = {"verdicts": [], "seconds": 1.0,
                "user_controllers": {"Bad": {"sine": failed, "random": {"diverged": False, "diverged_at_s": None,
                                                                         "diverged_reason": None}}}}

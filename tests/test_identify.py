@@ -56,7 +56,8 @@ def test_damping_and_delay_recovered_from_noisy_measurements(tmp_path):
     low, high = result.intervals["c_Ns_per_m"]
     assert result.estimates["c_Ns_per_m"] == pytest.approx(150.0, rel=2e-3) and low < 150.0 < high
     assert high - low < 0.01 * 150.0
-    assert result.estimates["delay_s"] == pytest.approx(0.03) and result.intervals["delay_s"] == pytest.approx((0.03, 0.03))
+    assert (result.estimates["delay_s"] == pytest.approx(0.03)
+            and result.intervals["delay_s"] == pytest.approx((0.03, 0.03)))
     assert min(result.delay_profile, key=result.delay_profile.get) == 3
     assert result.relative_residual["z1_m"] < 0.01  # what is left is the 10 µm noise
 

@@ -177,7 +177,8 @@ fig = new_figure(figsize=(2, 2))
 fig.subplots().plot([0, 1], [1, 0])
 fig.savefig(io.BytesIO(), format="png")
 drawn = [matplotlib.get_backend(), repr(mujoco.get_mju_user_warning())]
-print(json.dumps({"before": before, "imported": imported, "drawn": drawn, "pyplot": "matplotlib.pyplot" in sys.modules}))
+print(json.dumps({"before": before, "imported": imported, "drawn": drawn,
+                  "pyplot": "matplotlib.pyplot" in sys.modules}))
 """
 
 

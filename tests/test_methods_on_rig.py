@@ -30,7 +30,8 @@ def test_all_methods_run_20_s_without_diverging(rig_runs, road):
     for method in "ABCD":
         result = rig_runs[road, method]
         rms = result.metrics["rms"]
-        print(f"{road} {method}: " + ", ".join(f"{k} {v:.4g}" for k, v in rms.items()) + f", J {result.metrics['J']:.4g}")
+        print(f"{road} {method}: " + ", ".join(f"{k} {v:.4g}" for k, v in rms.items())
+              + f", J {result.metrics['J']:.4g}")
         assert not result.metrics["diverged"], (road, method, result.metrics["diverged_at_s"])
         assert len(result.trajectory.time_s) == 2001
 

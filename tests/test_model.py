@@ -33,7 +33,8 @@ def test_bump_spring_law_eq1_in_all_three_regions(overrides):
         if abs(delta) <= a:
             expected = params.k1_N_per_m * delta
         else:
-            expected = (params.k1_N_per_m + params.k1_bump_N_per_m) * delta - np.sign(delta) * a * params.k1_bump_N_per_m
+            expected = ((params.k1_N_per_m + params.k1_bump_N_per_m) * delta
+                        - np.sign(delta) * a * params.k1_bump_N_per_m)
         assert engine == pytest.approx(expected, abs=1e-9), delta
         assert float(suspension_force(delta, params)) == pytest.approx(expected, abs=1e-12)
 
@@ -108,7 +109,8 @@ def test_a_parsed_rig_file_is_reused_until_it_changes(tmp_path):
         assert getattr(first, name).tobytes() == getattr(expected, name).tobytes(), name
     load_spec(xml).body("car_body").pos = [0, 0, 0.9]  # a caller's edit to its copy
     assert rig_geometry(build_model(params, xml_path=xml)).heights_m[0] == 0.75
-    xml.write_text(RIG_XML.read_text().replace('<body name="car_body" pos="0 0 0.75">', '<body name="car_body" pos="0 0 0.8">'))
+    xml.write_text(RIG_XML.read_text().replace('<body name="car_body" pos="0 0 0.75">',
+                                               '<body name="car_body" pos="0 0 0.8">'))
     stat = xml.stat()
     os.utime(xml, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # a new version even within the clock's tick
     assert rig_geometry(build_model(params, xml_path=xml)).heights_m[0] == 0.8

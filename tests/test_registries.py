@@ -54,7 +54,8 @@ def test_road_classes_carry_their_rules():
     for kind in ("sine", "random", "iso8608", "bump"):
         road = roads.make_road(kind)
         assert road.max_frequency_hz > 0 and hasattr(road, road.frequency_setting)
-        assert road.settings()["kind"] == kind and road.label().lower().startswith(kind[:3]) and road.label() != f"{kind} road"
+        assert (road.settings()["kind"] == kind and road.label().lower().startswith(kind[:3])
+                and road.label() != f"{kind} road")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +90,8 @@ def test_a_new_road_kind_is_one_class(monkeypatch):
     assert road == {"kind": "ramp", "slope_m_per_s": 2e-3, "seed": 5}
     assert gym._roads([config], [9])[0].seed == 9
     seen = []
-    calibrate.calibrate_amplitude(config, 1.0, evaluate=lambda c: seen.append(c.road) or {"rms": {"acc_z1": 1e3 * c.road["slope_m_per_s"]}})
+    calibrate.calibrate_amplitude(config, 1.0, evaluate=lambda c: seen.append(c.road)
+                                  or {"rms": {"acc_z1": 1e3 * c.road["slope_m_per_s"]}})
     assert all("slope_m_per_s" in r for r in seen)
 
 
@@ -114,7 +116,8 @@ def test_metric_table_is_the_one_list():
 def test_both_paths_give_the_same_document_shape():
     from qcsim.sim.batch import run_batch
 
-    config = build_config({"run": {"method": "A", "duration_s": 1.0, "transient_s": 0.2}, "road": {"kind": "bump", "start_s": 0.3}})
+    config = build_config({"run": {"method": "A", "duration_s": 1.0, "transient_s": 0.2},
+                           "road": {"kind": "bump", "start_s": 0.3}})
     (summed,), (sampled,) = run_batch([config], record=False), run_batch([config], record=True)
     assert list(summed.metrics) == list(sampled.metrics) and list(summed.metrics["rms"]) == list(sampled.metrics["rms"])
     for metric in metrics_mod.MEAN_METRICS:

@@ -103,8 +103,8 @@ def test_one_recording_holds_every_run(reproduction):
 @pytest.mark.slow
 def test_report_names_every_assumption_and_verdict(reproduction):
     report = (reproduction / "report.md").read_text()
-    for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Table damping", "Method D's law",
-                   "Table 1's passive suspension entry", "Observer T", "run as printed", "Verdicts",
+    for phrase in ("Road amplitudes", "LQ weight r for the design", "LQ design variant", "Table damping",
+                   "Method D's law", "Table 1's passive suspension entry", "Observer T", "run as printed", "Verdicts",
                    "A's u below B's on the random road", "phase shift", "Tuned in simulation"):
         assert phrase in report, phrase
     for figure in EXPECTED_FILES:
@@ -121,7 +121,8 @@ def test_calibrations_in_lockstep_equal_one_at_a_time_and_hit_their_targets():
     as calibrating one road at a time; and an independent run at that amplitude hits the target."""
     from qcsim.studies.calibrate import calibrate_amplitudes
 
-    jobs = [(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}, "road": {"kind": kind}}), target)
+    jobs = [(build_config({"run": {"method": "C", "duration_s": 2.0, "transient_s": 1.0}, "road": {"kind": kind}}),
+             target)
             for kind, target in (("sine", 1.74), ("random", 1.32))]
     together = calibrate_amplitudes(jobs, nthread=2)
     for (config, target), cal in zip(jobs, together, strict=True):
@@ -200,7 +201,8 @@ def test_report_says_what_it_would_take(reproduction):
     report = (reproduction / "report.md").read_text()
     section = report[report.index("## What it would take"):]
     for heading in ("### The rig fitted to the paper's passive rows", "### Methods A-D under each variant",
-                    "### Each claim, variant by variant", "### Does any plausible rig make the sliding mode (A) beat LQ (B)?",
+                    "### Each claim, variant by variant",
+                    "### Does any plausible rig make the sliding mode (A) beat LQ (B)?",
                     "### Tables 1-2 on the fitted rig"):
         assert heading in section
     assert "valve_time_constant_s" in section and "| pole friction 5 N |" in section

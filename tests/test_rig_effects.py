@@ -75,7 +75,8 @@ def test_rig_effects_run_everywhere_and_the_stability_report_says_what_it_omits(
     plain = {"run": {"method": "A", "duration_s": 2.0}}
     rigs = [rig, {"valve_time_constant_s": 0.02}, {"pole_friction_z1_N": 3.0}, {}]
     batch = qcsim.run_batch([{**plain, "rig": r} for r in rigs], nthread=2)
-    for r, b in zip(rigs, batch, strict=True):  # a batch mixing rigs with and without each effect equals the single runs
+    # A batch mixing rigs with and without each effect equals the single runs.
+    for r, b in zip(rigs, batch, strict=True):
         single = qcsim.run({**plain, "rig": r})
         for name in ("z1_m", "u_applied_N", "u_command_N", "acc_z1_m_per_s2"):
             assert np.array_equal(b.trajectory[name], single.trajectory[name]), (r, name)

@@ -96,7 +96,8 @@ def test_ctrl_c_in_run_exits_130_and_leaves_the_folder_as_it_was(tmp_path, monke
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(*((batch, "run") if stage == "while simulating" else (run_files, "write_run_files")), interrupted)
+    target = (batch, "run") if stage == "while simulating" else (run_files, "write_run_files")
+    monkeypatch.setattr(*target, interrupted)
     code, cap = _run(capsys, "run", *SHORT, "--amplitude", "0.003", "--out", "out")
     assert code == 130 and cap.err.strip().splitlines() == ["qcsim: interrupted; nothing half-written was left"]
     assert {p: (tmp_path / p).read_bytes() for p in _tree(tmp_path)} == before

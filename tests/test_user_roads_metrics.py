@@ -76,7 +76,8 @@ def test_a_user_sine_road_gives_the_builtin_metrics_bit_for_bit(mine):
 
 
 def test_a_user_rms_metric_equals_the_builtin_rms(mine):
-    m = run(build_config({"run": {**RUN, "method": "A"}, "metrics": {"extra": [f"{mine}:rms_acc", f"{mine}:span"]}})).metrics
+    m = run(build_config({"run": {**RUN, "method": "A"},
+                          "metrics": {"extra": [f"{mine}:rms_acc", f"{mine}:span"]}})).metrics
     assert m["extra"]["my_rms_acc"] == m["rms"]["acc_z1"]
     assert m["extra"]["first_s"] == pytest.approx(0.3) and m["extra"]["last_s"] == pytest.approx(1.0)  # the window
 
