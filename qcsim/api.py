@@ -14,13 +14,21 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import os
 import pathlib
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from qcsim.errors import QcsimInputError
-from qcsim.sim.config import RunConfig, build_config, load_toml
+from qcsim.sim.config import RunConfig, config_from
 from qcsim.sim.plugins import normalise, spec_of
+
+# What the API takes: settings tables in the TOML layout (or None: the defaults), a TOML file's path
+# or a RunConfig; a controller as a factory (class or function) or its SPEC; a folder or file path.
+SettingsLike = dict | str | os.PathLike | RunConfig | None
+ControllerLike = Callable | str | None
+PathLike = str | os.PathLike
 
 
 @dataclasses.dataclass
@@ -59,7 +67,7 @@ class Result:
     def diverged(self) -> bool:
         return self.run.trajectory.diverged
 
-    def save(self, out_dir) -> pathlib.Path:
+    def save(self, out_dir: PathLike) -> pathlib.Path:
         """Write the files of `qcsim run --out DIR` (metrics.json, trajectory.csv, psd.csv, settings.toml)
         into a new, empty or qcsim-written folder, atomically; returns the folder."""
         from qcsim.outputs.run_files import write_run
@@ -67,12 +75,12 @@ class Result:
         write_run(self.run, out_dir)
         return pathlib.Path(out_dir).resolve()
 
-    def record(self, path) -> pathlib.Path:
+    def record(self, path: PathLike) -> pathlib.Path:
         """Save the run as a Rerun recording (.rrd; `qcsim view FILE` opens it); returns the path."""
         return record([self], path)
 
 
-def config(settings=None, *, controller=None) -> RunConfig:
+def config(settings: SettingsLike = None, *, controller: ControllerLike = None) -> RunConfig:
     """A validated RunConfig from settings tables (dict), a TOML file path, or a RunConfig: a dict
     and a file are checked by the same code (`build_config`), a RunConfig by its own construction.
 
@@ -81,13 +89,7 @@ def config(settings=None, *, controller=None) -> RunConfig:
     replaces the method.
     """
     method = None if controller is None else {"run": {"method": spec_of(controller)}}
-    if isinstance(settings, RunConfig):
-        return settings if method is None else dataclasses.replace(settings, **method["run"])
-    if isinstance(settings, (str, pathlib.Path)):
-        return build_config(load_toml(settings), method)
-    if settings is None or isinstance(settings, dict):
-        return build_config(settings, method)
-    raise QcsimInputError("settings", settings, "a dict of settings tables, a TOML file's path or a RunConfig")
+    return config_from(settings, method)
 
 
 def _settings_list(settings_list, name: str) -> list:
@@ -108,7 +110,7 @@ def _require_flag(name: str, value) -> None:
         raise QcsimInputError(name, value, "True or False")
 
 
-def run(settings=None, *, controller=None) -> Result:
+def run(settings: SettingsLike = None, *, controller: ControllerLike = None) -> Result:
     """Simulate one run (nothing written). settings, controller: as for `config`.
 
     Examples:
@@ -120,7 +122,8 @@ def run(settings=None, *, controller=None) -> Result:
     return Result(run_one(config(settings, controller=controller)))
 
 
-def run_batch(settings_list, *, controller=None, nthread: int = 2, record: bool = True) -> list[Result]:
+def run_batch(settings_list: Sequence[SettingsLike], *, controller: ControllerLike = None, nthread: int = 2,
+              record: bool = True) -> list[Result]:
     """Several runs stepped together on the MuJoCo rig (one duration, timestep, control period and
     delay for all; rigs, roads, methods and controllers may differ), bit for bit the single runs.
     record=False keeps only the metrics (no trajectories, much less memory)."""
@@ -133,7 +136,7 @@ def run_batch(settings_list, *, controller=None, nthread: int = 2, record: bool 
     return [Result(r) for r in run_many(configs, nthread=nthread, record=record)]
 
 
-def sweep(plan, out_dir, *, workers: int = 2, resume: bool = False) -> dict:
+def sweep(plan: dict | PathLike, out_dir: PathLike, *, workers: int = 2, resume: bool = False) -> dict:
     """Run a sweep (the `qcsim sweep` file format: qcsim.studies.sweep.plan) into `out_dir`; returns
     its summary (summary.json). plan: a path to a sweep TOML file, or its tables as a dict."""
     from qcsim.studies.sweep import load_plan, plan_from_tables, run_sweep
@@ -142,15 +145,15 @@ def sweep(plan, out_dir, *, workers: int = 2, resume: bool = False) -> dict:
     _require_flag("resume", resume)
     if isinstance(plan, dict):
         sweep_plan = plan_from_tables(plan)  # every row checked (the same code as a sweep file's)
-    elif isinstance(plan, (str, pathlib.Path)):
+    elif isinstance(plan, (str, os.PathLike)):
         sweep_plan = load_plan(plan)
     else:
         raise QcsimInputError("plan", plan, "a sweep TOML file's path, or its tables as a dict")
     return run_sweep(sweep_plan, out_dir, workers=workers, resume=resume, progress=False)
 
 
-def reproduce(out_dir, *, controllers=(), duration_s: float = 25.0, transient_s: float = 5.0,
-              tune_evals: int = 16) -> dict:
+def reproduce(out_dir: PathLike, *, controllers: Sequence[Callable | str] = (), duration_s: float = 25.0,
+              transient_s: float = 5.0, tune_evals: int = 16) -> dict:
     """`qcsim reproduce` from Python: the paper's Tables 1-2 and Figures 2-7 into `out_dir`, with
     each of `controllers` (factories or SPECs) as one more column and line, and verdicts against A,
     B and C. Returns the summary (summary.json): calibrated amplitudes, verdicts, tuned values."""
@@ -165,7 +168,7 @@ def reproduce(out_dir, *, controllers=(), duration_s: float = 25.0, transient_s:
                             controllers=specs)
 
 
-def record(results, path) -> pathlib.Path:
+def record(results: Sequence[Result], path: PathLike) -> pathlib.Path:
     """Save runs (a Result or a list of them) side by side as one Rerun recording (.rrd), as `qcsim
     run --rrd` does."""
     from qcsim.outputs.folders import check_output_file, output_file

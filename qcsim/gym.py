@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
-import pathlib
 
 import gymnasium
 import numpy as np
@@ -50,7 +49,7 @@ from qcsim.rig.equations import cost_integrand
 from qcsim.rig.model import build_model
 from qcsim.rig.simulators import COL, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.batch import check_batchable
-from qcsim.sim.config import RunConfig, build_config, load_toml
+from qcsim.sim.config import config_from
 from qcsim.sim.metrics import J_COLUMNS
 from qcsim.sim.simulation import MAX_FORCE_N, Noise, divergence
 
@@ -59,19 +58,6 @@ DEFAULT_MAX_FORCE_N = 500.0  # the action bound for a rig without a force limit
 ENV_ID = "qcsim/QuarterCar-v0"
 _OBS = [COL[c] for c in OBSERVATION]
 _J = [COL[c] for c in J_COLUMNS]
-
-
-def make_config(settings) -> RunConfig:
-    """A validated RunConfig from settings tables (dict or None), a TOML file's path or a RunConfig,
-    checked by the code `qcsim.config` uses (`build_config`): the environment sits on the sim
-    layer, not on the API above it."""
-    if isinstance(settings, RunConfig):
-        return settings
-    if isinstance(settings, (str, pathlib.Path)):
-        return build_config(load_toml(settings))
-    if settings is None or isinstance(settings, dict):
-        return build_config(settings)
-    raise QcsimInputError("settings", settings, "a dict of settings tables, a TOML file's path or a RunConfig")
 
 
 class _Rigs:
@@ -208,7 +194,7 @@ class QuarterCarEnv(gymnasium.Env):
 
     def __init__(self, settings=None, *, reward=None, max_force_N: float = DEFAULT_MAX_FORCE_N):
         _check_options(max_force_N, reward, 0)
-        self.config = make_config(settings)
+        self.config = config_from(settings)
         self._rigs = _Rigs([self.config], nthread=0)
         bound = _bound(self.config, max_force_N)
         self.action_space = spaces.Box(-bound, bound, shape=(1,), dtype=np.float64)
@@ -267,9 +253,9 @@ class QuarterCarVectorEnv(VectorEnv):
             raise QcsimInputError("num_envs", num_envs, "a whole number >= 1"
                                   + (f", the length of the settings list ({len(settings)})" if many else ""))
         if many:
-            self.configs = [make_config(s) for s in settings]
+            self.configs = [config_from(s) for s in settings]
         else:
-            self.configs = _noise_seeds([make_config(settings)] * int(num_envs or 1))
+            self.configs = _noise_seeds([config_from(settings)] * int(num_envs or 1))
         self.num_envs = len(self.configs)
         self._rigs = _Rigs(self.configs, nthread=nthread)
         bounds = np.array([_bound(c, max_force_N) for c in self.configs])

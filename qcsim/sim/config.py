@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import pathlib
 import tomllib
 
@@ -417,6 +418,20 @@ def checked_tables(data, name: str = "config") -> dict:
                 raise QcsimInputError(f"{table}.{key!r}", value, f"{table} settings named by text (str keys)")
         out[str(table)] = plain_value(values)
     return out
+
+
+def config_from(settings: dict | str | os.PathLike | RunConfig | None = None, overrides: dict | None = None
+                ) -> RunConfig:
+    """A validated RunConfig from settings tables (a dict, or None for the defaults), a TOML file's
+    path or a RunConfig (returned as it is, or with `overrides`' run table applied): the one
+    dispatch of the Python API and the Gymnasium environments, whose checks are build_config's."""
+    if isinstance(settings, RunConfig):
+        return settings if not overrides else dataclasses.replace(settings, **overrides.get("run", {}))
+    if isinstance(settings, (str, os.PathLike)):
+        return build_config(load_toml(settings), overrides)
+    if settings is None or isinstance(settings, dict):
+        return build_config(settings, overrides)
+    raise QcsimInputError("settings", settings, "a dict of settings tables, a TOML file's path or a RunConfig")
 
 
 def build_config(file_data: dict | None = None, overrides: dict | None = None) -> RunConfig:
