@@ -318,7 +318,7 @@ def record(groups: dict, recording: Recording) -> None:
 
 
 # Run in a child Python by check_recording_file: Rerun's reader (rerun_bindings.RrdReaderInternal,
-# the engine of rerun.chunk.RrdReader, without the 0.4 s import of the whole SDK) decodes every
+# the engine of rerun.chunk.RrdReader, without importing the whole SDK, which takes most of the time) decodes every
 # message of every store. It runs apart because a corrupt payload can make its Rust code panic and
 # abort the whole process, which no `except` would catch. Exit 3 with the reason on stdout: refused.
 _VERIFY_RECORDING = """

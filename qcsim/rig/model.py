@@ -23,7 +23,7 @@ from qcsim.rig.params import (ACTUATORS, BODIES, CONTROL_PERIOD, DELAY, JOINTS, 
 
 def load_spec(xml_path: str | pathlib.Path = RIG_XML) -> mujoco.MjSpec:
     """Parse the rig MJCF into an editable spec (a copy of the file's parse, which is kept while
-    the file is unchanged: a batch compiles one model per rig, and parsing was half of that)."""
+    the file is unchanged: a batch compiles one model per rig, and parsing is a large part of a compile)."""
     path = pathlib.Path(xml_path)
     if not path.is_file():
         raise QcsimInputError("model", str(path), "an existing MJCF file")
