@@ -140,7 +140,9 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
             if interrupted:  # stop now: running batches are lost either way, completed rows are on disk
                 for process in list((getattr(executor, "_processes", None) or {}).values()):
                     process.terminate()
-            executor.shutdown(wait=not interrupted, cancel_futures=True)
+            # Waited for even when interrupted (the workers are gone, so it is quick): an executor
+            # left running is woken at exit through a pipe already closed (a traceback from Python).
+            executor.shutdown(wait=True, cancel_futures=True)
     summary = summarise(results_csv)
     summary["failed_rows"] = [row for row, _ in failures]
     # An earlier try's failures.csv goes with the commit when every row has now completed.
