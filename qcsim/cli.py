@@ -44,6 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+# When this command's first Ctrl-C or SIGTERM came (empty: none): an error after it is its effect.
+_INTERRUPTED: list[float] = []
 # Signals within this long of the first are ignored: they would cut its clean-up short. One after it
 # raises again (the first may have gone unseen, raised where Python drops exceptions: a fork hook).
 SIGNAL_GRACE_S = 1.0
@@ -60,7 +62,8 @@ def _signals_as_one_interrupt(*, exiting: bool = False):
     import threading
     import time
 
-    first = []
+    first = _INTERRUPTED
+    first.clear()
 
     def interrupt(signum, frame):
         now = time.monotonic()
@@ -123,7 +126,7 @@ def _main(argv) -> int:
         return 2
     except (Exception, SystemExit, GeneratorExit) as e:  # noqa: BLE001 - the last line of defence against a traceback
         # (a SystemExit here is no --help: qcsim never exits by one, and users' code is caught where it runs)
-        if _caused_by_interrupt(e):  # Ctrl-C inside a library that turned it into its own error (an import)
+        if _INTERRUPTED or _caused_by_interrupt(e):  # Ctrl-C that a library turned into its own error (an import)
             print("qcsim: interrupted; nothing half-written was left", file=sys.stderr)
             return 130
         if os.environ.get("QCSIM_DEBUG"):
