@@ -29,11 +29,10 @@ def test_model_and_engine_agree_for_C_and_B_in_the_linear_range():
 
 
 @pytest.mark.slow
-def test_command_line_writes_every_method_with_model_and_engine_rows(tmp_path, monkeypatch):
+def test_command_line_writes_every_method_with_model_and_engine_rows(tmp_path):
     # Shorter stepped sines: the files are the point.
-    for name, value in (("ENGINE_DURATION_S", 10.0), ("ENGINE_FIT_S", 4.0)):
-        monkeypatch.setattr(frequency, name, value)
-    proc = run_cli("frequency-response", "--method", "C,D", "--frequencies", "1,4,10", "--out", "fr", cwd=tmp_path)
+    proc = run_cli("frequency-response", "--method", "C,D", "--frequencies", "1,4,10", "--sine-duration", "10",
+                   "--fit-window", "4", "--out", "fr", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     rows = list(csv.DictReader((tmp_path / "fr" / "frequency_response.csv").open()))
     assert {r["source"] for r in rows} == {"model", "engine"} and len(rows) == 2 * 3

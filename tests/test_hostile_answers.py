@@ -233,6 +233,22 @@ def test_bad_frequency_lists_are_one_line_and_run_nothing(tmp_path, monkeypatch,
     assert tree_snapshot(tmp_path) == before
 
 
+@pytest.mark.parametrize("flags, words", [
+    (["--fit-window", "30"], ["--fit-window", "below the stepped sines' 24 s"]),
+    (["--sine-duration", "4", "--fit-window", "4"], ["--fit-window", "below the stepped sines' 4 s"]),
+    (["--sine-duration", "0"], ["--sine-duration", "> 0"]),
+    (["--sine-duration", "1.234", "--fit-window", "1"], ["run.duration_s", "whole number of control periods"]),
+    (["--fit-window", "1_0"], ["--fit-window", "plain decimal"]),
+])
+def test_bad_stepped_sine_lengths_are_one_line_and_run_nothing(tmp_path, monkeypatch, flags, words):
+    monkeypatch.setattr(frequency, "frequency_response", lambda *a, **k: pytest.fail("ran"))
+    before = tree_snapshot(tmp_path)
+    proc = run_cli("frequency-response", "--method", "C", *flags, "--out", "fr", cwd=tmp_path)
+    assert proc.returncode == 2
+    _one_line(proc, *words)
+    assert tree_snapshot(tmp_path) == before
+
+
 def test_the_nyquist_bound_is_the_configured_rigs(tmp_path, monkeypatch):
     monkeypatch.setattr(frequency, "frequency_response", lambda *a, **k: pytest.fail("ran"))
     (tmp_path / "slow.toml").write_text("[rig]\ncontrol_period_s = 0.02\ndelay_s = 0.04\n")
@@ -248,17 +264,11 @@ def test_the_python_door_checks_frequencies_too():
             frequency.frequency_response(["C"], frequencies_hz=bad)
 
 
-@pytest.fixture
-def short_sines(monkeypatch):
-    for name, value in (("ENGINE_DURATION_S", 4.0), ("ENGINE_FIT_S", 2.0)):  # the marks are the point
-        monkeypatch.setattr(frequency, name, value)
-
-
 @pytest.mark.slow
-def test_a_stepped_sine_that_diverges_is_named_marked_and_exits_1(tmp_path, short_sines):
+def test_a_stepped_sine_that_diverges_is_named_marked_and_exits_1(tmp_path):
     """0.5 m of road: C survives 1 Hz and diverges at 4 Hz. Before: `nan` printed, exit 0."""
-    proc = run_cli("frequency-response", "--method", "C", "--amplitude", "0.5", "--frequencies", "4,1", "--out", "fr",
-                   cwd=tmp_path)
+    proc = run_cli("frequency-response", "--method", "C", "--amplitude", "0.5", "--frequencies", "4,1",
+                   "--sine-duration", "4", "--fit-window", "2", "--out", "fr", cwd=tmp_path)  # short: the marks matter
     assert proc.returncode == 1, proc.stderr
     line = proc.stderr.strip()
     assert line.startswith("qcsim: method C DIVERGED at 4 Hz (t = ") and "displacement beyond" in line, line

@@ -182,9 +182,7 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
 
     engine_duration_s, engine_fit_s: each stepped sine's length and the seconds at its end its gains
     are fitted over (engine_configs; checked as a run's duration_s and transient_s are). None:
-    ENGINE_DURATION_S and ENGINE_FIT_S, read when the study runs. The command line has no flag for
-    them, so its tests shorten its stepped sines through these two module settings (the one hook
-    of that kind left; every other caller passes the parameters)."""
+    ENGINE_DURATION_S and ENGINE_FIT_S (the command line's --sine-duration and --fit-window)."""
     from qcsim.sim.batch import run_batch
 
     sines = {"duration_s": ENGINE_DURATION_S if engine_duration_s is None else engine_duration_s,

@@ -20,6 +20,10 @@ def add_arguments(parser) -> None:
                         help="stepped-sine road amplitude, metres (default 1e-4, below the bump-spring gap)")
     parser.add_argument("--frequencies", metavar="HZ,...", help="stepped-sine frequencies, comma-separated "
                                                                  "(default 16 from 0.5 to 20 Hz)")
+    parser.add_argument("--sine-duration", type=number, metavar="S",
+                        help="each stepped sine's simulated seconds (default 24)")
+    parser.add_argument("--fit-window", type=number, metavar="S",
+                        help="gain and phase fitted over the last S seconds of each stepped sine (default 8)")
     parser.add_argument("--config", metavar="FILE.toml", help="the rig and controller settings ([rig], [controller])")
     parser.add_argument("--out", default="runs/frequency_response", metavar="DIR", help="output directory")
 
@@ -40,13 +44,19 @@ def run(args) -> int:
     base = {k: v for k, v in file_data.items() if k in ("rig", "controller", "noise")}
     names = ("frequency_response.csv", "frequency_response.png", "frequency_response.svg", "frequency_response.json")
     # Every setting checked before any run.
+    sines = {"duration_s": frequency.ENGINE_DURATION_S if args.sine_duration is None else args.sine_duration,
+             "fit_s": frequency.ENGINE_FIT_S if args.fit_window is None else args.fit_window}
+    require_finite("--sine-duration", sines["duration_s"], "a finite number of seconds > 0", lambda v: v > 0)
+    require_finite("--fit-window", sines["fit_s"], f"a finite number of seconds > 0 and below the stepped sines' "
+                   f"{sines['duration_s']:g} s", lambda v: 0 < v < sines["duration_s"])
     configs = [frequency.engine_configs({**base, "run": {"method": method}}, frequency.FREQUENCIES_HZ[:1],
-                                        args.amplitude)[0] for method in methods]
+                                        args.amplitude, **sines)[0] for method in methods]
     freqs = frequency.FREQUENCIES_HZ
     if args.frequencies is not None:  # given, even empty: '' is a mistake, not "the defaults"
         freqs = frequency.parse_frequencies(args.frequencies, 0.5 / configs[0].rig.control_period_s)
     out = check_output_dir(args.out, command="frequency-response", names=names)
-    doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs)
+    doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs,
+                                       engine_duration_s=sines["duration_s"], engine_fit_s=sines["fit_s"])
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
         frequency.write_outputs(tmp, doc)
     at = int(np.argmin(np.abs(np.array(freqs) - 4.0)))
