@@ -232,10 +232,15 @@ def _tick(progress):
 
 
 def explain_markdown(doc: dict) -> str:
-    """The report's "What it would take" section."""
-    from qcsim.studies.reproduce.tables import table_rows, tables_markdown
+    """The report's "What it would take" section: its subsections in order (each function below is one)."""
+    lines = [*_fit_markdown(doc["fit"]), *_frequency_ratios_markdown(doc["frequency_ratios"]),
+             *_variants_markdown(doc["variants"]), *_claims_markdown(doc["what_it_would_take"]),
+             *_a_against_b_markdown(doc["A_against_B"]), *_fitted_tables_markdown(doc["fitted_results"])]
+    return "\n".join(lines) + "\n"
 
-    fit = doc["fit"]
+
+def _fit_markdown(fit: dict) -> list:
+    """The section's heading and "The rig fitted to the paper's passive rows": the estimates, the rows."""
     lines = ["", "## What it would take", "",
              "### The rig fitted to the paper's passive rows", "",
              f"All ten passive rows of Tables 1-2 at once (Table 1's suspension as Assumed), by "
@@ -256,32 +261,50 @@ def explain_markdown(doc: dict) -> str:
     for road, rows in fit["rows"].items():
         for row, v in rows.items():
             lines.append(f"| {road} | {row} | {v['paper']:.3g} | {v['fitted']:.3g} | {v['ratio']:.3f} |")
-    ratios = doc["frequency_ratios"]
-    lines += ["", "The paper's passive sine rows are not a pure 4 Hz response (a pure one has both ratios "
-              f"25.1 rad/s): acc/vel {ratios['paper']['acc_over_vel_rad_per_s']:.1f} and vel/disp "
-              f"{ratios['paper']['vel_over_disp_rad_per_s']:.1f} rad/s. The default rig gives "
-              + _ratios_text(ratios.get("default")) + ", the fitted rig " + _ratios_text(ratios.get("fitted rig"))
-              + ": a rig driven by a pure 4 Hz sine stays near 25 rad/s whatever its friction and damping, so "
-              "the paper's signals carry content below 4 Hz that no such rig reproduces (a drift of the "
-              "table, a road that is not a pure sine, or filtering in the measurement).", "",
-              "### Methods A-D under each variant (z̈1 RMS in m/s², J)", "",
-              "| variant | " + " | ".join(f"{road} {m}" for road in ROADS for m in METHODS) + " |",
-              "|---|" + "---|" * (len(ROADS) * len(METHODS))]
-    for name, v in doc["variants"].items():
+    return lines
+
+
+def _frequency_ratios_markdown(ratios: dict) -> list:
+    """Why the paper's passive sine rows are not a pure 4 Hz response (frequency_ratios)."""
+    return ["", "The paper's passive sine rows are not a pure 4 Hz response (a pure one has both ratios "
+            f"25.1 rad/s): acc/vel {ratios['paper']['acc_over_vel_rad_per_s']:.1f} and vel/disp "
+            f"{ratios['paper']['vel_over_disp_rad_per_s']:.1f} rad/s. The default rig gives "
+            + _ratios_text(ratios.get("default")) + ", the fitted rig " + _ratios_text(ratios.get("fitted rig"))
+            + ": a rig driven by a pure 4 Hz sine stays near 25 rad/s whatever its friction and damping, so "
+            "the paper's signals carry content below 4 Hz that no such rig reproduces (a drift of the "
+            "table, a road that is not a pure sine, or filtering in the measurement)."]
+
+
+def _variants_markdown(variants: dict) -> list:
+    """"Methods A-D under each variant": z̈1 RMS and J of every run of the ablation."""
+    lines = ["", "### Methods A-D under each variant (z̈1 RMS in m/s², J)", "",
+             "| variant | " + " | ".join(f"{road} {m}" for road in ROADS for m in METHODS) + " |",
+             "|---|" + "---|" * (len(ROADS) * len(METHODS))]
+    for name, v in variants.items():
         cells = []
         for road in ROADS:
             for m in METHODS:
                 r = v["rows"][road][m]
                 cells.append("diverged" if r["diverged"] else f"{r['acc_z1']:.3g} ({r['J']:.2g})")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "### Each claim, variant by variant", "", "| claim | holds under | does not hold under |",
-              "|---|---|---|"]
-    for c in doc["what_it_would_take"]:
+    return lines
+
+
+def _claims_markdown(what_it_would_take: list) -> list:
+    """"Each claim, variant by variant": the variants under which each claim holds and does not."""
+    lines = ["", "### Each claim, variant by variant", "", "| claim | holds under | does not hold under |",
+             "|---|---|---|"]
+    for c in what_it_would_take:
         lines.append(f"| {c['claim']} | {', '.join(c['holds_under']) or 'none'} | "
                      f"{', '.join(c['fails_under']) or 'none'} |")
-    best = doc["A_against_B"]["best"]
-    beats = [k for k, v in doc["A_against_B"]["ratios"].items() if v is not None and v["acc_z1"] < 1]
-    lines += ["", "### Does any plausible rig make the sliding mode (A) beat LQ (B)?", ""]
+    return lines
+
+
+def _a_against_b_markdown(a_against_b: dict) -> list:
+    """"Does any plausible rig make the sliding mode (A) beat LQ (B)?": where, or the closest (_a_against_b)."""
+    best = a_against_b["best"]
+    beats = [k for k, v in a_against_b["ratios"].items() if v is not None and v["acc_z1"] < 1]
+    lines = ["", "### Does any plausible rig make the sliding mode (A) beat LQ (B)?", ""]
     if beats:
         lines.append(f"Yes, under {', '.join(beats)}: the best, {best['where']}, has A's z̈1 RMS "
                      f"{best['acc_z1']:.3f} of B's (J {best['J']:.3f} of B's).")
@@ -289,10 +312,17 @@ def explain_markdown(doc: dict) -> str:
         lines.append("No. Under none of the variants does A's body acceleration fall below B's; the closest is "
                      + (f"{best['where']}, where A's z̈1 RMS is {best['acc_z1']:.3f} times B's (J {best['J']:.3f} "
                         "times)." if best else "— (every A or B run diverged)."))
-    lines += ["", "### Tables 1-2 on the fitted rig", ""]
+    return lines
+
+
+def _fitted_tables_markdown(fitted_results: dict) -> list:
+    """"Tables 1-2 on the fitted rig"."""
+    from qcsim.studies.reproduce.tables import table_rows, tables_markdown
+
+    lines = ["", "### Tables 1-2 on the fitted rig", ""]
     for road in ROADS:
-        lines += [tables_markdown(road, table_rows(road, doc["fitted_results"][road])), ""]
-    return "\n".join(lines) + "\n"
+        lines += [tables_markdown(road, table_rows(road, fitted_results[road])), ""]
+    return lines
 
 
 def _ratios_text(r) -> str:

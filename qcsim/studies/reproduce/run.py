@@ -138,121 +138,191 @@ def _explain_options(variants, frequencies_hz, engine_duration_s, engine_fit_s) 
 def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, command_line, explain,
                fit_iterations, variants=None, frequencies_hz=None, engine_duration_s=None,
                engine_fit_s=None) -> dict:
+    """The runs (steps 1-4 of the module docstring, the tuning beside the rest), then DIR's files;
+    returns the summary. Each step is one function below, called in this order."""
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
     with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred
-        # 1. Both roads' amplitudes, their Brent steps batched together.
-        jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
-                 spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
-        calibrations = dict(zip(ROADS, calibrate_amplitudes(jobs, nthread=NTHREAD), strict=True))
+        calibrations, road_settings = _calibrate_roads(run_cfg)
         bar.update(2)
-        road_settings = {name: {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: calibrations[name].amplitude_m}
-                         for name, spec in ROADS.items()}
-        # 3. The paper's experimental tuning, in simulation, on the sine road: in a process of its
-        # own, on the other core, while this one runs step 2 (the same bits on any thread count).
-        # Candidates as long as `qcsim tune`'s, or as the reproduction's runs if those are shorter.
-        tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
-        tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
-                                  "road": road_settings["sine"]})
-        with signals_held():  # the side process is forked here
-            tuning = side.submit(_tune_both, tune_base, tune_evals)
-        # 2. Every method and every printed-settings variant on both roads: one batch.
-        keys, configs = [], []
-        for road_name, road in road_settings.items():
-            for method in (*METHODS, *specs):
-                config = build_config({"run": {**run_cfg, "method": method}, "road": road})
-                keys.append((road_name, config.label, None))
-                configs.append(config)
-            for method in "AB":
-                for variant, overrides in PRINTED_VARIANTS.items():
-                    keys.append((road_name, method, variant))
-                    configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
-        results, printed = {name: {} for name in ROADS}, {}
-        # The time-response figures' spans, traced at every physics step (no bit of a run changes).
-        trace_span = (duration_s - max(FIGURE_SPAN_S.values()), duration_s)
-        for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD,
-                                                                         physics_span_s=trace_span), strict=True):
-            if variant is None:
-                results[road_name][method] = result
-            else:
-                printed[road_name, method, variant] = result.metrics
+        tuning, tune_window = _start_tuning(side, road_settings, duration_s=duration_s, transient_s=transient_s,
+                                            tune_evals=tune_evals)
+        results, printed, labels = _run_methods(specs, road_settings, run_cfg, duration_s=duration_s)
         bar.update(2)
         explained = transmissibility = None
         if explain:
-            from qcsim.studies import frequency
-            from qcsim.studies.reproduce.explain import explain as run_explain
-
-            # Every method's stepped sines on the engine, beside the model's curves (Fig. 8).
-            transmissibility = frequency.frequency_response([*METHODS, *specs], frequencies_hz=frequencies_hz,
-                                                            nthread=NTHREAD, engine_duration_s=engine_duration_s,
-                                                            engine_fit_s=engine_fit_s)
-
-            explained = run_explain({name: c.amplitude_m for name, c in calibrations.items()}, run_cfg,
-                                    fit_iterations=fit_iterations, progress=bar, variants=variants)
+            explained, transmissibility = _run_explain(specs, calibrations, run_cfg, bar,
+                                                       fit_iterations=fit_iterations, variants=variants,
+                                                       frequencies_hz=frequencies_hz,
+                                                       engine_duration_s=engine_duration_s,
+                                                       engine_fit_s=engine_fit_s)
 
     window = (transient_s, duration_s)
     sine_a = results["sine"]["A"]
     phase = None if sine_a.metrics["diverged"] else observer_phase(sine_a, 4.0, window)
-    labels = [c.label for c in configs[len(METHODS):len(METHODS) + len(specs)]]
     claims = verdicts(results, phase, extra=labels)
     with output_dir(target, extra={"command_line": command_line}) as tmp:
-        tables = {}
-        (tmp / "settings").mkdir()
-        for road_name, runs in results.items():
-            for method, result in runs.items():
-                (tmp / "settings" / f"{road_name}_{method}.toml").write_text(to_toml(
-                    settings_tables(result.config), f"Method {method} on the {road_name} road of `qcsim reproduce`: "
-                    "`qcsim run --config` on this file reruns it exactly."))
-        for road_name, spec in ROADS.items():
-            rows = table_rows(road_name, results[road_name])
-            tables[road_name] = rows
-            write_tables(tmp, road_name, rows, road_settings[road_name])
-            runs = {m: results[road_name][m] for m in (*METHODS, *labels)}
-            f_time, f_psd, f_road = spec["fig_files"]
-            span = (duration_s - FIGURE_SPAN_S[road_name], duration_s)
-            paper_rms = {m: spec["paper"][m]["acc_z1"] for m in spec["paper"]}  # marked on the figure
-            figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span,
-                                  paper_rms=paper_rms)
-            figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
-            figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
-                                  span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
-
-        from qcsim.studies import frequency
-
-        if transmissibility is None:  # the model's curves only: no runs
-            frequency.plot(frequency.model_curves([results["sine"][m].config for m in frequency.MODEL_METHODS]),
-                           tmp / TRANSMISSIBILITY_FIGURE)
-        else:  # and the engine's stepped sines, with their numbers
-            frequency.write_outputs(tmp, transmissibility, figure=TRANSMISSIBILITY_FIGURE)
-        recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
-        try:
-            record({f"{road}/": [results[road][m] for m in (*METHODS, *labels)] for road in ROADS}, recording)
-        finally:
-            recording.close()
+        _write_settings(tmp, results)
+        tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s)
+        _write_transmissibility(tmp, results, transmissibility)
+        _write_recording(tmp, results, labels)
         tuned = tuning.result()  # done by now, mostly: it ran beside everything since step 2
         seconds = time.perf_counter() - t_start
-        summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
-                   "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
-                   "printed_settings": {f"{road}/{method}/{variant}": {"diverged": m["diverged"],
-                                                                      "diverged_at_s": m["diverged_at_s"],
-                                                                      "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"]}
-                                        for (road, method, variant), m in printed.items()},
-                   "observer_phase_sine": phase, "verdicts": claims,
-                   "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": list(tune_window)}
-        if labels:  # a user's controller that failed: when and why, for the command line and the API
-            summary["user_controllers"] = {label: {road: {k: results[road][label].metrics[k] for k in
-                                                          ("diverged", "diverged_at_s", "diverged_reason")}
-                                                   for road in ROADS} for label in labels}
-        if transmissibility is not None:
-            summary["transmissibility_agreement"] = frequency.agreement(transmissibility)
-        report = report_markdown(summary, tables, results)
-        if explained is not None:
-            from qcsim.studies.reproduce.explain import explain_document, explain_markdown
-
-            write_json(tmp / "explain.json", explain_document(explained))
-            report += explain_markdown(explained)
-            summary["explain"] = {"A_against_B": explained["A_against_B"]["best"],
-                                  "fit_rms_log_residual": explained["fit"]["rms_log_residual"]}
-        write_json(tmp / "summary.json", summary)
-        (tmp / "report.md").write_text(report)
+        summary = _summary(duration_s=duration_s, window=window, seconds=seconds, calibrations=calibrations,
+                           printed=printed, phase=phase, claims=claims, tuned=tuned, tune_window=tune_window,
+                           labels=labels, results=results, transmissibility=transmissibility)
+        _write_report(tmp, summary, tables, results, explained)
     return summary
+
+
+def _calibrate_roads(run_cfg: dict):
+    """Step 1: both roads' amplitudes, their Brent steps batched together; returns the calibrations
+    and each road's settings at its calibrated amplitude."""
+    jobs = [(build_config({"run": {**run_cfg, "method": "C"}, "road": dict(spec["road"])}),
+             spec["paper"]["C"]["acc_z1"]) for spec in ROADS.values()]
+    calibrations = dict(zip(ROADS, calibrate_amplitudes(jobs, nthread=NTHREAD), strict=True))
+    road_settings = {name: {**spec["road"], AMPLITUDE_FIELD[spec["road"]["kind"]]: calibrations[name].amplitude_m}
+                     for name, spec in ROADS.items()}
+    return calibrations, road_settings
+
+
+def _start_tuning(side, road_settings: dict, *, duration_s, transient_s, tune_evals):
+    """Step 4 started: the paper's experimental tuning, in simulation, on the sine road, in the side
+    process, on the other core, while this one runs step 2 (the same bits on any thread count).
+    Candidates as long as `qcsim tune`'s, or as the reproduction's runs if those are shorter.
+    Returns the tuning's future and the candidates' (transient, duration)."""
+    tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
+    tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
+                              "road": road_settings["sine"]})
+    with signals_held():  # the side process is forked here
+        tuning = side.submit(_tune_both, tune_base, tune_evals)
+    return tuning, tune_window
+
+
+def _run_methods(specs, road_settings: dict, run_cfg: dict, *, duration_s):
+    """Steps 2-3: every method (A-D and the users' controllers) and every printed-settings variant
+    on both roads, one batch. Returns {road: {method: result}}, {(road, method, variant): metrics}
+    and the users' controllers' labels."""
+    keys, configs = [], []
+    for road_name, road in road_settings.items():
+        for method in (*METHODS, *specs):
+            config = build_config({"run": {**run_cfg, "method": method}, "road": road})
+            keys.append((road_name, config.label, None))
+            configs.append(config)
+        for method in "AB":
+            for variant, overrides in PRINTED_VARIANTS.items():
+                keys.append((road_name, method, variant))
+                configs.append(build_config({"run": {**run_cfg, "method": method}, "road": road, **overrides}))
+    results, printed = {name: {} for name in ROADS}, {}
+    # The time-response figures' spans, traced at every physics step (no bit of a run changes).
+    trace_span = (duration_s - max(FIGURE_SPAN_S.values()), duration_s)
+    for (road_name, method, variant), result in zip(keys, run_batch(configs, nthread=NTHREAD,
+                                                                     physics_span_s=trace_span), strict=True):
+        if variant is None:
+            results[road_name][method] = result
+        else:
+            printed[road_name, method, variant] = result.metrics
+    labels = [c.label for c in configs[len(METHODS):len(METHODS) + len(specs)]]
+    return results, printed, labels
+
+
+def _run_explain(specs, calibrations: dict, run_cfg: dict, bar, *, fit_iterations, variants, frequencies_hz,
+                 engine_duration_s, engine_fit_s):
+    """--explain's runs: every method's stepped sines on the engine (qcsim.studies.frequency), then the
+    fit, ablation and verdicts (qcsim.studies.reproduce.explain). Returns (explained, transmissibility)."""
+    from qcsim.studies import frequency
+    from qcsim.studies.reproduce.explain import explain as run_explain
+
+    # Every method's stepped sines on the engine, beside the model's curves (Fig. 8).
+    transmissibility = frequency.frequency_response([*METHODS, *specs], frequencies_hz=frequencies_hz,
+                                                    nthread=NTHREAD, engine_duration_s=engine_duration_s,
+                                                    engine_fit_s=engine_fit_s)
+
+    explained = run_explain({name: c.amplitude_m for name, c in calibrations.items()}, run_cfg,
+                            fit_iterations=fit_iterations, progress=bar, variants=variants)
+    return explained, transmissibility
+
+
+def _write_settings(tmp, results: dict) -> None:
+    """settings/ROAD_METHOD.toml: each run's effective settings (`qcsim run --config` reruns it)."""
+    (tmp / "settings").mkdir()
+    for road_name, runs in results.items():
+        for method, result in runs.items():
+            (tmp / "settings" / f"{road_name}_{method}.toml").write_text(to_toml(
+                settings_tables(result.config), f"Method {method} on the {road_name} road of `qcsim reproduce`: "
+                "`qcsim run --config` on this file reruns it exactly."))
+
+
+def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *, duration_s) -> dict:
+    """Each road's table (md, csv, json) and its three figures (Fig. 2-4 and 5-7); returns the tables' rows."""
+    tables = {}
+    for road_name, spec in ROADS.items():
+        rows = table_rows(road_name, results[road_name])
+        tables[road_name] = rows
+        write_tables(tmp, road_name, rows, road_settings[road_name])
+        runs = {m: results[road_name][m] for m in (*METHODS, *labels)}
+        f_time, f_psd, f_road = spec["fig_files"]
+        span = (duration_s - FIGURE_SPAN_S[road_name], duration_s)
+        paper_rms = {m: spec["paper"][m]["acc_z1"] for m in spec["paper"]}  # marked on the figure
+        figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span,
+                              paper_rms=paper_rms)
+        figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
+        figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
+                              span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
+    return tables
+
+
+def _write_transmissibility(tmp, results: dict, transmissibility) -> None:
+    """The transmissibility figure: the model's curves, and with --explain the engine's stepped sines."""
+    from qcsim.studies import frequency
+
+    if transmissibility is None:  # the model's curves only: no runs
+        frequency.plot(frequency.model_curves([results["sine"][m].config for m in frequency.MODEL_METHODS]),
+                       tmp / TRANSMISSIBILITY_FIGURE)
+    else:  # and the engine's stepped sines, with their numbers
+        frequency.write_outputs(tmp, transmissibility, figure=TRANSMISSIBILITY_FIGURE)
+
+
+def _write_recording(tmp, results: dict, labels) -> None:
+    """reproduce.rrd: every run of both roads, a blueprint tab per road."""
+    recording = Recording(rrd_path=tmp / "reproduce.rrd", application_id="qcsim-reproduce")
+    try:
+        record({f"{road}/": [results[road][m] for m in (*METHODS, *labels)] for road in ROADS}, recording)
+    finally:
+        recording.close()
+
+
+def _summary(*, duration_s, window, seconds, calibrations, printed, phase, claims, tuned, tune_window, labels,
+             results, transmissibility) -> dict:
+    """The summary written to summary.json (without --explain's part: _write_report adds it)."""
+    from qcsim.studies import frequency
+
+    summary = {"duration_s": duration_s, "window_s": list(window), "seconds": seconds,
+               "calibration": {k: dataclasses.asdict(v) for k, v in calibrations.items()},
+               "printed_settings": {f"{road}/{method}/{variant}": {"diverged": m["diverged"],
+                                                                  "diverged_at_s": m["diverged_at_s"],
+                                                                  "acc_z1_rms_m_per_s2": m["rms"]["acc_z1"]}
+                                    for (road, method, variant), m in printed.items()},
+               "observer_phase_sine": phase, "verdicts": claims,
+               "tuned": {k: v.as_dict() for k, v in tuned.items()}, "tune_run_s": list(tune_window)}
+    if labels:  # a user's controller that failed: when and why, for the command line and the API
+        summary["user_controllers"] = {label: {road: {k: results[road][label].metrics[k] for k in
+                                                      ("diverged", "diverged_at_s", "diverged_reason")}
+                                               for road in ROADS} for label in labels}
+    if transmissibility is not None:
+        summary["transmissibility_agreement"] = frequency.agreement(transmissibility)
+    return summary
+
+
+def _write_report(tmp, summary: dict, tables: dict, results: dict, explained) -> None:
+    """report.md (and with --explain explain.json, and its part of the summary), then summary.json."""
+    report = report_markdown(summary, tables, results)
+    if explained is not None:
+        from qcsim.studies.reproduce.explain import explain_document, explain_markdown
+
+        write_json(tmp / "explain.json", explain_document(explained))
+        report += explain_markdown(explained)
+        summary["explain"] = {"A_against_B": explained["A_against_B"]["best"],
+                              "fit_rms_log_residual": explained["fit"]["rms_log_residual"]}
+    write_json(tmp / "summary.json", summary)
+    (tmp / "report.md").write_text(report)
