@@ -153,10 +153,11 @@ def sweep(plan: dict | PathLike, out_dir: PathLike, *, workers: int = 2, resume:
 
 
 def reproduce(out_dir: PathLike, *, controllers: Sequence[Callable | str] = (), duration_s: float = 25.0,
-              transient_s: float = 5.0, tune_evals: int = 16) -> dict:
+              transient_s: float = 5.0, tune_evals: int = 16, metrics: Sequence[Callable | str] = ()) -> dict:
     """`qcsim reproduce` from Python: the paper's Tables 1-2 and Figures 2-7 into `out_dir`, with
     each of `controllers` (factories or SPECs) as one more column and line, and verdicts against A,
-    B and C. Returns the summary (summary.json): calibrated amplitudes, verdicts, tuned values."""
+    B and C; `metrics` (callables or SPECs) computed for every method's run (`user_metrics`).
+    Returns the summary (summary.json): calibrated amplitudes, verdicts, tuned values."""
     from qcsim.studies.reproduce import reproduce as run_reproduction
 
     RunConfig(duration_s=duration_s, transient_s=transient_s)  # both checked before anything runs
@@ -164,8 +165,10 @@ def reproduce(out_dir: PathLike, *, controllers: Sequence[Callable | str] = (), 
     if not isinstance(controllers, (list, tuple)):
         raise QcsimInputError("controllers", controllers, "a list of factories or SPECs")
     specs = [normalise(spec_of(c)) for c in controllers]  # each loads, before anything runs
+    if not isinstance(metrics, (list, tuple)):
+        raise QcsimInputError("metrics", metrics, "a list of metric functions or SPECs")
     return run_reproduction(out_dir, duration_s=duration_s, transient_s=transient_s, tune_evals=tune_evals,
-                            controllers=specs)
+                            controllers=specs, metrics=list(metrics))
 
 
 def record(results: Sequence[Result], path: PathLike) -> pathlib.Path:

@@ -171,3 +171,26 @@ def test_the_gym_environment_drives_a_user_road(mine):
         obs, reward, terminated, truncated, info = env.step(np.array([0.0]))
         w.append(float(obs[-1]))
     assert np.isfinite(w).all()
+
+
+def _p95_acc(trajectory):
+    return {"acc_z1_p95_m_per_s2": float(np.percentile(np.abs(trajectory["acc_z1_m_per_s2"]), 95))}
+
+
+@pytest.mark.slow
+def test_the_reproduction_takes_users_metrics_and_each_reruns_alone(tmp_path):
+    summary = qcsim.reproduce(tmp_path / "rep", metrics=[_p95_acc], duration_s=2.0, transient_s=0.5, tune_evals=1)
+    mine = summary["user_metrics"]
+    assert set(mine) == {"sine", "random"} and set(mine["sine"]) == set("ABCD")
+    # The settings file of a run gives the same number alone (the metric by its SPEC), bit for bit.
+    alone = qcsim.run(tmp_path / "rep" / "settings" / "random_B.toml")
+    assert alone.metrics["extra"] == mine["random"]["B"]
+    window = alone.trajectory["time_s"] >= 0.5
+    expected = np.percentile(np.abs(alone.trajectory["acc_z1_m_per_s2"][window]), 95)
+    assert mine["random"]["B"]["acc_z1_p95_m_per_s2"] == float(expected)
+
+
+def test_a_reproduction_with_a_metric_that_does_not_load_runs_nothing(tmp_path):
+    proc = run_cli("reproduce", "--metric", "nowhere.py:m", "--out", "rep", cwd=tmp_path)
+    assert proc.returncode == 2 and "nowhere.py" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []

@@ -20,6 +20,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--controller", action="append", default=[], metavar="SPEC",
                         help="a controller of your own beside A-D on both roads (one more column in every table and "
                              "figure, and verdicts against A, B, C); repeatable")
+    parser.add_argument("--metric", action="append", default=[], metavar="SPEC",
+                        help="a metric of your own for every method's run on both roads (summary.json's "
+                             "user_metrics); repeatable")
     parser.add_argument("--explain", action="store_true",
                         help="also fit the rig to the paper's passive rows, run an ablation of every claim and add "
                              "\"What it would take\" to report.md (minutes, not seconds)")
@@ -38,7 +41,7 @@ def run(args) -> int:
 
     specs = [plugins.normalise(spec) for spec in args.controller]  # each loads, before any run
     summary = reproduce(args.out, duration_s=args.duration, transient_s=args.transient, tune_evals=args.tune_evals,
-                        command_line=args.argv, controllers=specs, explain=args.explain)
+                        command_line=args.argv, controllers=specs, explain=args.explain, metrics=args.metric)
     claims = [v for v in summary["verdicts"] if "user_controller" not in v]
     done = sum(v["reproduced"] for v in claims)
     print(f"reproduced {done} of {len(claims)} claims; wrote {args.out} "

@@ -75,11 +75,14 @@ def _progress(total, desc):
 def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,
               command_line=None, controllers=(), explain: bool = False, fit_iterations: int = 30,
               variants=None, frequencies_hz=None, engine_duration_s: float | None = None,
-              engine_fit_s: float | None = None) -> dict:
+              engine_fit_s: float | None = None, metrics=()) -> dict:
     """Run everything and write DIR; returns the summary written to summary.json.
 
     controllers: users' controllers (SPECs or factories, qcsim.sim.plugins) run on both roads beside
     A-D: one more column in each table and figure, and verdicts against A, B and C.
+
+    metrics: users' metrics (SPECs or callables, `[metrics] extra` of a run's settings) computed for
+    every method's run on both roads: summary.json's `user_metrics` {road: {method: {name: value}}}.
 
     explain: also fit the rig to the paper's passive rows, run the ablation, and add "What it would
     take" to report.md and explain.json (qcsim.studies.reproduce.explain; many more runs). With it:
@@ -100,12 +103,14 @@ def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tu
         raise QcsimInputError("--controller", ",".join(names), "controllers whose names differ from each other "
                                                                "and from A, B, C, D (one table column each)")
     options = _explain_options(variants, frequencies_hz, engine_duration_s, engine_fit_s) if explain else {}
+    extra = build_config({"run": {"duration_s": duration_s, "transient_s": transient_s},
+                          "metrics": {"extra": list(metrics)}}).metrics if metrics else ()  # each loads now
     target = check_output_dir(out_dir, command="reproduce", names=OUTPUT_NAMES)
     try:
         with _side_process() as side:
             return _reproduce(target, specs, side, duration_s=duration_s, transient_s=transient_s,
                               tune_evals=tune_evals, command_line=command_line, explain=explain,
-                              fit_iterations=fit_iterations, **options)
+                              fit_iterations=fit_iterations, metrics=extra, **options)
     finally:
         target.release()
 
@@ -137,7 +142,7 @@ def _explain_options(variants, frequencies_hz, engine_duration_s, engine_fit_s) 
 
 def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, command_line, explain,
                fit_iterations, variants=None, frequencies_hz=None, engine_duration_s=None,
-               engine_fit_s=None) -> dict:
+               engine_fit_s=None, metrics=()) -> dict:
     """The runs (steps 1-4 of the module docstring, the tuning beside the rest), then DIR's files;
     returns the summary. Each step is one function below, called in this order."""
     t_start = time.perf_counter()
@@ -147,7 +152,8 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
         bar.update(2)
         tuning, tune_window = _start_tuning(side, road_settings, duration_s=duration_s, transient_s=transient_s,
                                             tune_evals=tune_evals)
-        results, printed, labels = _run_methods(specs, road_settings, run_cfg, duration_s=duration_s)
+        results, printed, labels = _run_methods(specs, road_settings, run_cfg, duration_s=duration_s,
+                                                metrics=metrics)
         bar.update(2)
         explained = transmissibility = None
         if explain:
@@ -170,7 +176,7 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
         seconds = time.perf_counter() - t_start
         summary = _summary(duration_s=duration_s, window=window, seconds=seconds, calibrations=calibrations,
                            printed=printed, phase=phase, claims=claims, tuned=tuned, tune_window=tune_window,
-                           labels=labels, results=results, transmissibility=transmissibility)
+                           labels=labels, results=results, transmissibility=transmissibility, metrics=metrics)
         _write_report(tmp, summary, tables, results, explained)
     return summary
 
@@ -199,14 +205,15 @@ def _start_tuning(side, road_settings: dict, *, duration_s, transient_s, tune_ev
     return tuning, tune_window
 
 
-def _run_methods(specs, road_settings: dict, run_cfg: dict, *, duration_s):
+def _run_methods(specs, road_settings: dict, run_cfg: dict, *, duration_s, metrics=()):
     """Steps 2-3: every method (A-D and the users' controllers) and every printed-settings variant
     on both roads, one batch. Returns {road: {method: result}}, {(road, method, variant): metrics}
-    and the users' controllers' labels."""
+    and the users' controllers' labels. metrics: users' metric SPECs for the methods' runs."""
     keys, configs = [], []
+    mine = {"metrics": {"extra": list(metrics)}} if metrics else {}  # none: the settings as they always were
     for road_name, road in road_settings.items():
         for method in (*METHODS, *specs):
-            config = build_config({"run": {**run_cfg, "method": method}, "road": road})
+            config = build_config({"run": {**run_cfg, "method": method}, "road": road, **mine})
             keys.append((road_name, config.label, None))
             configs.append(config)
         for method in "AB":
@@ -293,7 +300,7 @@ def _write_recording(tmp, results: dict, labels) -> None:
 
 
 def _summary(*, duration_s, window, seconds, calibrations, printed, phase, claims, tuned, tune_window, labels,
-             results, transmissibility) -> dict:
+             results, transmissibility, metrics=()) -> dict:
     """The summary written to summary.json (without --explain's part: _write_report adds it)."""
     from qcsim.studies import frequency
 
@@ -309,6 +316,9 @@ def _summary(*, duration_s, window, seconds, calibrations, printed, phase, claim
         summary["user_controllers"] = {label: {road: {k: results[road][label].metrics[k] for k in
                                                       ("diverged", "diverged_at_s", "diverged_reason")}
                                                for road in ROADS} for label in labels}
+    if metrics:  # the users' metrics of every method's run (null where a run diverged)
+        summary["user_metrics"] = {road: {method: result.metrics.get("extra") for method, result in runs.items()}
+                                   for road, runs in results.items()}
     if transmissibility is not None:
         summary["transmissibility_agreement"] = frequency.agreement(transmissibility)
     return summary
