@@ -80,11 +80,6 @@ class OutputDir:
     wrote: bool = False      # something of this command's is in the folder now
 
     @property
-    def previous(self) -> tuple:
-        """The files qcsim wrote here that are still as it wrote them."""
-        return tuple(sorted(self.owned))
-
-    @property
     def listed(self) -> tuple:
         """Every file the manifest names (changed ones and ones being written included)."""
         return tuple(sorted(self.manifest["files"])) if self.manifest else ()
