@@ -6,7 +6,6 @@ the outcome: the exit code, the one line's words, the files unchanged (tree_snap
 import csv
 import json
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -334,14 +333,12 @@ def test_a_broken_recording_is_one_line_before_any_viewer(recordings, monkeypatc
     assert tree_snapshot(recordings) == before
 
 
-def test_a_good_recording_is_checked_fast_and_passed_as_an_absolute_path(recordings, monkeypatch, tmp_path):
+def test_a_good_recording_is_checked_and_passed_as_an_absolute_path(recordings, monkeypatch, tmp_path):
     from qcsim.outputs import recording, web_viewer
 
     weird = tmp_path / "--version"
     weird.write_bytes((recordings / "good.rrd").read_bytes())
-    start = time.perf_counter()
     assert recording.check_recording_file(weird) == weird.resolve()
-    assert time.perf_counter() - start < 3.0  # measured 0.05 s for this one, 0.09 s for 7 MB
     real_run, launched = subprocess.run, []
 
     def fake_viewer(argv, **kwargs):

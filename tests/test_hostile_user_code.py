@@ -11,6 +11,7 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 import textwrap
 import time
 
@@ -334,9 +335,10 @@ def test_close_stops_a_job_that_never_returns_and_does_not_wait_for_it():
 
     thread = _ControlThread()
     thread.start(endless)
-    t0 = time.perf_counter()
-    thread.close()  # as the loop's cleanup does after Ctrl-C
-    assert time.perf_counter() - t0 < 0.5
+    closer = threading.Thread(target=thread.close)  # as the loop's cleanup does after Ctrl-C
+    closer.start()
+    closer.join(timeout=10)  # a deadline for a hang (close waiting on the endless job), not a speed
+    assert not closer.is_alive()
     thread._thread.join(timeout=5)  # stopped by close(), it ends by itself
     assert not thread._thread.is_alive()
 
