@@ -10,9 +10,10 @@ discrete at the control period Δt (k counts ticks):
     u[k] = −(Kp·e[k] + Ki·I[k] + D[k]),  clipped to ±force limit,
 
 with I[−1] = D[−1] = e[−1] = 0 after reset(). Kp alone is the skyhook damper; Ki adds a spring
-from the body to the sky, Kd an inerter. Anti-windup by conditional integration (clamping): when
-the rig has a force limit and the unclipped u[k] is beyond it, the integral keeps its value if this
-tick's increment would push u further out. The 40 ms pneumatic delay is not compensated.
+from the body to the sky, Kd an inerter. Anti-windup by clamping the integral: when the
+rig has a force limit and this tick's increment would push the unclipped u[k] beyond it, I[k] moves
+only as far as puts u[k] on the limit (not at all if u[k] is beyond it already), so no integral winds
+up while the actuator saturates. The 40 ms pneumatic delay is not compensated.
 
 Tuning (defaults Kp_Ns_per_m = 1250.0, Ki_N_per_m = 1000.0, Kd_kg = 5.0, tau_d_s =
 0.02): a scan of Kp in (1000, 1250) N s/m, Ki in (0, 1000) N/m, Kd in (5, 10) kg and τ in
@@ -63,7 +64,10 @@ class PIDController:
         integral = self.integral + self.dt * e
         u = -(self.kp * e + self.ki * integral + self.derivative)
         if abs(u) > self.limit and u * (-self.ki * e) > 0:  # saturated, and integrating would push further
-            integral = self.integral
+            # the integral moves only as far as puts the unclipped u on the limit (none if already beyond)
+            on_limit = (-np.copysign(self.limit, u) - self.kp * e - self.derivative) / self.ki
+            integral = on_limit if min(self.integral, integral) <= on_limit <= max(self.integral, integral) \
+                else self.integral
             u = -(self.kp * e + self.ki * integral + self.derivative)
         self.integral = integral
         return max(-self.limit, min(self.limit, u))
