@@ -14,6 +14,7 @@ nav:
       - The rig and its equations: rig.md
       - The model's notes: model.md
       - Controllers and the Assumed choices: controllers.md
+      - The literature's controllers: shipped-controllers.md
   - Studies:
       - The reproduction: reproduction.md
       - Frequency response and identification: studies.md
