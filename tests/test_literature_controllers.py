@@ -262,6 +262,14 @@ def test_the_force_limit_clips(plant):
     assert skyhook.Skyhook(limited)(_m(vel_z1_m_per_s=1.0)) == -10.0
 
 
+def test_each_is_an_installed_entry_point():
+    from importlib.metadata import entry_points
+
+    found = {e.name: e for e in entry_points(group="qcsim.controllers") if e.name in NAMES}
+    assert sorted(found) == sorted(NAMES)
+    assert all(found[name].load() is FACTORIES[name] for name in NAMES)
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_each_runs_through_qcsim_run_on_the_paper_sine_road(name, tmp_path):
     r = run_cli("run", "--controller", name, "--duration", "2", "--amplitude", PAPER_SINE_AMPLITUDE_M,

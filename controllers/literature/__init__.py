@@ -12,5 +12,6 @@ the `qcsim.controllers.base` interface; `qcsim run --controller NAME` runs it by
 
 Every linear one offers `linear_form()`: the discrete controller at Δt before clipping,
 ξ[k+1] = Ac ξ[k] + Bc y[k], u[k] = Cc ξ[k] + Dc y[k], with y = [acc_z1, vel_z1, z1, vel_z2, z2,
-u_applied] (the `Measurement` fields in that order, SI units).
+u_applied] (the `Measurement` fields in that order, SI units). python-control (for the LQG's
+design) is imported inside the LQG's factory only, so importing this package stays light.
 """
