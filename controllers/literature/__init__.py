@@ -1,0 +1,1 @@
+"""The literature's controllers, shipped as plug-ins (entry points of the group `qcsim.controllers`)."""
