@@ -111,6 +111,27 @@ def generalized_plant(plant: PlantDescription, *, acc_scale_m_per_s2: float, tra
                       outputs=["z_acc", "z_travel", "z_force", *MEASURED_NAMES])
 
 
+def _slycot_single_threaded() -> None:
+    """Run slycot's own OpenBLAS (a copy of its own, not numpy's) on one thread: its matrices here are
+    ~10×10, and its threads waiting on busy cores made one design take 6 s instead of 0.4 s (measured
+    on 2 shared cores). Nothing happens if the library or the symbol is not there."""
+    import ctypes
+    import pathlib
+
+    import slycot
+
+    for lib in (pathlib.Path(slycot.__file__).parent.parent / "slycot.libs").glob("lib*openblas*.so*"):
+        try:
+            blas = ctypes.CDLL(str(lib))
+        except OSError:
+            continue
+        for name in ("scipy_openblas_set_num_threads", "openblas_set_num_threads"):
+            setter = getattr(blas, name, None)
+            if setter is not None:
+                setter(1)
+                break
+
+
 def bilinear_inverse(sys_d):
     """The continuous system whose Tustin transform at sys_d.dt is sys_d (s = (2/Δt)(z − 1)/(z + 1));
     it maps the unit circle onto the imaginary axis, so H∞ norms and stability carry over both ways."""
@@ -161,6 +182,7 @@ class HInfinity:
         self.options = dict(scales, gamma_margin=float(gamma_margin))
         self.P_d = generalized_plant(plant, **scales)
         self.P_w = bilinear_inverse(self.P_d)
+        _slycot_single_threaded()
         try:
             K_w, _, gamma_opt, rcond = control.hinfsyn(self.P_w, 3, 1)
             self.gamma_opt, self.gamma = float(gamma_opt), float(gamma_opt)
