@@ -3,6 +3,9 @@ site_description: The quarter-car active-suspension rig of Yoshimura et al., sim
 docs_dir: docs
 site_dir: build/site
 strict: true
+# The H∞ and MPC sections waiting to be pasted into a page (issue 22's merge); not a page of their own.
+exclude_docs: |
+  /_hinf_mpc_sections.md
 theme:
   name: material
   features:
