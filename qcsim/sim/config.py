@@ -152,7 +152,7 @@ class ControlConfig:
         values = dict(values)
         weight_names = {f.name for f in dataclasses.fields(CostWeights)}
         setting_names = {f.name for f in dataclasses.fields(ControlSettings)}
-        known = weight_names | setting_names | {"design", "design_r", "options"}
+        known = controller_settings() | {"options"}
         for key in values:
             if key not in known:
                 raise QcsimInputError(f"controller.{key}", values[key],
@@ -163,6 +163,13 @@ class ControlConfig:
             settings["T"] = tuple(settings["T"])
         top = {k: values[k] for k in ("design", "design_r", "options") if k in values}
         return cls(weights=weights, settings=ControlSettings(**settings), **top)
+
+
+def controller_settings() -> set[str]:
+    """The names of the [controller] table's own settings (the paper methods'; besides `factory`
+    and a plug-in's `options`)."""
+    return ({f.name for f in dataclasses.fields(CostWeights)} | {f.name for f in dataclasses.fields(ControlSettings)}
+            | {"design", "design_r"})
 
 
 # A run keeps its sampled signals in memory (about 20 floats a control period) and writes them to
@@ -206,6 +213,7 @@ class RunConfig:
         require_text("run.plant", self.plant, PLANTS)
         self._check_metrics()
         self._check_parts()
+        self._check_options()
         self._check_duration()
         self._check_road_table()
         self._check_window()
@@ -231,6 +239,18 @@ class RunConfig:
                 raise QcsimInputError(name, value, f"a {cls.__module__}.{cls.__name__} (or a [{table}] table "
                                                    "through qcsim.config)")
             object.__setattr__(self, name, _plain_dataclass(value))
+
+    def _check_options(self) -> None:
+        """`[controller] options` are a plug-in's keyword arguments (qcsim.sim.plugins.check_options):
+        a paper method takes none."""
+        options = self.control.options
+        if not self.builtin:
+            plugins.check_options(self.method, options)
+        elif options:
+            name = next(iter(options))
+            raise QcsimInputError(f"controller.options.{name}", options[name],
+                                  f"options for a plug-in controller (a SPEC); method {self.method} takes none "
+                                  "(its settings are the [controller] table's own)")
 
     def _check_duration(self) -> None:
         object.__setattr__(self, "duration_s", plain_value(self.duration_s))
@@ -370,8 +390,9 @@ def settings_tables(config: RunConfig) -> dict:
     controller = {"design": control.design, "design_r": control.design_r,
                   **dataclasses.asdict(control.weights), **dataclasses.asdict(control.settings)}
     controller["T"] = list(controller["T"])
-    if control.options:
-        controller["options"] = dict(control.options)
+    options = control.options if config.builtin else plugins.effective_options(config.method, control.options)
+    if options:  # every option in effect, the factory's defaults included: the file reruns the run
+        controller["options"] = dict(options)
     tables = {"run": {"method": config.method, "plant": config.plant, "duration_s": config.duration_s,
                       "transient_s": config.transient_s},
               "road": road_table, "rig": rig, "noise": dataclasses.asdict(config.noise), "controller": controller}

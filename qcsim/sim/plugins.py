@@ -287,3 +287,132 @@ def _signal_name_problem(name) -> str:
     return ""
 
 
+
+
+# ---------------------------------------------------------------------------------------------
+# A plug-in's options: the keyword arguments its factory takes, read from its signature.
+
+@dataclasses.dataclass(frozen=True)
+class FactoryOptions:
+    """The options a factory takes (its keyword parameters after the plant), read once from its
+    signature: `defaults` {name: default, or `NO_DEFAULT`}; `any_name`, True if it takes
+    `**kwargs` (every name is then taken, and only the given ones are known); `known`, False if
+    the signature cannot be read (a builtin): nothing is then checked."""
+
+    defaults: dict
+    any_name: bool
+    known: bool = True
+
+    def names(self) -> str:
+        """The names it takes, for a message."""
+        listed = ", ".join(self.defaults)
+        return listed or "none"
+
+
+NO_DEFAULT = object()  # an option the factory requires
+
+
+def factory_options(spec: str, group: Group = CONTROLLERS) -> FactoryOptions:
+    """The options the SPEC's factory takes: `inspect.signature` of it (a class's is its
+    `__init__`'s without self), the first parameter (the plant) left out; positional-only
+    parameters and `*args` are no options."""
+    import inspect
+
+    factory = load_factory(spec, group)
+    try:
+        parameters = list(inspect.signature(factory).parameters.values())
+    except (TypeError, ValueError):  # no signature Python can read: the factory checks its own arguments
+        return FactoryOptions({}, any_name=True, known=False)
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    if parameters and parameters[0].kind in positional:
+        parameters = parameters[1:]  # the plant description
+    defaults = {p.name: NO_DEFAULT if p.default is inspect.Parameter.empty else p.default for p in parameters
+                if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)}
+    any_name = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+    return FactoryOptions(defaults, any_name)
+
+
+def check_options(spec: str, options: dict, setting: str = "controller.options") -> None:
+    """Every option given is one the SPEC's factory takes (a one-line QcsimInputError naming the
+    option and listing the ones it takes), of the kind of its default where it has one (a number
+    for a number, True or False for a boolean, text for text), and every option it requires is
+    given."""
+    from qcsim.errors import _kind
+
+    taken = factory_options(spec)
+    if not taken.known:
+        return
+    who = label(spec)
+    for name, value in options.items():
+        if name not in taken.defaults:
+            if taken.any_name:
+                continue
+            raise QcsimInputError(f"{setting}.{name}", value, f"an option {who} takes: {taken.names()} "
+                                                                f"(the keyword arguments of {spec})")
+        default = taken.defaults[name]
+        wanted = _kind_wanted(default)
+        if wanted is not None and not wanted[0](value):
+            raise QcsimInputError(f"{setting}.{name}", value, f"{wanted[1]} (its default is {default!r}; got "
+                                                                f"{_kind(value)})")
+    missing = [n for n, d in taken.defaults.items() if d is NO_DEFAULT and n not in options]
+    if missing:
+        raise QcsimInputError(f"{setting}.{missing[0]}", None, f"given: {who} requires the options "
+                                                                f"{', '.join(missing)}")
+
+
+def _is_number(value) -> bool:
+    import numbers
+
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _kind_wanted(default):
+    """(test, words) for an option whose default is `default`; None when its kind says nothing."""
+    import numbers
+
+    if isinstance(default, bool):
+        return (lambda v: isinstance(v, bool)), "true or false"
+    if isinstance(default, numbers.Integral):
+        return (lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool)), "a whole number"
+    if isinstance(default, numbers.Real):
+        return _is_number, "a number"
+    if isinstance(default, str):
+        return (lambda v: isinstance(v, str)), "text"
+    return None
+
+
+def effective_options(spec: str, options: dict) -> dict:
+    """Every option in effect for a run of the SPEC's factory: its signature's defaults that a
+    settings file can hold (numbers, text, booleans, lists, tables; a None default is left out:
+    TOML has no None, and leaving it out keeps it), then the options given, in the signature's
+    order (a `**kwargs` factory: the given ones after)."""
+    from qcsim.outputs.toml_writer import toml_writable
+
+    taken = factory_options(spec)
+    out = {name: default for name, default in taken.defaults.items()
+           if name in options or (default is not NO_DEFAULT and toml_writable(default))}
+    out.update(options)
+    return out
+
+
+def option_from_text(spec: str, name: str, text: str):
+    """A `--control NAME=VALUE` option's value from its text, by the kind of the factory's default:
+    text for text, `true`/`false` for a boolean, a plain decimal number for a number (a whole
+    number for a whole-number default); with no default to go by: true/false a boolean, a plain
+    decimal number a number (whole if written without a point or exponent), anything else text."""
+    from qcsim.rig.csv_input import NUMBER_RULE, parse_number
+
+    default = factory_options(spec).defaults.get(name, NO_DEFAULT)
+    if isinstance(default, str):
+        return text
+    if isinstance(default, bool) or (default is NO_DEFAULT and text.lower() in ("true", "false")):
+        if text.lower() not in ("true", "false"):
+            raise QcsimInputError(f"controller.options.{name}", text, "true or false")
+        return text.lower() == "true"
+    number = parse_number(text)
+    if number is None:
+        if default is NO_DEFAULT or not _is_number(default):
+            return text
+        raise QcsimInputError(f"controller.options.{name}", text, f"one of the {NUMBER_RULE}")
+    whole = re.fullmatch(r"\s*[+-]?[0-9]+\s*", text) is not None
+    return int(text) if whole and (default is NO_DEFAULT or isinstance(default, int)) else number

@@ -72,23 +72,29 @@ def _add_setting_flags(parser) -> None:
 
 
 def _run_overrides(args) -> dict:
-    """Flags → the nested layout of a TOML config."""
+    """Flags → the nested layout of a TOML config (a plug-in's --control options aside: _with_options)."""
     run = {k: v for k, v in (("plant", args.plant), ("duration_s", args.duration),
                              ("transient_s", args.transient)) if v is not None}
-    return {"run": run, "rig": rig_overrides(args.param), "controller": _control_overrides(args.control)}
+    return {"run": run, "rig": rig_overrides(args.param), "controller": _control_overrides(args.control)[0]}
 
 
 _TEXT_SETTINGS = {"design", "observer", "predictor"}
 
 
+def _control_overrides(items) -> tuple[dict, dict]:
+    """--control NAME=VALUE flags → (the [controller] table's own settings, {NAME: VALUE text} of
+    the other names: a plug-in's options, read by its factory's defaults in _with_options)."""
+    from qcsim.sim.config import controller_settings
 
-def _control_overrides(items) -> dict:
-    """--control NAME=VALUE flags → the [controller] table."""
-    out = {}
+    out, options = {}, {}
+    own = controller_settings()
     for item in items:
         name, sep, value = item.partition("=")
         if not sep:
             raise QcsimInputError("control", item, "NAME=VALUE, e.g. design=continuous")
+        if name not in own:
+            options[name] = value
+            continue
         if name in _TEXT_SETTINGS:
             out[name] = value
             continue
@@ -97,7 +103,45 @@ def _control_overrides(items) -> dict:
             raise QcsimInputError(f"controller.{name}", value,
                                   "a plain decimal number (T: four comma-separated numbers)")
         out[name] = numbers if name == "T" else numbers[0]
-    return out
+    return out, options
+
+
+def _with_options(methods: list, file_data: dict, option_texts: dict) -> list[dict]:
+    """Each method's [controller] options: a plug-in gets the file's options and those of the
+    --control flags its factory takes (each value read by the kind of its default:
+    qcsim.sim.plugins.option_from_text); a paper method none when a plug-in runs beside it (they
+    are the plug-in's). A --control NAME that is neither a controller setting nor an option of a
+    plug-in here is refused, naming what is allowed."""
+    from qcsim.sim import plugins
+    from qcsim.sim.config import controller_settings
+
+    file_controller = file_data.get("controller", {})
+    if not option_texts and "options" not in file_controller:
+        return [{} for _ in methods]
+    chosen = [m if m is not None else file_data.get("run", {}).get("method", file_controller.get("factory", "C"))
+              for m in methods]
+    # a SPEC loaded here; a paper method's letter, or what is neither (build_config refuses it in its own words): None
+    specs = [plugins.normalise(m) if isinstance(m, str) and len(m.strip()) > 1 else None for m in chosen]
+    tables = []
+    for spec in specs:
+        if spec is None:  # a paper method (or a method build_config refuses in its own words)
+            dropped = any(s is not None for s in specs) and "options" in file_controller
+            tables.append({"drop_options": dropped})
+            continue
+        taken = plugins.factory_options(spec)
+        given = {name: plugins.option_from_text(spec, name, text) for name, text in option_texts.items()
+                 if name in taken.defaults or taken.any_name}
+        tables.append({"options": {**file_controller.get("options", {}), **given}} if given else {})
+    for name, text in option_texts.items():
+        if not any(spec is not None and (name in (t := plugins.factory_options(spec)).defaults or t.any_name)
+                   for spec in specs):
+            takes = "; ".join(f"{plugins.label(s)} takes {plugins.factory_options(s).names()}"
+                              for s in specs if s is not None)
+            plug_ins = f"an option of a plug-in controller here ({takes})" if takes else \
+                "an option of a plug-in controller (--controller SPEC; none runs here)"
+            raise QcsimInputError(f"controller.{name}", text, "a controller setting ("
+                                  + ", ".join(sorted(controller_settings())) + f") or {plug_ins}")
+    return tables
 
 
 _ROAD_FLAGS = ("amplitude", "frequency", "bandwidth", "seed", "iso-class", "speed", "road-file")
@@ -187,10 +231,15 @@ def _configs(args) -> list:
     else:
         methods = [None]
     configs = []
-    for method in methods:
+    for method, extra in zip(methods, _with_options(methods, file_data, _control_overrides(args.control)[1]),
+                             strict=True):
         if method is not None:
             overrides["run"]["method"] = method
-        configs.append(build_config(file_data, overrides))  # every setting checked before any run
+        data = file_data
+        if extra.get("drop_options"):  # the file's options are the plug-in's beside this paper method
+            data = {**file_data, "controller": {k: v for k, v in file_data["controller"].items() if k != "options"}}
+        merged = {**overrides, "controller": {**overrides["controller"], **extra}} if "options" in extra else overrides
+        configs.append(build_config(data, merged))  # every setting checked before any run
     labels = [c.label for c in configs]
     if len(set(labels)) != len(labels):
         raise QcsimInputError("--controller", ",".join(labels),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import io
+import json
 import pathlib
 import sys
 
@@ -13,7 +14,7 @@ from qcsim.errors import QcsimInputError
 from qcsim.lifetime import signals_held, worker_started
 from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
 from qcsim.sim.metrics import BRIEF_METRICS
-from qcsim.studies.sweep.plan import SweepPlan, _config_for
+from qcsim.studies.sweep.plan import SweepPlan, _config_for, row_options
 from qcsim.outputs.tables import write_parquet
 from qcsim.studies.sweep.summary import plot_distributions, summarise, valid_rows
 
@@ -28,13 +29,24 @@ def _run_rows(base: dict, rows: list, nthread: int) -> list[dict]:
 
     configs = [_config_for(base, settings) for _, settings in rows]
     out = []
-    for (row_id, settings), result in zip(rows, run_batch(configs, nthread=nthread, record=False), strict=True):
+    for (row_id, settings), config, result in zip(rows, configs, run_batch(configs, nthread=nthread, record=False),
+                                                  strict=True):
         m = result.metrics
-        out.append({"row": row_id, **settings, "diverged": m["diverged"], "diverged_at_s": m["diverged_at_s"],
+        # every option in effect a column (a paper method's row has none: its option cells are empty)
+        settings = {k: "" if config.builtin and k.startswith("controller.options") else _cell(v)
+                    for k, v in settings.items()}
+        options = {k: json.dumps(v) if isinstance(v, list) else _cell(v) for k, v in row_options(config).items()}
+        out.append({"row": row_id, **settings, **options, "diverged": m["diverged"],
+                    "diverged_at_s": m["diverged_at_s"],
                     "diverged_reason": m["diverged_reason"],
                     **{metric.name: metric.value(m) for metric in BRIEF_METRICS},
                     **(m.get("extra") or {})})  # users' metrics (qcsim.sim.user_code), a column each
     return out
+
+def _cell(value):
+    """A results.csv cell: a number, boolean or text as it is, a table as JSON (not a Python repr)."""
+    return json.dumps(value) if isinstance(value, dict) else value
+
 
 def completed_rows(results_csv: pathlib.Path, plan: SweepPlan | None = None) -> set[int]:
     return {int(r["row"]) for r in valid_rows(results_csv, plan)[1]}
@@ -86,7 +98,7 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
 
     out = target.path
     results_csv = out / "results.csv"
-    fields = ["row", *plan.setting_paths, *RESULT_FIELDS]
+    fields = ["row", *plan.setting_paths, *plan.option_columns, *RESULT_FIELDS]
     header, kept = valid_rows(results_csv, plan) if "results.csv" in target.owned else ([], [])
     done = {int(r["row"]) for r in kept}
     first = []  # rows run here, before the header: they name the users' metrics' columns

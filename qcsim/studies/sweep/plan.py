@@ -39,7 +39,7 @@ import numpy as np
 
 from qcsim.errors import QcsimInputError, require_seed
 from qcsim.outputs.toml_writer import to_toml, toml_writable
-from qcsim.sim.config import TABLES, build_config, checked_tables, parse_toml, plain_value
+from qcsim.sim.config import TABLES, build_config, checked_options, checked_tables, parse_toml, plain_value
 
 SECTIONS = ("base", "grid", "random", "sweep")
 SWEEP_SETTINGS = {"batch_size": 1, "nthread": 0}  # each a whole number >= this
@@ -52,6 +52,7 @@ class SweepPlan:
     batch_size: int
     nthread: int
     text: str = ""      # the sweep file as given
+    option_columns: tuple = ()  # "controller.options.NAME" of every plug-in option in effect not in setting_paths
 
     @property
     def fingerprint(self) -> str:
@@ -65,14 +66,62 @@ def _split(path: str):
     table, _, field = path.partition(".")
     if table not in TABLES or not field:
         raise QcsimInputError("setting", path, "TABLE.FIELD with TABLE one of " + ", ".join(TABLES))
+    if table == "controller" and field.startswith("options."):
+        name = field.removeprefix("options.")
+        if not name.isidentifier():
+            raise QcsimInputError("setting", path, "controller.options.NAME with NAME a keyword argument of the "
+                                                   "plug-in's factory (a Python identifier)")
     return table, field
 
-def _config_for(base: dict, settings: dict):
+OPTIONS_PREFIX = "controller.options."
+
+
+def _tables_for(base: dict, settings: dict) -> dict:
+    """A row's settings tables: the base's with the row's settings set (`controller.options.NAME`
+    into the controller's options table). A row running a paper method gets no options: they are
+    the plug-ins' of the sweep (qcsim.sim.plugins), which a paper method does not take."""
+    from qcsim.sim import plugins
+
     tables = {t: dict(base.get(t, {})) for t in TABLES}
+    tables["controller"]["options"] = dict(tables["controller"].get("options", {}))
     for path, value in settings.items():
         table, field = _split(path)
-        tables[table][field] = value
-    return build_config(tables)
+        if table == "controller" and field.startswith("options."):
+            tables["controller"]["options"][field.removeprefix("options.")] = value
+        else:
+            tables[table][field] = value
+    method = tables["run"].get("method", tables["controller"].get("factory", "C"))
+    if not tables["controller"]["options"] or (isinstance(method, str) and plugins.is_builtin(method)):
+        checked_options("controller.options", tables["controller"].pop("options"))  # checked all the same
+    return tables
+
+
+def _config_for(base: dict, settings: dict):
+    return build_config(_tables_for(base, settings))
+
+
+def row_options(config) -> dict:
+    """{"controller.options.NAME": value} of every option in effect in a row's run (its factory's
+    defaults included; none for a paper method): results.csv's option columns."""
+    from qcsim.sim import plugins
+
+    if config.builtin:
+        return {}
+    return {OPTIONS_PREFIX + k: v for k, v in plugins.effective_options(config.method, config.control.options).items()}
+
+
+def _check_options_used(base: dict, paths, configs) -> None:
+    """Options, swept or in [base], need a row that runs a plug-in controller (a paper method takes none)."""
+    if any(not c.builtin for c in configs):
+        return
+    for path in paths:
+        if path.startswith(OPTIONS_PREFIX) or path == "controller.options":
+            raise QcsimInputError(path, "", "a plug-in controller's option; no row of this sweep runs one "
+                                            "(run.method: a SPEC)")
+    options = base.get("controller", {}).get("options")
+    if options:
+        raise QcsimInputError("base.controller.options", options, "options for a plug-in controller; no row of this "
+                                                                 "sweep runs one (run.method: a SPEC)")
 
 def load_plan(path) -> SweepPlan:
     """Parse and validate a sweep file completely (every row's config is built) before any run."""
@@ -140,13 +189,18 @@ def plan_from_tables(data: dict, text: str | None = None) -> SweepPlan:
     from qcsim.sim.batch import check_batchable
 
     # Every row valid and batchable.
-    check_batchable([_config_for(base, settings) for _, settings in rows], name="sweep")
-    return SweepPlan(base, rows, paths, batch_size, nthread, to_toml(data) if text is None else text)
+    configs = [_config_for(base, settings) for _, settings in rows]
+    check_batchable(configs, name="sweep")
+    _check_options_used(base, paths, configs)
+    columns = tuple(dict.fromkeys(k for c in configs for k in row_options(c) if k not in paths))
+    return SweepPlan(base, rows, paths, batch_size, nthread, to_toml(data) if text is None else text, columns)
 
 def _base_value(config, table, field):
     """The base run's value of a setting (given in [base] or a default), for relative draws."""
     if table == "road":
         return getattr(config.make_road(), field, None)
+    if table == "controller" and field.startswith("options."):
+        return row_options(config).get(f"controller.{field}")
     if table == "controller":
         control = config.control
         for holder in (control, control.weights, control.settings):
