@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from qcsim.errors import QcsimInputError
+from qcsim.errors import QcsimInputError, QcsimWarning
 from qcsim.sim.config import RunConfig, config_from
 from qcsim.sim.plugins import normalise, spec_of
 
@@ -66,6 +66,32 @@ class Result:
     @property
     def diverged(self) -> bool:
         return self.run.trajectory.diverged
+
+    def __repr__(self) -> str:  # one line: a notebook cell ending in qcsim.run(...) shows this, not the arrays
+        from qcsim.sim.results import summary_rows, summary_text
+
+        return f"<qcsim Result: {summary_text(summary_rows(self.config, self.run.metrics, self.run.warnings()))}>"
+
+    def _repr_html_(self) -> str:
+        """The run in brief as a small HTML table (Jupyter's display of a Result)."""
+        from qcsim.sim.results import summary_html, summary_rows
+
+        return summary_html(summary_rows(self.config, self.run.metrics, self.run.warnings()),
+                            f"qcsim run: method {self.config.label}")
+
+    def to_pandas(self):
+        """The trajectory as a pandas DataFrame: a row per control tick, the trajectory.csv columns
+        (SI units in the names: time_s, acc_z1_m_per_s2, z1_m, u_applied_N, ... and the controller's
+        signals). Needs pandas (`pip install 'qcsim-rig[pandas]'`); a run of `run_batch(...,
+        record=False)` kept no trajectory and has none to give."""
+        try:
+            import pandas
+        except ImportError:
+            raise ImportError("Result.to_pandas() needs pandas: pip install 'qcsim-rig[pandas]'") from None
+        if not self.trajectory:
+            raise QcsimInputError("record", False, "a run that kept its trajectory (run_batch(..., record=False) "
+                                                   "keeps only the metrics)")
+        return pandas.DataFrame({name: np.asarray(values) for name, values in self.trajectory.items()})
 
     def save(self, out_dir: PathLike) -> pathlib.Path:
         """Write the files of `qcsim run --out DIR` (metrics.json, trajectory.csv, psd.csv, settings.toml)
@@ -119,7 +145,18 @@ def run(settings: SettingsLike = None, *, controller: ControllerLike = None) -> 
     """
     from qcsim.sim.batch import run as run_one
 
-    return Result(run_one(config(settings, controller=controller)))
+    result = Result(run_one(config(settings, controller=controller)))
+    _warn(result)
+    return result
+
+
+def _warn(result: Result) -> None:
+    """The run's warnings (metrics.json's "warnings") through `warnings.warn`, as QcsimWarning,
+    pointing at the caller's line."""
+    import warnings
+
+    for text in result.run.warnings():
+        warnings.warn(f"method {result.config.label}: {text}", QcsimWarning, stacklevel=3)
 
 
 def run_batch(settings_list: Sequence[SettingsLike], *, controller: ControllerLike = None, nthread: int = 2,
@@ -133,7 +170,10 @@ def run_batch(settings_list: Sequence[SettingsLike], *, controller: ControllerLi
     check_batchable(configs, name="settings_list")
     _require_count("nthread", nthread, 0)
     _require_flag("record", record)
-    return [Result(r) for r in run_many(configs, nthread=nthread, record=record)]
+    results = [Result(r) for r in run_many(configs, nthread=nthread, record=record)]
+    for result in results:
+        _warn(result)
+    return results
 
 
 def sweep(plan: dict | PathLike, out_dir: PathLike, *, workers: int = 2, resume: bool = False) -> dict:

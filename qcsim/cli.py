@@ -38,10 +38,29 @@ def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="qcsim", description="Quarter-car active-suspension rig simulator "
                      "(Yoshimura et al., sliding mode control), MuJoCo engine.", epilog=epilog)
     parser.add_argument("--version", action="version", version=f"qcsim {__version__}")
+    _add_verbosity_flags(parser, default=False)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, module in command_modules().items():
-        module.add_arguments(sub.add_parser(name, help=module.HELP))
+        command = sub.add_parser(name, help=module.HELP)
+        module.add_arguments(command)
+        _add_verbosity_flags(command, default=argparse.SUPPRESS)  # after the command too; it keeps the first's
     return parser
+
+
+def _add_verbosity_flags(parser, *, default) -> None:
+    """-q/--quiet and -v/--verbose, before the command (`qcsim -q run ...`) or after it (`qcsim run -q
+    ...`); qcsim.outputs.terminal writes with the `logging` level they choose."""
+    parser.add_argument("-q", "--quiet", action="store_true", default=default,
+                        help="warnings and errors only: no report lines, no progress bars")
+    parser.add_argument("-v", "--verbose", action="store_true", default=default,
+                        help="debug lines too (the settings file used, timings), on stderr")
+
+
+def _verbosity(args) -> int:
+    """-1 (-q), 0, or 1 (-v); both at once is a usage error."""
+    if args.quiet and args.verbose:
+        raise UsageError("-q/--quiet and -v/--verbose: one or the other (see `qcsim --help`)")
+    return -1 if args.quiet else 1 if args.verbose else 0
 
 
 # When this command's first Ctrl-C or SIGTERM came (empty: none): an error after it is its effect.
@@ -113,7 +132,7 @@ def _main(argv) -> int:
         except SystemExit as e:  # argparse's --help and --version, and only theirs
             return e.code if isinstance(e.code, int) else 0
         args.argv = argv
-        return command_modules()[args.command].run(args)
+        return _run_command(args)
     except (QcsimInputError, UsageError, MissingViewer) as e:
         print(f"qcsim: error: {e}", file=sys.stderr)
         return 2
@@ -136,6 +155,25 @@ def _main(argv) -> int:
         print(f"qcsim: internal error: {describe_exception(e, 1000)} (QCSIM_DEBUG=1 shows the traceback)",
               file=sys.stderr)
         return 70
+
+
+def _run_command(args) -> int:
+    """The parsed command run, at the verbosity of -q/-v (with -v: what it read, how long it took)."""
+    import pathlib
+    import time
+
+    from qcsim import __version__
+    from qcsim.outputs import terminal
+
+    terminal.set_verbosity(_verbosity(args))
+    terminal.debug(f"qcsim {__version__}, command {args.command}, arguments {args.argv}")
+    config = getattr(args, "config", None)
+    if isinstance(config, str):
+        terminal.debug(f"settings file: {pathlib.Path(config).expanduser().resolve()}")
+    start = time.perf_counter()
+    code = command_modules()[args.command].run(args)
+    terminal.debug(f"{args.command} finished with exit code {code} in {time.perf_counter() - start:.3f} s")
+    return code
 
 
 def _caused_by_interrupt(error: BaseException) -> bool:

@@ -18,6 +18,12 @@ class QcsimInputError(ValueError):
         return type(self), (self.name, self.value, self.allowed)
 
 
+class QcsimWarning(UserWarning):
+    """What a run tells its user through the Python API (`warnings.warn`), as `qcsim run` does on
+    stderr and metrics.json under "warnings": a road the controller sees aliased, a rig driven
+    mostly on its bump springs. Filter it as any warning: `warnings.simplefilter("ignore", QcsimWarning)`."""
+
+
 class MissingViewer(RuntimeError):
     """The Rerun viewer cannot be started here (no display, no viewer, or its server would not start)."""
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 from qcsim.errors import QcsimInputError
 from qcsim.studies.commands.flags import number, whole, require_count
@@ -45,8 +44,10 @@ def run(args) -> int:
         require_count(flag, value, low)
     from tqdm import tqdm
 
+    from qcsim.outputs.terminal import report, show_progress
+
     steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 3 if args.batch_rigs > 0 else 0)
-    with tqdm(total=steps, desc="bench", disable=not sys.stderr.isatty(), leave=False) as bar:
+    with tqdm(total=steps, desc="bench", disable=not show_progress(), leave=False) as bar:
         result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
         if args.batch_rigs > 0:
             from qcsim.studies.bench import run_closed_loop_benchmark
@@ -65,5 +66,8 @@ def run(args) -> int:
 
             result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration),
                                             nthread=args.threads))
-    print(json.dumps(result, indent=2) if args.json else format_benchmark(result))
+    if args.json:  # the data itself, not a report: -q does not hide it
+        print(json.dumps(result, indent=2))
+    else:
+        report(format_benchmark(result))
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from qcsim.outputs.terminal import report
 from qcsim.studies.commands.flags import number, whole, require_count
 
 NAME = "reproduce"
@@ -44,11 +45,11 @@ def run(args) -> int:
                         command_line=args.argv, controllers=specs, explain=args.explain, metrics=args.metric)
     claims = [v for v in summary["verdicts"] if "user_controller" not in v]
     done = sum(v["reproduced"] for v in claims)
-    print(f"reproduced {done} of {len(claims)} claims; wrote {args.out} "
+    report(f"reproduced {done} of {len(claims)} claims; wrote {args.out} "
           f"(report.md, tables, figures, recordings) in {summary['seconds']:.1f} s")
     for label in dict.fromkeys(v["user_controller"] for v in summary["verdicts"] if "user_controller" in v):
         mine = [v for v in summary["verdicts"] if v.get("user_controller") == label]
-        print(f"{label}: better in {sum(v['reproduced'] for v in mine)} of {len(mine)} comparisons with A, B and C "
+        report(f"{label}: better in {sum(v['reproduced'] for v in mine)} of {len(mine)} comparisons with A, B and C "
               "(report.md, \"Verdicts\")")
     code = 0
     for label, roads in summary.get("user_controllers", {}).items():

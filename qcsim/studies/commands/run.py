@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import time
 
 from qcsim.errors import QcsimInputError
+from qcsim.outputs.terminal import debug, report, warn
 from qcsim.studies.commands.flags import add_viewer_flags, announce, method_list, number, rig_overrides, strict, whole
 
 NAME = "run"
@@ -186,7 +188,7 @@ def run(args) -> int:
     out, rrd = _check_outputs(args, configs)
     for config in configs:
         for warning in warnings_for(config):
-            print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)
+            warn(f"method {config.label}: {warning}")
     with contextlib.ExitStack() as stack:
         server = None
         if args.serve_web:  # up before the runs, so the address is on screen while they run
@@ -194,7 +196,11 @@ def run(args) -> int:
 
             server = stack.enter_context(WebViewer(web_port=args.web_port, grpc_port=args.grpc_port))
             announce(server, "the runs will stream")
-        results = [batch.run(config) for config in configs]
+        results = []
+        for config in configs:
+            start = time.perf_counter()
+            results.append(batch.run(config))
+            debug(f"method {config.label}: {config.duration_s:g} s simulated in {time.perf_counter() - start:.3f} s")
         urls = ([args.connect] if args.connect else []) + ([server.grpc_url] if server else [])
         _write(args, results, out, rrd, urls)
         code = 0
@@ -202,8 +208,7 @@ def run(args) -> int:
             if result.stability is not None:
                 _print_stability(result.stability, config.control.design, verbose=args.stability)
             code = max(code, _report(config, result.metrics))
-        print(f"wrote {out.path}" + (f" and {rrd.path}" if rrd is not None and rrd.inside is None else ""),
-              flush=True)
+        report(f"wrote {out.path}" + (f" and {rrd.path}" if rrd is not None and rrd.inside is None else ""))
         if server is not None:
             print(f"serving the runs at {server.url} until Ctrl-C", flush=True)
             served = server.wait()
@@ -321,15 +326,15 @@ def _report(config, m) -> int:
                          + ("" if metric.unit == "—" else " " + metric.unit.replace("²", "^2"))
                          for metric, value in ((x, x.value(m)) for x in metrics) if value is not None)
 
-    print(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
+    report(f"method {config.label} on {config.plant}, window {m['window_s'][0]}-{m['window_s'][1]} s: "
           + words([x for x in METRICS if x.path[0] != "event"]))
     if "event" in m:
-        print("  " + words([x for x in METRICS if x.path[0] == "event"]))
+        report("  " + words([x for x in METRICS if x.path[0] == "event"]))
     if m.get("extra"):
-        print("  yours: " + ", ".join(f"{name} {value_text(value)}" for name, value in m["extra"].items()))
+        report("  yours: " + ", ".join(f"{name} {value_text(value)}" for name, value in m["extra"].items()))
 
     for warning in result_warnings(config, m):
-        print(f"qcsim: warning: method {config.label}: {warning}", file=sys.stderr)
+        warn(f"method {config.label}: {warning}")
     return 0
 
 
@@ -342,10 +347,9 @@ def _print_stability(report: dict, chosen: str, *, verbose: bool) -> None:
                 f"3-DOF {entry['3dof']['spectral_radius']:.4f}")
         unstable = not (entry["reduced"]["stable"] and entry["3dof"]["stable"])
         if verbose:
-            print(line + (" UNSTABLE" if unstable else " stable"))
+            report(line + (" UNSTABLE" if unstable else " stable"))
         if unstable and variant == chosen:
-            print(f"qcsim: warning: the {variant} LQ design is UNSTABLE on the sampled, delayed loop: " + line,
-                  file=sys.stderr)
+            warn(f"the {variant} LQ design is UNSTABLE on the sampled, delayed loop: " + line)
     if verbose:
         for note in report.get("not_in_the_linear_loop", []):
-            print(f"  not in this linear analysis: {note}")
+            report(f"  not in this linear analysis: {note}")

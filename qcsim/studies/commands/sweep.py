@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from qcsim.errors import QcsimInputError
+from qcsim.outputs.terminal import report
 from qcsim.studies.commands.flags import whole, require_count
 
 NAME = "sweep"
@@ -58,9 +59,9 @@ def run(args) -> int:
         if acc:
             line += (f"; acc_z1 RMS mean {acc['mean']:.4g}, std {acc['std']:.3g}, worst {acc['worst']:.4g} m/s^2; "
                      f"J mean {j['mean']:.4g}, worst {j['worst']:.4g}")
-        print(line)
+        report(line)
     if summary["failed_rows"]:
         print(f"qcsim: {len(summary['failed_rows'])} rows failed (see {args.out}/failures.csv)", file=sys.stderr)
         return 1
-    print(f"wrote {args.out}: results.csv, results.parquet, summary.json, distribution.png")
+    report(f"wrote {args.out}: results.csv, results.parquet, summary.json, distribution.png")
     return 0

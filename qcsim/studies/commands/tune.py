@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 from qcsim.studies.commands.flags import number, whole, require_count
 
@@ -35,8 +34,10 @@ def run(args) -> int:
     results = {}
     from tqdm import tqdm
 
+    from qcsim.outputs.terminal import report, show_progress
+
     parts = [p for p in ("sliding", "observer") if args.what in (p, "both")]
-    with tqdm(total=len(parts) * args.max_evals, desc="tune", disable=not sys.stderr.isatty(), leave=False) as bar:
+    with tqdm(total=len(parts) * args.max_evals, desc="tune", disable=not show_progress(), leave=False) as bar:
         for part in parts:
             tuner = tune.tune_sliding if part == "sliding" else tune.tune_observer
             results[part] = tuner(config, max_evals=args.max_evals, progress=bar)
@@ -44,7 +45,7 @@ def run(args) -> int:
         print(json.dumps({k: v.as_dict() for k, v in results.items()}, indent=2))
         return 0
     for r in results.values():
-        print(f"{r.target}: {', '.join(r.names)}: paper {tuple(round(v, 5) for v in r.start)} -> tuned "
+        report(f"{r.target}: {', '.join(r.names)}: paper {tuple(round(v, 5) for v in r.start)} -> tuned "
               f"{tuple(round(v, 5) for v in r.best)}; {r.objective} {r.start_score:.5g} -> {r.best_score:.5g} "
               f"({r.evaluations} evaluations, {r.seconds:.1f} s)")
     return 0

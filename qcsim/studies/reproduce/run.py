@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import sys
 import time
 
 from tqdm import tqdm
+
+from qcsim.outputs.terminal import show_progress
 
 from qcsim.outputs import figures
 from qcsim.lifetime import signals_held
@@ -69,7 +70,7 @@ def _side_process():
 
 
 def _progress(total, desc):
-    return tqdm(total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
+    return tqdm(total=total, desc=desc, disable=not show_progress(), leave=False)
 
 
 def reproduce(out_dir, *, duration_s: float = 25.0, transient_s: float = 5.0, tune_evals: int = 16,

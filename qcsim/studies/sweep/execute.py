@@ -8,10 +8,10 @@ import csv
 import io
 import json
 import pathlib
-import sys
 
 from qcsim.errors import QcsimInputError
 from qcsim.lifetime import signals_held, worker_started
+from qcsim.outputs.terminal import show_progress
 from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
 from qcsim.sim.metrics import BRIEF_METRICS
 from qcsim.studies.sweep.plan import SweepPlan, _config_for, row_options
@@ -122,7 +122,7 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     if own:
         executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=worker_started)
     failures = []
-    bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and sys.stderr.isatty()))
+    bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and show_progress()))
     interrupted = False
     try:
         with Appender(target, "results.csv", extra=extra) as results:
