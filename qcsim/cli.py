@@ -158,14 +158,24 @@ def _main(argv) -> int:
 
 
 def _run_command(args) -> int:
-    """The parsed command run, at the verbosity of -q/-v (with -v: what it read, how long it took)."""
+    """The parsed command run at the verbosity of -q/-v, the previous one restored after it."""
+    from qcsim.outputs import terminal
+
+    previous = terminal.set_verbosity(_verbosity(args))
+    try:
+        return _timed(args)
+    finally:  # main() may run inside another program, or a test: its next command starts from there again
+        terminal.set_verbosity(previous)
+
+
+def _timed(args) -> int:
+    """The command run; with -v, what it read (the settings file) and how long it took."""
     import pathlib
     import time
 
     from qcsim import __version__
     from qcsim.outputs import terminal
 
-    terminal.set_verbosity(_verbosity(args))
     terminal.debug(f"qcsim {__version__}, command {args.command}, arguments {args.argv}")
     config = getattr(args, "config", None)
     if isinstance(config, str):

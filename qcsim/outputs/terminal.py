@@ -34,15 +34,20 @@ class _TerminalHandler(logging.Handler):
             self.handleError(record)
 
 
-def set_verbosity(verbosity: int) -> None:
+def set_verbosity(verbosity: int | None) -> int | None:
     """-1 quiet (warnings and errors only, no progress bars), 0 normal (report lines), 1 verbose
-    (debug lines too): the `qcsim` logger's level and its one terminal handler."""
+    (debug lines too): the `qcsim` logger's level and its one terminal handler. None is the state
+    before any was set (normal, set again by the next line written). Returns the previous one."""
+    previous = _VERBOSITY[0]
     _VERBOSITY[0] = verbosity
+    if verbosity is None:
+        return previous
     LOGGER.setLevel(logging.WARNING if verbosity < 0 else logging.DEBUG if verbosity > 0 else logging.INFO)
     for handler in [h for h in LOGGER.handlers if isinstance(h, _TerminalHandler)]:
         LOGGER.removeHandler(handler)
     LOGGER.addHandler(_TerminalHandler())
     LOGGER.propagate = False  # the lines are written once, by this handler
+    return previous
 
 
 def _configured() -> None:

@@ -403,6 +403,8 @@ def option_from_text(spec: str, name: str, text: str):
     from qcsim.rig.csv_input import NUMBER_RULE, parse_number
 
     default = factory_options(spec).defaults.get(name, NO_DEFAULT)
+    if _kind_wanted(default) is None:  # no default, or one of no kind of its own (None): the plain rules
+        default = NO_DEFAULT
     if isinstance(default, str):
         return text
     if isinstance(default, bool) or (default is NO_DEFAULT and text.lower() in ("true", "false")):
