@@ -24,6 +24,8 @@ _NAMES = {"Result": "qcsim.api", "config": "qcsim.api", "record": "qcsim.api", "
           "PlantDescription": "qcsim.controllers.design_model", "QcsimInputError": "qcsim.errors",
           "RunConfig": "qcsim.sim.config"}
 
+_NAMES["QcsimWarning"] = "qcsim.errors"  # what qcsim.run warns of (warnings.warn)
+
 __all__ = [*sorted(_NAMES), "figures", "__version__"]
 
 
