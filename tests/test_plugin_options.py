@@ -271,3 +271,26 @@ def test_a_sweep_refuses_an_option_no_factory_of_it_takes(tables, words):
     with pytest.raises(QcsimInputError) as error:
         plan_from_tables(tables)
     assert all(w in str(error.value) for w in words), str(error.value)
+
+
+def test_shared_settings_give_a_paper_method_no_options_and_still_check_them():
+    from qcsim.sim.config import side_by_side
+
+    shared = {"controller": {"us_star": 1.02, "options": {"c_sky_Ns_per_m": 300.0}}}
+    paper = side_by_side({**shared, "run": {"method": "B"}})
+    assert paper["controller"] == {"us_star": 1.02} and shared["controller"]["options"]  # a copy
+    mine = {**shared, "run": {"method": SKYHOOK}}
+    assert side_by_side(mine) is mine
+    with pytest.raises(QcsimInputError, match="controller.options.gain"):
+        side_by_side({"run": {"method": "B"}, "controller": {"options": {"gain": None}}})
+
+
+def test_a_swept_options_table_is_written_as_json_not_a_python_repr(tmp_path):
+    import json
+
+    plan = plan_from_tables({"base": {"run": {**RUN, "method": SKYHOOK}, "road": ROAD},
+                             "grid": {"controller.options": [{"c_sky_Ns_per_m": 100.0}]}})
+    run_sweep(plan, tmp_path / "out", executor=_Inline(), progress=False)
+    (row,) = _rows(tmp_path / "out")
+    assert json.loads(row["controller.options"]) == {"c_sky_Ns_per_m": 100.0}
+    assert row["controller.options.c_sky_Ns_per_m"] == "100.0"

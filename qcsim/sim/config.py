@@ -490,6 +490,22 @@ def build_config(file_data: dict | None = None, overrides: dict | None = None) -
     return RunConfig(road=road, rig=rig, noise=noise, control=control, metrics=metrics, **run)
 
 
+def side_by_side(tables: dict) -> dict:
+    """The settings tables of one of several methods run side by side on shared settings (a sweep's
+    rows, `qcsim run --method A --controller SPEC`, frequency-response): a paper method's get no
+    `[controller] options`, which are the plug-ins' (still checked as every door checks them);
+    a plug-in's are as given. `tables` itself is left as it is."""
+    controller = tables.get("controller")
+    if not isinstance(controller, dict) or "options" not in controller:
+        return tables
+    run = tables.get("run") if isinstance(tables.get("run"), dict) else {}
+    method = run.get("method", controller.get("factory", "C"))
+    if not (isinstance(method, str) and plugins.is_builtin(method)):
+        return tables
+    checked_options("controller.options", controller["options"])
+    return {**tables, "controller": {k: v for k, v in controller.items() if k != "options"}}
+
+
 def warnings_for(config: RunConfig) -> list[str]:
     """What a run of `config` should tell its user before it starts (see road_rate_warnings)."""
     return road_rate_warnings(config.make_road(), config.rig)

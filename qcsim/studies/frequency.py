@@ -141,8 +141,9 @@ def engine_configs(base_tables: dict, frequencies_hz, amplitude_m: float = ENGIN
                    duration_s: float = ENGINE_DURATION_S, fit_s: float = ENGINE_FIT_S):
     """One stepped-sine config per frequency, `duration_s` long with its metrics window (and the
     gains' fit, engine_response) over the last `fit_s` (the tables of `base_tables` otherwise)."""
-    from qcsim.sim.config import build_config
+    from qcsim.sim.config import build_config, side_by_side
 
+    base_tables = side_by_side(base_tables)  # a plug-in's [controller] options are not a paper method's
     return [build_config({**base_tables, "run": {**base_tables.get("run", {}), "duration_s": duration_s,
                                                  "transient_s": duration_s - fit_s},
                           "road": {"kind": "sine", "amplitude_m": amplitude_m, "frequency_hz": float(f),

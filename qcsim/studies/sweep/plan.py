@@ -39,7 +39,7 @@ import numpy as np
 
 from qcsim.errors import QcsimInputError, require_seed
 from qcsim.outputs.toml_writer import to_toml, toml_writable
-from qcsim.sim.config import TABLES, build_config, checked_options, checked_tables, parse_toml, plain_value
+from qcsim.sim.config import TABLES, build_config, checked_tables, parse_toml, plain_value, side_by_side
 
 SECTIONS = ("base", "grid", "random", "sweep")
 SWEEP_SETTINGS = {"batch_size": 1, "nthread": 0}  # each a whole number >= this
@@ -80,20 +80,16 @@ def _tables_for(base: dict, settings: dict) -> dict:
     """A row's settings tables: the base's with the row's settings set (`controller.options.NAME`
     into the controller's options table). A row running a paper method gets no options: they are
     the plug-ins' of the sweep (qcsim.sim.plugins), which a paper method does not take."""
-    from qcsim.sim import plugins
-
     tables = {t: dict(base.get(t, {})) for t in TABLES}
-    tables["controller"]["options"] = dict(tables["controller"].get("options", {}))
     for path, value in settings.items():
         table, field = _split(path)
         if table == "controller" and field.startswith("options."):
-            tables["controller"]["options"][field.removeprefix("options.")] = value
+            options = tables["controller"].get("options", {})
+            if isinstance(options, dict):  # else build_config refuses the table itself
+                tables["controller"]["options"] = {**options, field.removeprefix("options."): value}
         else:
             tables[table][field] = value
-    method = tables["run"].get("method", tables["controller"].get("factory", "C"))
-    if not tables["controller"]["options"] or (isinstance(method, str) and plugins.is_builtin(method)):
-        checked_options("controller.options", tables["controller"].pop("options"))  # checked all the same
-    return tables
+    return side_by_side(tables)
 
 
 def _config_for(base: dict, settings: dict):
