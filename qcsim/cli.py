@@ -15,7 +15,8 @@ import sys
 from qcsim.errors import QcsimInputError
 from qcsim.studies.commands import command_modules
 
-EXIT_CODES = {0: "success", 1: "a run diverged, or sweep rows failed (the outputs say which and when)",
+EXIT_CODES = {0: "success", 1: "a run diverged, sweep rows failed, or identify's fit does not explain the data "
+                 "(the outputs say which and when)",
               2: "bad input: a setting, file or path (one line names it; nothing was run or changed)",
               70: "an internal error of qcsim (one line; QCSIM_DEBUG=1 shows the traceback)",
               130: "interrupted (Ctrl-C or SIGTERM); nothing half-written"}

@@ -204,11 +204,12 @@ def test_a_fit_whose_rig_diverges_on_the_data_is_no_answer(tmp_path):
 
 def test_a_signal_the_fit_cannot_follow_is_named(tmp_path):
     """z1 and z2 measured constant while the commands move the rig: the fit's numbers mean little,
-    and the warning says so (the result is still written: it is the data's answer)."""
+    and the warning says so (the result is still written: it is the data's answer; a fit that does
+    not explain the data exits 1, issue 22)."""
     _data(tmp_path / "stuck.csv")
     proc = run_cli("identify", "--data", "stuck.csv", "--fit", "c_Ns_per_m", "--max-iter", "2", "--out", "fit",
                    cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 1, proc.stderr
     for name in ("z1_m", "z2_m"):
         assert f"qcsim: warning: the fit does not follow {name} (the measured column is constant)" in proc.stderr
     doc = _strict_json(tmp_path / "fit" / "identify.json")

@@ -21,8 +21,15 @@ class SampledRoad:
     def __init__(self, t_s, w_m):
         from scipy.interpolate import CubicSpline
 
-        self._spline = CubicSpline(t_s, w_m)
+        t_s = np.asarray(t_s, dtype=float)
+        self._spline = CubicSpline(t_s, np.asarray(w_m, dtype=float))
         self.end_s = float(t_s[-1])
+        # A user road's protocol (qcsim.sim.user_code): the samples hold nothing above their Nyquist frequency.
+        self.bandwidth_hz = 0.5 / float(t_s[1] - t_s[0])
 
     def __call__(self, t_s):
         return self._spline(np.asarray(t_s, dtype=float))
+
+    def w_m(self, t_s):
+        """The road displacement at `t_s` (seconds), metres: what a user's road gives the batch engine."""
+        return self(t_s)

@@ -40,6 +40,18 @@ IDENTIFIABLE_COLUMN = 1e-9  # a Jacobian column below this fraction of the large
 OUTPUT_NAMES = ("identify.json", "fit.csv", "identify.png")
 MIN_ROWS = 20
 POOR_FIT_RATIO = 1.0  # a residual RMS beyond the signal's own RMS: the fit explains less than a zero line
+# The verdict (fit_quality): "good" when every fitted signal's residual RMS is at most this fraction
+# of its RMS (the data explained to within 5 %: noise and spline error are far below it), and the
+# best delay is not the last one searched; else "poor" (a warning, exit 1, no intervals).
+GOOD_FIT_RESIDUAL = 0.05
+FRICTIONS = ("pole_friction_z1_N", "pole_friction_z2_N")
+FRICTION_STARTS = (0.25, 1.0)  # the extra starts' frictions, times the RMS commanded force
+START_SPREAD = 2.0  # the extra starts' other parameters: within this factor of their start, log-uniform
+START_SEED = 0
+# The search: every delay from every start, Levenberg–Marquardt for SCAN_ITERATIONS steps on the
+# first SCAN_WINDOW_S of the data (all in one batch per step); the best then refined on all of it.
+SCAN_WINDOW_S = 4.0
+SCAN_ITERATIONS = 10
 TIME_JITTER = 1e-6  # of Δt: the replay puts row i at i·Δt, so a time base off by more is not these data
 # A body acceleration beyond this (100 000 g) is no measurement of a rig; with DIVERGENCE_LIMIT_M
 # and MAX_FORCE_N it keeps the fit's squares finite.
@@ -134,24 +146,78 @@ def _check_time_base(t, where) -> None:
                                                 f"{TIME_JITTER:g}·Δt; this row's time is {t[row]:g} s)")
 
 
-def simulate_candidates(base: RigParameters, data: Measured, candidates: list[dict], *, nthread: int = 2) -> np.ndarray:
-    """Each candidate (parameter overrides on `base`) replayed as one rig of one batch; returns
-    (k, len(signals), n) simulated signals (NaN after a divergence)."""
+def _replay(plant, u_N):
+    """The batch engine's controller of a candidate: the measured commands replayed (a factory of
+    qcsim.sim.plugins' form; `plant` unused: the commands are the data's)."""
     from qcsim.controllers.replay import ReplayController
-    from qcsim.rig.model import build_model
-    from qcsim.rig.sampled_road import SampledRoad
-    from qcsim.rig.simulators import COL, MujocoRigs, ROAD_BLOCK_PERIODS
-    from qcsim.sim.simulation import Noise, PerRigControllers, SensorNoise, run_loop
 
-    rigs = [base.replace(**c) for c in candidates]
-    ticks = len(data.time_s) - 1
-    road = SampledRoad(data.time_s, data.road_w_m)
-    plant = MujocoRigs(None, [road] * len(rigs), nthread=nthread, models=[build_model(p) for p in rigs])
-    out = run_loop(plant, PerRigControllers([ReplayController(data.u_command_N) for _ in rigs]), ticks=ticks,
-                   noise=Noise([SensorNoise()] * len(rigs), min(ROAD_BLOCK_PERIODS, ticks + 1)))
-    sim = np.stack([out["rows"][:, :, COL[name]] for name in data.signals], axis=1)
-    for k, last in enumerate(out["last"]):
-        sim[k, :, last + 1:] = np.nan
+    return ReplayController(u_N)
+
+
+def _measured_road(t_s, w_m):
+    """The batch engine's road of a candidate: the measured road through its samples (a user road's
+    factory, qcsim.sim.user_code)."""
+    from qcsim.rig.sampled_road import SampledRoad
+
+    return SampledRoad(t_s, w_m)
+
+
+def shifted_commands(u_N, periods: int) -> np.ndarray:
+    """The commands as a rig with a delay of `periods` control periods applies them: u[i − l], 0 for
+    i < l (the delay line starts empty). A replay of an open-loop command sequence through a delay
+    of l periods is the replay of these through none (tested), so candidates of every delay run
+    as rigs of one batch (the batch engine shares one delay line)."""
+    u = np.asarray(u_N, dtype=float)
+    return np.concatenate([np.zeros(min(periods, len(u))), u[:max(len(u) - periods, 0)]])
+
+
+def candidate_configs(base: RigParameters, data: Measured, candidates: list[dict], *, ticks: int | None = None,
+                      shift: bool = True) -> list:
+    """Each candidate (rig parameter overrides on `base`, delay_s among them or not) as a RunConfig
+    of the batch engine (qcsim.sim.batch): the replayed commands as its controller, the measured
+    road as its road, the first `ticks` control periods of the data (default all). shift: realise
+    the delay by shifting the commands (shifted_commands) on a rig without one, so that every
+    candidate fits in one batch; False: the rig's own delay line, the commands as measured."""
+    from qcsim.sim import plugins, user_code
+    from qcsim.sim.config import ControlConfig, RunConfig
+
+    ticks = len(data.time_s) - 1 if ticks is None else ticks
+    dt = base.control_period_s
+    road = {"kind": plugins.spec_of(_measured_road, user_code.ROADS),
+            "options": {"t_s": data.time_s[:ticks + 1].tolist(), "w_m": data.road_w_m[:ticks + 1].tolist()}}
+    method = plugins.spec_of(_replay)
+    configs = []
+    for c in candidates:
+        rig = base.replace(**c)
+        u, periods = data.u_command_N[:ticks + 1], ticks
+        if shift:
+            # One period more, its sample dropped: the last sample's acceleration is the force from
+            # then on, which a delay line holds (u[n + 1 − l]) and a rig without one takes from the
+            # next command. Bit for bit the delayed replay for l >= 1 (tested).
+            l = rig.delay_periods
+            u = shifted_commands(data.u_command_N[:ticks + 1], l)
+            u = np.append(u, data.u_command_N[ticks + 1 - l] if l >= 1 else u[-1])
+            rig, periods = rig.replace(delay_s=0.0), ticks + 1
+        configs.append(RunConfig(method=method, duration_s=periods * dt, road=road, rig=rig,
+                                 control=ControlConfig(options={"u_N": u.tolist()})))
+    return configs
+
+
+def simulate_candidates(base: RigParameters, data: Measured, candidates: list[dict], *, nthread: int = 2,
+                        ticks: int | None = None, shift: bool = True) -> np.ndarray:
+    """Each candidate (parameter overrides on `base`) replayed as one rig of one batch of the batch
+    engine (qcsim.sim.batch.run_batch; candidate_configs); returns (k, len(signals), ticks + 1)
+    simulated signals (NaN after a divergence)."""
+    from qcsim.sim.batch import run_batch
+
+    ticks = len(data.time_s) - 1 if ticks is None else ticks
+    configs = candidate_configs(base, data, candidates, ticks=ticks, shift=shift)
+    sim = np.full((len(configs), len(data.signals), ticks + 1), np.nan)
+    for k, result in enumerate(run_batch(configs, nthread=nthread)):
+        columns = result.trajectory.columns
+        for j, name in enumerate(data.signals):
+            kept = columns[name][:ticks + 1]
+            sim[k, j, :len(kept)] = kept
     return sim
 
 
@@ -176,10 +242,16 @@ class Identification:
     fitted: np.ndarray       # (signals, n) at the estimates
     delay_profile: dict | None = None  # delay periods -> cost, when delay_s is fitted
     warnings: list = dataclasses.field(default_factory=list)  # signals the fit does not follow
+    fit_quality: str = "good"  # the verdict: "good" or "poor" (GOOD_FIT_RESIDUAL)
+    intervals_meaningful: bool = True  # False on a poor fit: `intervals` are all None then
+    verdict: str | None = None  # on a poor fit, why (the command line's warning line)
+    search: dict = dataclasses.field(default_factory=dict)  # the delays, starts and scan of the search
 
     def as_dict(self) -> dict:
         doc = dataclasses.asdict(self)
         doc.pop("fitted")
+        doc["fit_quality_rule"] = (f"good: every signal's residual RMS at most {GOOD_FIT_RESIDUAL:g} of its RMS and "
+                                   "the delay not the last searched; else poor (no intervals)")
         doc["delay_profile"] = (None if self.delay_profile is None
                                 else {str(k): v for k, v in self.delay_profile.items()})
         return doc
@@ -197,14 +269,15 @@ def check_fit(names) -> tuple:
 
 
 def identify(data: Measured, names, *, base: RigParameters | None = None, max_iter: int = 50, nthread: int = 2,
-             max_delay_periods: int | None = None) -> Identification:
+             max_delay_periods: int | None = None, progress=None) -> Identification:
     """Fit `names` (module docstring) starting from `base` (default: the MJCF's rig).
 
     Checked, each one QcsimInputError naming the data: check_measured(data); rows every control
     period of `base`; no numeric failure inside the fit (an overflow, a singular matrix, a solver
     refusing a number); a fitted rig that follows the data to their end (one that diverges on them
     is no answer); every number of the result finite. A signal the fit does not follow (residual RMS beyond
-    POOR_FIT_RATIO times the signal's own RMS) is named in `warnings`."""
+    POOR_FIT_RATIO times the signal's own RMS) is named in `warnings`; the verdict is `judge`'s.
+    progress: called with no argument after each batch the fit simulates (a progress bar's)."""
     names = check_fit(list(names))
     check_measured(data)
     base = base or RigParameters.default()
@@ -213,7 +286,7 @@ def identify(data: Measured, names, *, base: RigParameters | None = None, max_it
         raise QcsimInputError("--data", data.source, f"rows every control period of the rig "
                                                      f"({base.control_period_s:g} s; these are {dt:g} s apart)")
     try:
-        result = _fit(data, names, base, max_iter, nthread, max_delay_periods)
+        result = _fit(data, names, base, max_iter, nthread, max_delay_periods, progress)
     except QcsimInputError:
         raise
     except (ArithmeticError, np.linalg.LinAlgError, ValueError) as e:  # numpy, scipy and mujoco.minimize's refusals
@@ -242,70 +315,186 @@ def _check_result(data: Measured, result: Identification) -> None:
             constant = " (the measured column is constant)" if np.ptp(data.signals[name]) == 0 else ""
             result.warnings.append(f"the fit does not follow {name}{constant}: its residual RMS is {ratio:.3g} times "
                                    "the signal's RMS, so the estimates mean little")
+    judge(result)
+
+
+def judge(result: Identification) -> None:
+    """The verdict (GOOD_FIT_RESIDUAL): result.fit_quality; on a poor fit result.verdict says why, and
+    the intervals set to None with intervals_meaningful False (from a model that does not explain
+    the data, the Jacobian's intervals say nothing)."""
+    worst = max(result.relative_residual, key=result.relative_residual.get)
+    ratio = result.relative_residual[worst]
+    reasons = []
+    if ratio > GOOD_FIT_RESIDUAL:
+        reasons.append(f"its residual RMS reaches {100 * ratio:.3g} % of {worst}'s RMS (a good fit stays within "
+                       f"{100 * GOOD_FIT_RESIDUAL:g} % on every signal)")
+    if result.search.get("delay_at_top_of_range"):
+        top = result.search["delays_periods"][1]
+        reasons.append(f"the best delay is the longest searched ({top} periods): a longer one may fit better")
+    if not reasons:
+        result.fit_quality, result.intervals_meaningful = "good", True
+        return
+    result.fit_quality, result.intervals_meaningful = "poor", False
+    result.intervals = {name: None for name in result.intervals}
+    result.verdict = ("the fit does not explain the data: " + "; ".join(reasons) + ". The estimates are the "
+                      "best-fitting values of a model that does not fit these data, and have no intervals")
+
+
+def delay_range(base: RigParameters, max_delay_periods: int | None = None) -> range:
+    """The delays searched, whole control periods: 0 to max_delay_periods, default
+    max(8, 2 × the starting rig's periods)."""
+    top = max_delay_periods if max_delay_periods is not None else max(8, 2 * base.delay_periods)
+    return range(0, top + 1)
+
+
+def starts(base: RigParameters, data: Measured, continuous) -> np.ndarray:
+    """The starting points of the fit, (S, n): the starting rig's values (a value on its lower
+    bound, friction 0 for instance, moved 10 % of its scale inside). Where a pole friction is
+    fitted (Coulomb friction makes the cost non-smooth: a fit can stop at a kink) EXTRA_STARTS more:
+    each friction at FRICTION_STARTS times the RMS commanded force (the force scale of the data),
+    every other parameter drawn log-uniform within a factor START_SPREAD of its start
+    (numpy.random.default_rng(START_SEED): deterministic)."""
+    low = np.array([PLAUSIBLE[n][0] for n in continuous])
+    high = np.array([PLAUSIBLE[n][1] for n in continuous])
+    x0 = np.array([getattr(base, n) for n in continuous], dtype=float)
+    typical = np.where(np.abs(x0) > 0, np.abs(x0), 1.0)
+    x0 = np.clip(np.where(x0 <= low, low + 0.1 * typical, x0), low, high)
+    points = [x0]
+    if any(n in FRICTIONS for n in continuous):
+        rng = np.random.default_rng(START_SEED)
+        force = max(float(np.sqrt(np.mean(np.square(data.u_command_N)))), 1e-3)
+        for fraction in FRICTION_STARTS:
+            spread = np.exp(rng.uniform(-np.log(START_SPREAD), np.log(START_SPREAD), len(x0)))
+            x = np.where([n in FRICTIONS for n in continuous], fraction * force, x0 * spread)
+            points.append(np.clip(x, low, high))
+    return np.array(points)
+
+
+def _scan(base, data, continuous, delays, x_starts, scale, ticks, iterations, nthread, progress):
+    """Levenberg–Marquardt from every start at every delay together (one batch of the batch engine per
+    step, every candidate a rig: shifted_commands), on the first `ticks` periods of the data.
+    Returns (cost (L, S), x (L, S, n)) after `iterations` steps (or sooner, when no problem moves)."""
+    low = np.array([PLAUSIBLE[n][0] for n in continuous])
+    high = np.array([PLAUSIBLE[n][1] for n in continuous])
+    typical = np.where(np.abs(x_starts[0]) > 0, np.abs(x_starts[0]), 1.0)
+    dt = base.control_period_s
+    problems = [(l, s) for l in delays for s in range(len(x_starts))]
+    x = np.array([x_starts[s] for _, s in problems])
+    lam = np.full(len(problems), 1e-3)
+    n = len(continuous)
+
+    def evaluate(points, which):
+        cands = [{"delay_s": problems[p][0] * dt, **dict(zip(continuous, map(float, pt), strict=True))}
+                 for p, pt in zip(which, points, strict=True)]
+        sim = simulate_candidates(base, data, cands, nthread=nthread, ticks=ticks)
+        if progress is not None:
+            progress()
+        return _residuals(sim, data_prefix, scale), ~np.isfinite(sim).all(axis=(1, 2))
+
+    data_prefix = dataclasses.replace(data, signals={k: v[:ticks + 1] for k, v in data.signals.items()})
+    everyone = np.arange(len(problems))
+    r, _ = evaluate(x, everyone)
+    cost = np.einsum("km,km->k", r, r)
+    active = np.ones(len(problems), dtype=bool)
+    for _ in range(iterations if n else 0):
+        which = np.flatnonzero(active)
+        if not len(which):
+            break
+        steps = 1e-6 * np.maximum(np.abs(x[which]), typical)
+        probes = np.concatenate([x[which] + np.eye(n)[j] * steps[:, j:j + 1] for j in range(n)])
+        rp = evaluate(probes, np.tile(which, n))[0].reshape(n, len(which), -1)
+        trial = np.empty((len(which), n))
+        for i, p in enumerate(which):
+            jac = ((rp[:, i] - r[p][None]) / steps[i][:, None]).T * typical[None]  # scaled: d r / d (x/typical)
+            g, h = jac.T @ r[p], jac.T @ jac
+            delta = np.linalg.lstsq(h + lam[p] * np.diag(np.maximum(np.diag(h), 1e-12)), -g, rcond=None)[0]
+            trial[i] = np.clip(x[p] + delta * typical, low, high)
+        rt, lost = evaluate(trial, which)
+        # a rig that diverges is no answer, however small its capped residual (_check_result)
+        ct = np.where(lost, np.inf, np.einsum("km,km->k", rt, rt))
+        better = ct < cost[which]
+        moved = ~(np.abs(cost[which] - ct) <= 1e-10 * np.maximum(cost[which], 1e-300))
+        for i, p in enumerate(which):
+            if better[i]:
+                x[p], r[p], cost[p], lam[p] = trial[i], rt[i], ct[i], lam[p] / 5
+            else:
+                lam[p] *= 10
+            active[p] = bool(moved[i]) and lam[p] < 1e12
+    shape = (len(delays), len(x_starts))
+    return cost.reshape(shape), x.reshape(*shape, n)
 
 
 def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int,
-         max_delay_periods: int | None) -> Identification:
+         max_delay_periods: int | None, progress=None) -> Identification:
     """The fit itself (module docstring), on checked data."""
     from mujoco import minimize
 
     scale = np.array([max(float(np.sqrt(np.mean(np.square(v)))), 1e-15) for v in data.signals.values()])
     continuous = [n for n in names if n != "delay_s"]
-    x0 = np.array([getattr(base, n) for n in continuous], dtype=float)
     low = np.array([PLAUSIBLE[n][0] for n in continuous])
     high = np.array([PLAUSIBLE[n][1] for n in continuous])
-    # Each parameter's scale (1 in its unit where it starts at 0); start inside the bounds (a
-    # friction of 0 sits on its bound: start it a little above).
-    typical = np.where(np.abs(x0) > 0, np.abs(x0), 1.0)
-    x0 = np.clip(np.where(x0 <= low, low + 0.1 * typical, x0), low, high)
+    x_starts = starts(base, data, continuous)
+    typical = np.where(np.abs(x_starts[0]) > 0, np.abs(x_starts[0]), 1.0)
+    ticks = len(data.time_s) - 1
+    dt = base.control_period_s
+    delays = list(delay_range(base, max_delay_periods)) if "delay_s" in names else [base.delay_periods]
+    scan_ticks = min(ticks, max(round(SCAN_WINDOW_S / dt), MIN_ROWS))
+    cost, xs = _scan(base, data, continuous, delays, x_starts, scale, scan_ticks, SCAN_ITERATIONS, nthread, progress)
+    li, si = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    best_l = delays[li]
+    overrides = {"delay_s": best_l * dt}
 
-    def solve(delay_periods: int):
-        overrides = {"delay_s": delay_periods * base.control_period_s}
+    def residual(x):  # x (n, k): k candidates, one batch
+        cands = [{**overrides, **dict(zip(continuous, map(float, col), strict=True))} for col in np.atleast_2d(x.T)]
+        out = _residuals(simulate_candidates(base, data, cands, nthread=nthread), data, scale).T
+        if progress is not None:
+            progress()
+        return out
 
-        def residual(x):  # x (n, k): k candidates, one batch
-            cands = [{**overrides, **dict(zip(continuous, map(float, col), strict=True))} for col in np.atleast_2d(x.T)]
-            return _residuals(simulate_candidates(base, data, cands, nthread=nthread), data, scale).T
-
-        if not continuous:
-            r = residual(np.zeros((0, 1)))[:, 0]
-            return np.zeros(0), r, np.zeros((len(r), 0)), 0
-        x, trace = minimize.least_squares(x0, residual, bounds=(low, high), max_iter=max_iter, verbose=0,
+    if continuous:
+        x, trace = minimize.least_squares(xs[li, si], residual, bounds=(low, high), max_iter=max_iter, verbose=0,
                                           x_scale=typical)
+        iterations = len(trace)
+        lost = ~np.isfinite(_fitted(base, data, continuous, x, best_l, nthread)).all()
+        if lost:  # a diverging rig's capped residual can look small: keep the search's rig, which follows the data
+            x = xs[li, si]
         r, jac = forward_jacobian(residual, x, 1e-6 * np.maximum(np.abs(x), typical))
-        return x, r, jac, len(trace)
-
-    profile = None
-    best_l = base.delay_periods
-    if "delay_s" in names:  # every candidate l at the start values, then again at the solution
-        top = max_delay_periods if max_delay_periods is not None else max(8, 2 * base.delay_periods)
-        best_l = min(_delay_profile(base, data, continuous, x0, top, scale, nthread).items(), key=lambda kv: kv[1])[0]
-    x, r, jac, iterations = solve(best_l)
-    if "delay_s" in names:
-        profile = _delay_profile(base, data, continuous, x, top, scale, nthread)
-        if min(profile, key=profile.get) != best_l:  # the solution moved the best delay: solve there
-            best_l = min(profile, key=profile.get)
-            x, r, jac, iterations = solve(best_l)
-            profile = _delay_profile(base, data, continuous, x, top, scale, nthread)
+    else:
+        x, iterations = np.zeros(0), 0
+        r = residual(np.zeros((0, 1)))[:, 0]
+        jac = np.zeros((len(r), 0))
 
     m, n = len(r), len(continuous) + ("delay_s" in names)
     estimates, intervals, identifiable = confidence_intervals(continuous, x, r, jac, typical,
                                                               extra_parameters=n - len(x))
+    profile = None
     if "delay_s" in names:
         from scipy.stats import f as f_dist
 
-        bound = profile[best_l] * (1 + n / max(m - n, 1) * f_dist.ppf(0.95, n, max(m - n, 1)))
+        best = cost.min(axis=1)  # the profile: for each delay, the best over the starts
+        if scan_ticks == ticks:
+            best[li] = min(best[li], float(r @ r))
+        profile = {l: float(c) for l, c in zip(delays, best, strict=True)}
+        m_scan = len(data.signals) * (scan_ticks + 1)
+        bound = profile[best_l] * (1 + n / max(m_scan - n, 1) * f_dist.ppf(0.95, n, max(m_scan - n, 1)))
         inside = [d for d, c in profile.items() if c <= bound]
         identifiable["delay_s"] = len(inside) < len(profile)
-        dt_s = base.control_period_s
-        estimates["delay_s"] = best_l * dt_s if identifiable["delay_s"] else None
-        intervals["delay_s"] = (min(inside) * dt_s, max(inside) * dt_s) if identifiable["delay_s"] else None
+        estimates["delay_s"] = best_l * dt if identifiable["delay_s"] else None
+        intervals["delay_s"] = (min(inside) * dt, max(inside) * dt) if identifiable["delay_s"] else None
     fitted = _fitted(base, data, continuous, x, best_l, nthread)
     measured = np.stack(list(data.signals.values()))
     rms = np.sqrt(np.nanmean(np.square(fitted - measured), axis=1))
     signals = list(data.signals)
-    return Identification(names, estimates, intervals, identifiable, dict(zip(signals, map(float, rms), strict=True)),
-                          dict(zip(signals, map(float, rms / scale), strict=True)), float(r @ r), iterations, fitted,
-                          profile)
+    result = Identification(names, estimates, intervals, identifiable,
+                            dict(zip(signals, map(float, rms), strict=True)),
+                            dict(zip(signals, map(float, rms / scale), strict=True)), float(r @ r), iterations,
+                            fitted, profile)
+    result.search = {"delays_periods": [delays[0], delays[-1]] if "delay_s" in names else None,
+                     "starts": [dict(zip(continuous, map(float, s), strict=True)) for s in x_starts],
+                     "start_seed": START_SEED, "scan_window_s": scan_ticks * dt, "scan_iterations": SCAN_ITERATIONS,
+                     "best_start": int(si), "delay_at_top_of_range": "delay_s" in names and best_l == delays[-1]
+                     and len(delays) > 1}
+    return result
 
 
 def at_bounds(names, x, low, high) -> dict:
@@ -350,21 +539,10 @@ def confidence_intervals(names, x, r, jac, typical, *, extra_parameters: int = 0
     return estimates, intervals, identifiable
 
 
-def _delay_profile(base, data, continuous, x, top, scale, nthread) -> dict:
-    """The cost |r|² for each delay of 0..top periods with the other parameters at x (one run each:
-    a batch shares one delay line)."""
-    fixed = dict(zip(continuous, map(float, x), strict=True))
-    costs = {}
-    for periods in range(top + 1):
-        r = _residuals(simulate_candidates(base, data, [{"delay_s": periods * base.control_period_s, **fixed}],
-                                           nthread=0), data, scale)[0]
-        costs[periods] = float(r @ r)
-    return costs
-
-
 def _fitted(base, data, continuous, x, delay_periods, nthread):
+    """The fitted rig's signals, its delay through the rig's own delay line (not shifted commands)."""
     overrides = {"delay_s": delay_periods * base.control_period_s, **dict(zip(continuous, map(float, x), strict=True))}
-    return simulate_candidates(base, data, [overrides], nthread=nthread)[0]
+    return simulate_candidates(base, data, [overrides], nthread=nthread, shift=False)[0]
 
 
 def write_outputs(folder, data: Measured, result: Identification, command_line=None) -> None:

@@ -36,18 +36,25 @@ def run(args) -> int:
     base = build_config({"rig": file_data.get("rig", {})}, {"rig": rig_overrides(args.param)}).rig
     data = ident.read_data(args.data)
     out = check_output_dir(args.out, command="identify", names=ident.OUTPUT_NAMES)
-    result = ident.identify(data, names, base=base, max_iter=args.max_iter)
+    from tqdm import tqdm
+
+    with tqdm(desc="identify", unit="batch", disable=not sys.stderr.isatty(), leave=False) as bar:
+        result = ident.identify(data, names, base=base, max_iter=args.max_iter, progress=bar.update)
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
         ident.write_outputs(tmp, data, result, command_line=args.argv)
     for name in result.names:
         if result.estimates[name] is None:
             print(f"{name}: not identifiable from these data (nothing measured depends on it)")
+        elif result.intervals[name] is None:
+            print(f"{name} = {result.estimates[name]:.6g}  (no interval: the fit does not explain the data)")
         else:
             low, high = result.intervals[name]
             print(f"{name} = {result.estimates[name]:.6g}  (95 % interval {low:.6g} to {high:.6g})")
     print("residual RMS: " + ", ".join(f"{k} {v:.3g} ({100 * result.relative_residual[k]:.2g} % of its RMS)"
                                        for k, v in result.residual_rms.items()))
-    for warning in result.warnings:
+    print(f"fit quality: {result.fit_quality} (good: every residual within {100 * ident.GOOD_FIT_RESIDUAL:g} % "
+          "of its signal's RMS)")
+    for warning in [*result.warnings, *([result.verdict] if result.verdict else [])]:
         print(f"qcsim: warning: {warning}", file=sys.stderr)
     print(f"wrote {out.path}: identify.json, fit.csv, identify.png")
-    return 0
+    return 0 if result.fit_quality == "good" else 1
