@@ -50,6 +50,7 @@ def test_the_issues_case_recovers_damping_delay_and_friction(tmp_path):
     assert len(result.search["starts"]) == 1 + len(ident.FRICTION_STARTS)
 
 
+@pytest.mark.slow
 def test_a_fit_the_model_cannot_explain_is_poor_exits_1_and_has_no_intervals(tmp_path):
     """The issue's rig (friction, 30 ms) fitted for c alone, the delay held at the MJCF's wrong 40 ms
     and no friction: no c explains these data."""
@@ -97,7 +98,7 @@ def test_shifted_commands_on_a_rig_without_delay_are_the_delayed_replay_bit_for_
     data = ident.Measured(t, 1e-3 * np.sin(2 * np.pi * 3 * t), 20 * np.sin(2 * np.pi * 2 * t),
                           {"z1_m": np.zeros(n), "z2_m": np.zeros(n), "acc_z1_m_per_s2": np.zeros(n)})
     base = RigParameters.default()
-    candidates = [{"delay_s": l * 0.01, "pole_friction_z1_N": 3.0} for l in (1, 2, 5)]
+    candidates = [{"delay_s": lag * 0.01, "pole_friction_z1_N": 3.0} for lag in (1, 2, 5)]
     shifted = ident.simulate_candidates(base, data, candidates, nthread=0)
     for k, c in enumerate(candidates):
         assert np.array_equal(shifted[k], ident.simulate_candidates(base, data, [c], nthread=0, shift=False)[0])

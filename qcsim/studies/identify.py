@@ -194,9 +194,9 @@ def candidate_configs(base: RigParameters, data: Measured, candidates: list[dict
             # One period more, its sample dropped: the last sample's acceleration is the force from
             # then on, which a delay line holds (u[n + 1 − l]) and a rig without one takes from the
             # next command. Bit for bit the delayed replay for l >= 1 (tested).
-            l = rig.delay_periods
-            u = shifted_commands(data.u_command_N[:ticks + 1], l)
-            u = np.append(u, data.u_command_N[ticks + 1 - l] if l >= 1 else u[-1])
+            lag = rig.delay_periods
+            u = shifted_commands(data.u_command_N[:ticks + 1], lag)
+            u = np.append(u, data.u_command_N[ticks + 1 - lag] if lag >= 1 else u[-1])
             rig, periods = rig.replace(delay_s=0.0), ticks + 1
         configs.append(RunConfig(method=method, duration_s=periods * dt, road=road, rig=rig,
                                  control=ControlConfig(options={"u_N": u.tolist()})))
@@ -378,7 +378,7 @@ def _scan(base, data, continuous, delays, x_starts, scale, ticks, iterations, nt
     high = np.array([PLAUSIBLE[n][1] for n in continuous])
     typical = np.where(np.abs(x_starts[0]) > 0, np.abs(x_starts[0]), 1.0)
     dt = base.control_period_s
-    problems = [(l, s) for l in delays for s in range(len(x_starts))]
+    problems = [(lag, s) for lag in delays for s in range(len(x_starts))]
     x = np.array([x_starts[s] for _, s in problems])
     lam = np.full(len(problems), 1e-3)
     n = len(continuous)
@@ -464,7 +464,7 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
         r = residual(np.zeros((0, 1)))[:, 0]
         jac = np.zeros((len(r), 0))
 
-    m, n = len(r), len(continuous) + ("delay_s" in names)
+    n = len(continuous) + ("delay_s" in names)
     estimates, intervals, identifiable = confidence_intervals(continuous, x, r, jac, typical,
                                                               extra_parameters=n - len(x))
     profile = None
@@ -474,7 +474,7 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
         best = cost.min(axis=1)  # the profile: for each delay, the best over the starts
         if scan_ticks == ticks:
             best[li] = min(best[li], float(r @ r))
-        profile = {l: float(c) for l, c in zip(delays, best, strict=True)}
+        profile = {lag: float(c) for lag, c in zip(delays, best, strict=True)}
         m_scan = len(data.signals) * (scan_ticks + 1)
         bound = profile[best_l] * (1 + n / max(m_scan - n, 1) * f_dist.ppf(0.95, n, max(m_scan - n, 1)))
         inside = [d for d, c in profile.items() if c <= bound]
