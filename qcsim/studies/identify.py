@@ -7,12 +7,22 @@ The model replays the commands (qcsim.controllers.replay) and the road (a cubic 
 samples, qcsim.rig.sampled_road: its error is of order (ωΔt)⁴, 4e-4 relative at 5 Hz) on the
 MuJoCo rig with the candidate parameters, from rest. The figure is qcsim.outputs.identify_figure's.
 
-Fit: box-bounded nonlinear least squares, `mujoco.minimize.least_squares` (MuJoCo's own solver; its
-residual is vectorised, so each finite-difference Jacobian is one batch of n + 1 rigs through
-`mujoco.rollout`), on the residuals of every fitted signal divided by that signal's RMS. The
-delay d is a whole number of control periods, so it is fitted by profile: the other parameters
-for each candidate l, the best l kept (its interval: the candidates whose cost is within the 95 %
-F-test bound of the best).
+Fit: every candidate rig is a run of the batch engine (qcsim.sim.batch.run_batch, the one `run`
+and `sweep` use: candidate_configs). The delay d = l·Δt is discrete in the loop, so it is searched
+over whole periods, l in delay_range (0 to max(8, 2 × the starting rig's)), with the other
+parameters fitted at each l; where a pole friction is fitted (its Coulomb kink makes the cost
+non-smooth) from several starts (`starts`: seeded, deterministic). A replay through a delay of l
+periods is the replay of the commands shifted by l through none (shifted_commands; bit for bit),
+so every (delay, start) is one rig of the same batch: Levenberg–Marquardt steps for all of them
+together (`_scan`, on the first SCAN_WINDOW_S of the data), then the best refined on all of it by
+box-bounded nonlinear least squares, `mujoco.minimize.least_squares` (MuJoCo's own solver; its
+residual is vectorised, so each finite-difference Jacobian is one batch of n + 1 rigs), on the
+residuals of every fitted signal divided by that signal's RMS. The delay's interval: the delays
+whose scan cost is within the 95 % F-test bound of the best.
+
+Verdict (`judge`): fit_quality "good" when every signal's residual RMS is at most GOOD_FIT_RESIDUAL
+of its RMS and the best delay is not the longest searched; else "poor", with `verdict` saying why
+and every interval None (`intervals_meaningful` False): the command line warns and exits 1.
 
 Intervals: 95 %, from the Jacobian at the solution, cov = s²(JᵀJ)⁻¹ with s² = |r|²/(m − n)
 (white-noise residuals assumed: on correlated residuals they are too narrow). A parameter whose
