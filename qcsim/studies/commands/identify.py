@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 from qcsim.studies.commands.flags import whole, require_count, rig_overrides
 
 NAME = "identify"
@@ -38,23 +36,25 @@ def run(args) -> int:
     out = check_output_dir(args.out, command="identify", names=ident.OUTPUT_NAMES)
     from tqdm import tqdm
 
-    with tqdm(desc="identify", unit="batch", disable=not sys.stderr.isatty(), leave=False) as bar:
+    from qcsim.outputs import terminal
+
+    with tqdm(desc="identify", unit="batch", disable=not terminal.show_progress(), leave=False) as bar:
         result = ident.identify(data, names, base=base, max_iter=args.max_iter, progress=bar.update)
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
         ident.write_outputs(tmp, data, result, command_line=args.argv)
     for name in result.names:
         if result.estimates[name] is None:
-            print(f"{name}: not identifiable from these data (nothing measured depends on it)")
+            terminal.report(f"{name}: not identifiable from these data (nothing measured depends on it)")
         elif result.intervals[name] is None:
-            print(f"{name} = {result.estimates[name]:.6g}  (no interval: the fit does not explain the data)")
+            terminal.report(f"{name} = {result.estimates[name]:.6g}  (no interval: the fit does not explain the data)")
         else:
             low, high = result.intervals[name]
-            print(f"{name} = {result.estimates[name]:.6g}  (95 % interval {low:.6g} to {high:.6g})")
-    print("residual RMS: " + ", ".join(f"{k} {v:.3g} ({100 * result.relative_residual[k]:.2g} % of its RMS)"
-                                       for k, v in result.residual_rms.items()))
-    print(f"fit quality: {result.fit_quality} (good: every residual within {100 * ident.GOOD_FIT_RESIDUAL:g} % "
-          "of its signal's RMS)")
+            terminal.report(f"{name} = {result.estimates[name]:.6g}  (95 % interval {low:.6g} to {high:.6g})")
+    terminal.report("residual RMS: " + ", ".join(f"{k} {v:.3g} ({100 * result.relative_residual[k]:.2g} % of its RMS)"
+                                                for k, v in result.residual_rms.items()))
+    terminal.report(f"fit quality: {result.fit_quality} (good: every residual within "
+                    f"{100 * ident.GOOD_FIT_RESIDUAL:g} % of its signal's RMS)")
     for warning in [*result.warnings, *([result.verdict] if result.verdict else [])]:
-        print(f"qcsim: warning: {warning}", file=sys.stderr)
-    print(f"wrote {out.path}: identify.json, fit.csv, identify.png")
+        terminal.warn(warning)
+    terminal.report(f"wrote {out.path}: identify.json, fit.csv, identify.png")
     return 0 if result.fit_quality == "good" else 1
