@@ -47,11 +47,12 @@ def test_road_classes_carry_their_rules():
     assert flags == {"sine": {"amplitude": "amplitude_m", "frequency": "frequency_hz"},
                      "random": {"amplitude": "rms_m", "seed": "seed", "bandwidth": "bandwidth_hz"},
                      "iso8608": {"seed": "seed", "iso-class": "road_class", "speed": "speed_m_per_s"},
-                     "bump": {"amplitude": "height_m"}, "csv": {"road-file": "path"}}
+                     "bump": {"amplitude": "height_m"}, "csv": {"road-file": "path"},
+                     "chirp": {"amplitude": "amplitude_m"}}
     assert {k for k, c in roads.ROADS.items() if c.takes_seed()} == {"random", "iso8608"}
     assert {k for k, c in roads.ROADS.items() if c.event} == {"bump", "csv"}
     assert {k for k, c in roads.ROADS.items() if not c.shareable} == {"csv"}
-    for kind in ("sine", "random", "iso8608", "bump"):
+    for kind in ("sine", "random", "iso8608", "bump", "chirp"):
         road = roads.make_road(kind)
         assert road.max_frequency_hz > 0 and hasattr(road, road.frequency_setting)
         assert (road.settings()["kind"] == kind and road.label().lower().startswith(kind[:3])

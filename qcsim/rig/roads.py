@@ -11,7 +11,9 @@ Spectra generated:
   * `Iso8608Road`: ISO 8608 displacement PSD G_d(n) = G_d(n0)·(n/n0)^-2, n0 = 0.1 cycle/m, with the
     class's geometric-mean G_d(n0) (A: 16e-6 m³, each class ×4 up to H), between n_min and n_max
     (default 0.011–2.83 cycles/m), driven at speed v: temporal frequency f = v·n.
-Sine, random and ISO roads fade in over `fade_in_s` with a raised cosine, so the rig is not kicked
+  * `ChirpRoad`: an exponential sine sweep (equal time per octave) from f0 to f1 over sweep_s
+    seconds, then f1 held (its law: the class's docstring).
+Sine, random, ISO and chirp roads fade in over `fade_in_s` with a raised cosine, so the rig is not kicked
 by a step at t = 0; the metrics window starts after it.
 """
 
@@ -292,6 +294,65 @@ class Iso8608Road(_Multisine):
 
 
 @dataclasses.dataclass(frozen=True)
+class ChirpRoad(_Faded):
+    """A slow sine sweep: w(t) = A·sin φ(t), faded in, with the instantaneous frequency
+    f(t) = φ'(t)/2π = f0·r^(t/T), r = f1/f0, for 0 <= t <= T (an exponential sweep: each octave takes
+    the same time, T·ln 2/ln r), and f1 held after T. So
+        φ(t) = 2π f0 T (r^(t/T) − 1) / ln r            for t <= T,
+        φ(t) = φ(T) + 2π f1 (t − T)                    for t > T,
+    (A = amplitude_m, f0 = f_start_hz, f1 = f_end_hz, T = sweep_s): scipy.signal.chirp's
+    "logarithmic" method, as a sine. w'' jumps where the fade ends and at T (φ'' does)."""
+
+    amplitude_m: float = 1e-3
+    f_start_hz: float = 0.5
+    f_end_hz: float = 15.0
+    sweep_s: float = 40.0
+    fade_in_s: float = 0.5
+    kind = "chirp"
+    end_s = math.inf
+
+    frequency_setting = "f_end_hz"
+    amplitude_setting = "amplitude_m"
+
+    def label(self) -> str:
+        return (f"chirp road, amplitude {_mm(self.amplitude_m)}, {self.f_start_hz:g} to {self.f_end_hz:g} Hz "
+                f"in {self.sweep_s:g} s")
+
+    def __post_init__(self):
+        _finite("road.amplitude_m", self.amplitude_m, f"a finite number >= 0 and <= {MAX_ROAD_M} (metres)",
+                lambda v: 0 <= v <= MAX_ROAD_M)
+        _finite("road.f_start_hz", self.f_start_hz, "a finite number > 0 (hertz)", lambda v: v > 0)
+        _finite("road.f_end_hz", self.f_end_hz, f"a finite number > f_start_hz = {self.f_start_hz:g} (hertz)",
+                lambda v: v > self.f_start_hz)
+        _finite("road.sweep_s", self.sweep_s, "a finite number > 0 (seconds)", lambda v: v > 0)
+        _finite("road.fade_in_s", self.fade_in_s, "a finite number >= 0 (seconds)", lambda v: v >= 0)
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return self.f_end_hz
+
+    def kinks_s(self) -> tuple:
+        return (*super().kinks_s(), self.sweep_s)
+
+    def frequency_at(self, t_s):
+        """The instantaneous frequency f(t), Hz."""
+        t = np.asarray(t_s, dtype=float)
+        return self.f_start_hz * (self.f_end_hz / self.f_start_hz) ** (np.minimum(t, self.sweep_s) / self.sweep_s)
+
+    def phase_at(self, t_s):
+        """φ(t), radians (the class's docstring)."""
+        t = np.asarray(t_s, dtype=float)
+        f0, f1, big_t = self.f_start_hz, self.f_end_hz, self.sweep_s
+        log_r = math.log(f1 / f0)
+        swept = 2 * np.pi * f0 * big_t * np.expm1(np.minimum(t, big_t) * log_r / big_t) / log_r
+        return swept + 2 * np.pi * f1 * np.maximum(t - big_t, 0.0)
+
+    def __call__(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        return self.amplitude_m * np.sin(self.phase_at(t)) * _fade(t, self.fade_in_s)
+
+
+@dataclasses.dataclass(frozen=True)
 class BumpRoad(_Road):
     """A single raised-cosine bump: w = h/2·(1 − cos(2π(t − t0)/T)) for t0 ≤ t ≤ t0 + T."""
 
@@ -438,7 +499,8 @@ def shareable(road) -> bool:
     return isinstance(road, _Road) and road.shareable
 
 
-ROADS = {"sine": SineRoad, "random": RandomRoad, "iso8608": Iso8608Road, "bump": BumpRoad, "csv": CsvRoad}
+ROADS = {"sine": SineRoad, "random": RandomRoad, "iso8608": Iso8608Road, "bump": BumpRoad, "csv": CsvRoad,
+         "chirp": ChirpRoad}
 
 
 def make_road(kind: str, **settings):

@@ -131,7 +131,7 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True,
     controller, designs = _loop_controller(configs, params)
     # users' metrics (qcsim.sim.user_code) are given the samples: their runs keep them
     record = record or any(c.metrics for c in configs)
-    sums = metrics_mod.RunningSums(configs, dt, PLANT_COLUMNS) if not record else None
+    sums = metrics_mod.RunningSums(configs, dt, PLANT_COLUMNS, params) if not record else None
     noise = Noise([c.noise for c in configs], min(ROAD_BLOCK_PERIODS, ticks + 1))
     out = run_loop(plant, controller, ticks=ticks, noise=noise, sums=sums, divergence_limit_m=divergence_limit_m)
     models = getattr(plant, "models", None)
@@ -159,7 +159,7 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True,
             trajectory.physics = {"time_s": trace[0][keep], "acc_z1_m_per_s2": trace[1][k, keep]}
         event = config.make_road().event
         metrics = metrics_mod.compute_metrics(trajectory, config.window_s, config.control.weights,
-                                              gap_m=params[k].a_m if event else None)
+                                              gap_m=params[k].a_m if event else None, rig=params[k])
         if config.metrics:
             metrics["extra"] = metrics_mod.user_metrics(trajectory, config.window_s, config.metrics)
         psd = () if trajectory.diverged else metrics_mod.acceleration_psd(trajectory, config.window_s)

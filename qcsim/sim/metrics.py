@@ -52,6 +52,38 @@ def _square(x, weights=None):
     return np.square(x)
 
 
+def _beyond_gap(susp, values):
+    """1 where the suspension is beyond the bump-spring gap ±a, else 0."""
+    return np.abs(susp) > values["a_m"]
+
+
+def _abs_power(u, vel_z1, vel_z2, weights=None):
+    """|u·(ż1 − ż2)|: the actuator's power, W."""
+    return np.abs(u * (vel_z1 - vel_z2))
+
+
+def _tyre_load_ratio(mean_square, values):
+    """RMS of k2·tire_m over (m1 + m2)·g (None without gravity: no static load)."""
+    load = (values["m1_kg"] + values["m2_kg"]) * values["gravity_m_per_s2"]
+    return np.sqrt(mean_square) * values["k2_N_per_m"] / load if np.all(load > 0) else None
+
+
+def _energy(mean_power, values):
+    return mean_power * values["window_length_s"]
+
+
+def run_values(rig, window_s, names) -> dict:
+    """{name: value} of a run's values a metric may need (`Metric.parameters`): a RigParameters
+    field or property, or window_length_s = t1 − t0. `rig` may be a list of rigs, `window_s` an
+    (N, 2) array: the values are then (N,) arrays (RunningSums)."""
+    if isinstance(rig, (list, tuple)):
+        window = np.asarray(window_s, dtype=float)
+        return {name: np.array([run_values(r, w, (name,))[name] for r, w in zip(rig, window, strict=True)])
+                for name in names}
+    return {name: float(window_s[1] - window_s[0]) if name == "window_length_s" else getattr(rig, name)
+            for name in names}
+
+
 @dataclasses.dataclass(frozen=True)
 class Metric:
     """One scalar of a run's metrics, the one place it is written.
@@ -63,9 +95,12 @@ class Metric:
     integrand(*columns, weights)), weights those of eq. 8: the samples' path takes numpy's mean of
     the window's samples, the running sums' path (record=False batches) adds the integrand tick by
     tick and divides by the count (equal to rounding). `elementwise`: an integrand of one column
-    without the weights, evaluated for all such metrics of the same integrand at once. Other metrics
-    (ISO 2631-1, an event's) are computed from whole signals (`signal_metrics`): the table lists them
-    to show them.
+    without the weights, evaluated for all such metrics of the same integrand at once. A *peak
+    metric* (`peak`) is the largest |column| over the window's samples (both paths: exactly).
+    `parameters`: names of the run's values the metric needs (run_values: rig parameters,
+    window_length_s); with them, finish is finish(mean, values) and a non-elementwise integrand is
+    integrand(*columns, values), values {name: value}. Other metrics (ISO 2631-1, an event's) are
+    computed from whole signals (`signal_metrics`): the table lists them to show them.
     """
 
     name: str
@@ -77,6 +112,13 @@ class Metric:
     integrand: object = None
     finish: object = None
     elementwise: bool = False
+    peak: bool = False
+    parameters: tuple = ()
+
+    @property
+    def windowed(self) -> bool:
+        """A mean or peak metric: computed from the window's samples of its columns, None if diverged."""
+        return self.integrand is not None or self.peak
 
     def value(self, metrics: dict):
         """This metric's value in a metrics document (None where the document has no such value)."""
@@ -102,8 +144,27 @@ METRICS: tuple[Metric, ...] = (
     Metric("event_time_beyond_gap_s", ("event", "time_beyond_gap_s"), "s", "event: bump springs engaged", brief=False),
     Metric("event_peak_tire_m", ("event", "peak_tire_m"), "m", "event: peak |z2 − w|", brief=False),
     Metric("event_settling_time_s", ("event", "settling_time_s"), "s", "event: settling time", brief=False),
+    # The benchmark's scores (module docstring).
+    Metric("dynamic_tyre_load_ratio", ("road_holding", "dynamic_tyre_load_ratio"), "—", "dynamic tyre load ratio",
+           columns=("tire_m",), integrand=_square, finish=_tyre_load_ratio, elementwise=True,
+           parameters=("k2_N_per_m", "m1_kg", "m2_kg", "gravity_m_per_s2")),
+    Metric("susp_rms_m", ("travel", "susp_rms_m"), "m", "RMS |z1 − z2|", columns=("susp_m",), integrand=_square,
+           finish=np.sqrt, elementwise=True),
+    Metric("susp_peak_m", ("travel", "susp_peak_m"), "m", "peak |z1 − z2|", columns=("susp_m",), peak=True),
+    Metric("bump_spring_time_fraction", ("travel", "bump_spring_time_fraction"), "—", "time beyond the gap ±a",
+           columns=("susp_m",), integrand=_beyond_gap, parameters=("a_m",)),
+    Metric("force_rms_N", ("effort", "force_rms_N"), "N", "RMS force u", columns=("u_applied_N",),
+           integrand=_square, finish=np.sqrt, elementwise=True),
+    Metric("force_peak_N", ("effort", "force_peak_N"), "N", "peak |u|", columns=("u_applied_N",), peak=True),
+    Metric("mean_power_W", ("effort", "mean_power_W"), "W", "mean |u·(ż1 − ż2)|",
+           columns=("u_applied_N", "vel_z1_m_per_s", "vel_z2_m_per_s"), integrand=_abs_power),
+    Metric("energy_J", ("effort", "energy_J"), "J", "energy ∫|u·(ż1 − ż2)|", columns=(
+        "u_applied_N", "vel_z1_m_per_s", "vel_z2_m_per_s"), integrand=_abs_power, finish=_energy,
+        parameters=("window_length_s",)),
 )
 MEAN_METRICS = tuple(m for m in METRICS if m.integrand is not None)
+PEAK_METRICS = tuple(m for m in METRICS if m.peak)
+WINDOW_METRICS = tuple(m for m in METRICS if m.windowed)
 BRIEF_METRICS = tuple(m for m in METRICS if m.brief)
 
 
@@ -124,9 +185,10 @@ def _header(window_s, trajectory) -> dict:
 
 
 def _placed(values: dict) -> dict:
-    """{name: value} of the mean metrics as metrics.json nests them (rms: {...}, J), in table order."""
+    """{name: value} of the mean and peak metrics as metrics.json nests them (rms: {...}, J, ...), in
+    table order."""
     out: dict = {}
-    for metric in MEAN_METRICS:
+    for metric in WINDOW_METRICS:
         *parents, last = metric.path
         node = out
         for key in parents:
@@ -137,7 +199,7 @@ def _placed(values: dict) -> dict:
 
 def _diverged(result: dict) -> dict:
     """A diverged run has no metrics: every value None (null in JSON), never NaN."""
-    result.update(_placed({m.name: None for m in MEAN_METRICS}), iso2631=None)
+    result.update(_placed({m.name: None for m in WINDOW_METRICS}), iso2631=None)
     return result
 
 
@@ -165,21 +227,36 @@ def event_metrics(time_s, acc, susp, tire, mask, gap_m: float) -> dict:
             "settling_time_s": float(t[above[-1]] - t[above[0]]) if len(above) else 0.0}
 
 
-def _window_value(metric: Metric, columns: dict, mask, weights) -> float:
-    mean = np.mean(metric.integrand(*[columns[c][mask] for c in metric.columns], weights))
-    return float(mean if metric.finish is None else metric.finish(mean))
+def _finished(metric: Metric, value, values):
+    """A mean's or peak's metric value: finish applied (with the run's values where it takes them), a float."""
+    if metric.finish is not None:
+        value = metric.finish(value, values) if metric.parameters else metric.finish(value)
+    return None if value is None else float(value)
 
 
-def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights(), *, gap_m: float | None = None) -> dict:
+def _window_value(metric: Metric, columns: dict, mask, weights, rig, window_s):
+    if metric.parameters and rig is None:
+        return None
+    values = run_values(rig, window_s, metric.parameters) if metric.parameters else None
+    signals = [columns[c][mask] for c in metric.columns]
+    if metric.peak:
+        return float(np.max(np.abs(signals[0])))
+    takes_values = metric.parameters and not metric.elementwise
+    return _finished(metric, np.mean(metric.integrand(*signals, values if takes_values else weights)), values)
+
+
+def compute_metrics(trajectory, window_s, weights: CostWeights = CostWeights(), *, gap_m: float | None = None,
+                    rig=None) -> dict:
     """Every metric of METRICS, and the diverged flag, over `window_s` = (t0, t1) seconds; with
-    `gap_m` (an event road: its class's `event`, qcsim.rig.roads) also the event's metrics."""
+    `gap_m` (an event road: its class's `event`, qcsim.rig.roads) also the event's metrics. rig: the
+    RigParameters the run used, for the metrics that need them (`Metric.parameters`; None without)."""
     result = _header(window_s, trajectory)
     if trajectory.diverged:
         return _diverged(result)
     c = trajectory.columns
     t = trajectory.time_s
     mask = window_mask(t, window_s)
-    result.update(_placed({m.name: _window_value(m, c, mask, weights) for m in MEAN_METRICS}))
+    result.update(_placed({m.name: _window_value(m, c, mask, weights, rig, window_s) for m in WINDOW_METRICS}))
     signal_metrics(result, t, float(t[1] - t[0]) if len(t) > 1 else None, c["acc_z1_m_per_s2"], mask,
                    None if gap_m is None else (c["susp_m"], c["tire_m"], gap_m))
     return result
@@ -209,24 +286,30 @@ def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
 
 class _SumGroup:
     """Mean metrics whose integrand is evaluated at once each tick (every elementwise metric of one
-    integrand stacks its columns; any other is a group of its own), and their running sums."""
+    integrand stacks its columns; others share one sum when their integrand, columns and the
+    values it takes are the same: mean power and energy), and their running sums."""
 
-    def __init__(self, metrics, columns, n: int):
+    def __init__(self, metrics, columns, n: int, values: dict):
         self.metrics = metrics
         self.integrand = metrics[0].integrand
         self.elementwise = metrics[0].elementwise
-        self.index = [columns.index(c) for m in metrics for c in m.columns]
+        self.index = [columns.index(c) for m in (metrics if self.elementwise else metrics[:1]) for c in m.columns]
         self.total = np.zeros((n, len(metrics)) if self.elementwise else n)
+        self.values_of = values  # {metric name: its run values, (N,) arrays}
+        first = metrics[0]
+        self.extra = values[first.name] if first.parameters and not self.elementwise else None
 
     def add(self, rows, take, weights) -> None:
         if self.elementwise:
             self.total[take] += self.integrand(rows[take][:, self.index])
         else:
-            self.total[take] += self.integrand(*rows[:, self.index].T, weights)[take]
+            self.total[take] += self.integrand(*rows[:, self.index].T,
+                                               weights if self.extra is None else self.extra)[take]
 
     def values(self, k: int, count) -> dict:
-        means = self.total[k] / count if self.elementwise else [self.total[k] / count]
-        return {m.name: float(v if m.finish is None else m.finish(v)) for m, v in zip(self.metrics, means, strict=True)}
+        means = self.total[k] / count if self.elementwise else [self.total[k] / count] * len(self.metrics)
+        return {m.name: _finished(m, v, {name: a[k] for name, a in self.values_of.get(m.name, {}).items()})
+                for m, v in zip(self.metrics, means, strict=True)}
 
 
 class RunningSums:
@@ -236,20 +319,31 @@ class RunningSums:
     the other metrics need. Equal to compute_metrics to rounding.
 
     columns: the names of a sampled row's entries (they must include every mean metric's columns).
+    rigs: the RigParameters each run used (default each config's rig), for `Metric.parameters`.
+    Per tick: one array operation per group of mean metrics, and one running maximum for every
+    peak metric at once.
     """
 
-    def __init__(self, configs, dt_s: float, columns):
+    def __init__(self, configs, dt_s: float, columns, rigs=None):
         columns = list(columns)
+        rigs = list(rigs) if rigs is not None else [c.rig for c in configs]
         self.configs, self.dt = configs, dt_s
         self.t0 = np.array([c.window_s[0] for c in configs])
         self.t1 = np.array([c.window_s[1] for c in configs])
         # eq. 8's weights of every run as arrays, so the integrand is one array expression per tick
         self.weights = CostWeights(**{name: np.array([getattr(c.control.weights, name) for c in configs])
                                       for name in ("q1", "q2", "q3", "q4", "r")})
+        windows = [c.window_s for c in configs]
+        values = {m.name: run_values(rigs, windows, m.parameters) for m in MEAN_METRICS if m.parameters}
         groups: dict = {}
         for metric in MEAN_METRICS:
-            groups.setdefault((metric.integrand, True) if metric.elementwise else (metric, False), []).append(metric)
-        self.groups = [_SumGroup(members, columns, len(configs)) for members in groups.values()]
+            integrand_values = metric.parameters if not metric.elementwise else ()
+            key = ((metric.integrand, True) if metric.elementwise
+                   else (metric.integrand, metric.columns, integrand_values, False))
+            groups.setdefault(key, []).append(metric)
+        self.groups = [_SumGroup(members, columns, len(configs), values) for members in groups.values()]
+        self.peak_index = [columns.index(m.columns[0]) for m in PEAK_METRICS]
+        self.peaks = np.zeros((len(configs), len(PEAK_METRICS)))  # running maxima of |column|
         self.count = np.zeros(len(configs))
         # ISO 2631-1's weighting needs the whole acceleration signal: one float a tick per rig
         self.acc_index = columns.index("acc_z1_m_per_s2")
@@ -264,6 +358,8 @@ class RunningSums:
         take = alive & in_window(tick * self.dt, self.t0, self.t1)
         for group in self.groups:
             group.add(rows, take, self.weights)
+        if self.peak_index:
+            self.peaks[take] = np.maximum(self.peaks[take], np.abs(rows[take][:, self.peak_index]))
         self.count[take] += 1
         self.acc[:, tick] = rows[:, self.acc_index]
         if self.event_rows is not None:
@@ -277,6 +373,7 @@ class RunningSums:
         values = {}
         for group in self.groups:
             values.update(group.values(k, self.count[k]))
+        values.update({m.name: float(self.peaks[k, j]) for j, m in enumerate(PEAK_METRICS)})
         out.update(_placed(values))
         time_s = np.arange(self.acc.shape[1]) * self.dt
         mask = window_mask(time_s, config.window_s)

@@ -7,15 +7,15 @@ from __future__ import annotations
 import dataclasses
 
 from qcsim.sim.config import RunConfig, result_warnings, settings_tables, warnings_for
-from qcsim.sim.metrics import MEAN_METRICS, METRICS, value_text
+from qcsim.sim.metrics import METRICS, value_text
 
 
 def metric_rows(metrics: dict) -> list[tuple[str, str, str]]:
     """(name, unit, value text) of one run's metrics: every metric of qcsim.sim.metrics.METRICS the
-    run has (a mean metric always, "diverged" if it diverged; ISO 2631-1 and an event's where
+    run has (a mean or peak metric always, "diverged" if it diverged; ISO 2631-1 and an event's where
     computed), then a user's metrics (`extra`)."""
     rows = [(m.label, m.unit, value_text(m.value(metrics))) for m in METRICS
-            if m in MEAN_METRICS or m.value(metrics) is not None]
+            if m.windowed or m.value(metrics) is not None]
     rows += [(name, "", value_text(value)) for name, value in (metrics.get("extra") or {}).items()]
     return rows
 
