@@ -171,6 +171,26 @@ def reproduce(out_dir: PathLike, *, controllers: Sequence[Callable | str] = (), 
                             controllers=specs, metrics=list(metrics))
 
 
+def benchmark(out_dir: PathLike, *, methods: Sequence[str] | str = ("A", "B", "C", "D"),
+              controllers: Sequence[Callable | str] = (), quick: bool = False, scenarios: PathLike | None = None,
+              only: Sequence[str] = (), shipped: bool = True, workers: int | None = None) -> dict:
+    """`qcsim benchmark` from Python: the built-in `methods`, the controllers that ship with qcsim
+    (`shipped`) and `controllers` (factories or SPECs) on the standard scenarios (`quick`: the
+    reduced set; `scenarios`: a file of your own beside them; `only`: scenario or group names),
+    into `out_dir`. Returns the leaderboard document (leaderboard.json). workers: local processes
+    (default every core; 1 runs in this process, where a factory defined here is found)."""
+    from qcsim.studies.benchmark import benchmark as run_benchmark
+
+    _require_flag("quick", quick)
+    _require_flag("shipped", shipped)
+    if workers is not None:
+        _require_count("workers", workers, 1)
+    if not isinstance(controllers, (list, tuple)):
+        raise QcsimInputError("controllers", controllers, "a list of factories or SPECs")
+    return run_benchmark(out_dir, methods=methods, controllers=list(controllers), quick=quick, scenarios_file=scenarios,
+                         only=only, shipped=shipped, workers=workers, progress=False)
+
+
 def record(results: Sequence[Result], path: PathLike) -> pathlib.Path:
     """Save runs (a Result or a list of them) side by side as one Rerun recording (.rrd), as `qcsim
     run --rrd` does."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import importlib
 
-COMMANDS = ("run", "reproduce", "tune", "sweep", "frequency_response", "identify", "view", "bench")
+COMMANDS = ("run", "reproduce", "tune", "sweep", "benchmark", "frequency_response", "identify", "view", "bench")
 
 
 def command_modules() -> dict:

@@ -34,8 +34,8 @@ def _add_what_flags(parser) -> None:
     parser.add_argument("--controller", action="append", default=[], metavar="SPEC",
                         help="a controller of your own: package.module:NAME, path/to/file.py:NAME or an installed "
                              "entry point's NAME (group qcsim.controllers); repeatable, and runs beside --method's")
-    parser.add_argument("--road", help="sine, random, iso8608, bump, chirp or csv (default sine), or a road of your own: "
-                                       "package.module:NAME, path/to/file.py:NAME or an entry point "
+    parser.add_argument("--road", help="sine, random, iso8608, bump, chirp or csv (default sine), or a road of your "
+                                       "own: package.module:NAME, path/to/file.py:NAME or an entry point "
                                        "(group qcsim.roads)")
     parser.add_argument("--metric", action="append", default=[], metavar="SPEC",
                         help="a metric of your own, beside the built-in ones: package.module:NAME, "

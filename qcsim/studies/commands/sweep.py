@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-from qcsim.errors import QcsimInputError
 from qcsim.studies.commands.flags import whole, require_count
 
 NAME = "sweep"
@@ -28,30 +27,17 @@ def run(args) -> int:
     require_count("--workers", args.workers)
     plan = load_plan(args.config)  # every row checked before any run starts
     target = prepare_sweep(plan, args.out, resume=args.resume)  # the folder too
-    executor = client = None
-    if args.scheduler:
+    from qcsim.studies.commands.cluster import dask_executor
+
+    with dask_executor(args.scheduler) as executor:
         try:
-            from dask.distributed import Client
-        except ImportError:
-            raise QcsimInputError("--scheduler", args.scheduler,
-                                  "needs Dask: pip install 'dask[distributed]'") from None
-        try:
-            client = Client(args.scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as e:
-            raise QcsimInputError("--scheduler", args.scheduler,
-                                  f"the address of a running Dask scheduler ({e})") from None
-        executor = client.get_executor()
-    try:
-        summary = run_sweep(plan, target, executor=executor, workers=args.workers, resume=args.resume,
-                            command_line=args.argv)
-    except KeyboardInterrupt:
-        kept = len(completed_rows(target.path / "results.csv", plan))
-        print(f"qcsim: interrupted; {kept} of {len(plan.rows)} rows kept in {args.out}/results.csv "
-              "(--resume continues)", file=sys.stderr)
-        return 130
-    finally:
-        if client is not None:
-            client.close()
+            summary = run_sweep(plan, target, executor=executor, workers=args.workers, resume=args.resume,
+                                command_line=args.argv)
+        except KeyboardInterrupt:
+            kept = len(completed_rows(target.path / "results.csv", plan))
+            print(f"qcsim: interrupted; {kept} of {len(plan.rows)} rows kept in {args.out}/results.csv "
+                  "(--resume continues)", file=sys.stderr)
+            return 130
     for method, stats in summary["by_method"].items():
         acc, j = stats["rms_acc_z1"], stats["J"]
         line = f"{method}: {stats['rows']} rows, {stats['diverged']} diverged"
