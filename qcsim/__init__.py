@@ -1,8 +1,7 @@
 """qcsim: the quarter-car active-suspension rig of Yoshimura et al., simulated in MuJoCo.
 
-The Python API (docs/python-api.md): `run`, `run_batch`, `sweep`, `reproduce`, `benchmark` and `record`, their
-`Result`, and
-`config` to check settings; `qcsim.figures` draws the paper's figures as matplotlib figures;
+The Python API (docs/python-api.md): `run`, `run_batch`, `sweep`, `reproduce`, `benchmark` and `record`,
+their `Result`, and `config` to check settings; `qcsim.figures` draws the paper's figures as matplotlib figures;
 `import qcsim.gym` registers the Gymnasium environment "qcsim/QuarterCar-v0". A controller of your
 own is a factory (see `Controller`, `Measurement` and `PlantDescription`).
 
