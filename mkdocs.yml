@@ -18,6 +18,7 @@ nav:
       - The reproduction: reproduction.md
       - Frequency response and identification: studies.md
       - Batches, sweeps and Monte Carlo: sweeps.md
+      - The suspension benchmark: benchmark.md
       - Watching runs in Rerun: viewer.md
   - Using it:
       - The command line: cli.md

@@ -123,7 +123,7 @@ def test_the_ranking_rule_on_synthetic_scores():
     overall = {p["controller"]: p["score"] for p in out["overall"]}
     assert overall["X"] == pytest.approx(((1 + 5 / 3) / 2 + 2) / 2)
     assert overall["Z"] == pytest.approx(((7 / 3 + 3) / 2 + 1) / 2)
-    assert ranking.RANKING_RULE == out["rule"]
+    assert out["rule"] == ranking.RANKING_RULE
 
 
 def test_the_pareto_front_and_points():

@@ -162,8 +162,10 @@ def test_chirp_road_follows_its_law():
     assert road.max_frequency_hz == 15.0 and road.kinks_s() == (0.5, 20.0)
 
 
-@pytest.mark.parametrize("settings, name", [({"f_end_hz": 0.4}, "road.f_end_hz"), ({"f_start_hz": -1.0}, "road.f_start_hz"),
-                                            ({"sweep_s": 0.0}, "road.sweep_s"), ({"amplitude_m": 1.0}, "road.amplitude_m")])
+@pytest.mark.parametrize("settings, name", [({"f_end_hz": 0.4}, "road.f_end_hz"),
+                                            ({"f_start_hz": -1.0}, "road.f_start_hz"),
+                                            ({"sweep_s": 0.0}, "road.sweep_s"),
+                                            ({"amplitude_m": 1.0}, "road.amplitude_m")])
 def test_chirp_road_refuses_bad_settings(settings, name):
     from qcsim.rig.roads import make_road
 
