@@ -266,8 +266,21 @@ def test_the_api_checks_its_arguments(tmp_path):
     import qcsim
     from qcsim.errors import QcsimInputError
 
-    for kwargs, name in (({"quick": "yes"}, "quick"), ({"workers": 0}, "workers"), ({"controllers": "x"},
-                                                                                     "controllers")):
+    for kwargs, name in (({"quick": "yes"}, "quick"), ({"workers": 0}, "workers"),
+                         ({"controllers": "x"}, "controllers"), ({"methods": 5}, "methods"),
+                         ({"methods": ["Z"]}, "--method"), ({"only": [3]}, "only"), ({"scenarios": 7}, "--scenarios")):
         with pytest.raises(QcsimInputError, match=name):
             qcsim.benchmark(tmp_path / "out", **kwargs)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_the_benchmark_runs_on_a_dask_cluster_with_the_same_numbers(benchmarked, tmp_path, tiny):
+    """--scheduler's path (an in-process LocalCluster): the same leaderboard numbers as in-process."""
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        doc = bench_run.benchmark(tmp_path / "out", methods="B,C", controllers=[SKYHOOK], shipped=False,
+                                  scenarios_file=tiny, only=["tiny"], executor=client.get_executor(), progress=False)
+    mine = json.loads((benchmarked / "leaderboard.json").read_text())
+    assert [r["scores"] for r in doc["runs"]] == [r["scores"] for r in mine["runs"]]

@@ -66,6 +66,10 @@ def contenders(methods=METHODS, controllers=(), *, shipped: bool = True) -> list
     Python), each loaded; names distinct (ignoring case: they name files)."""
     if isinstance(methods, str):
         methods = [m.strip() for m in methods.split(",") if m.strip()]
+    if not isinstance(methods, (list, tuple)):
+        raise QcsimInputError("methods", methods, "method letters: a list, or text such as \"A,B,C,D\"")
+    if not isinstance(controllers, (list, tuple)):
+        raise QcsimInputError("controllers", controllers, "a list of factories or SPECs")
     for m in methods:
         if m not in METHODS:
             raise QcsimInputError("--method", m, "letters of " + ", ".join(METHODS) + ", comma-separated")
@@ -164,6 +168,8 @@ def _scenarios(scenarios_file, *, quick: bool, only) -> list:
     yours = load_scenarios(scenarios_file) if scenarios_file is not None else []
     if isinstance(only, str):
         only = [only]
+    if not isinstance(only, (list, tuple)) or not all(isinstance(o, str) for o in only):
+        raise QcsimInputError("only", only, "scenario or group names (a list of text)")
     return choose(merged(builtin, yours), quick=quick, only=list(only))
 
 

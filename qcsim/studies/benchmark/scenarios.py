@@ -25,6 +25,7 @@ built-in one's name.
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 import re
 
@@ -56,6 +57,8 @@ class Scenario:
 
 def load_scenarios(path=None, *, name: str = "--scenarios") -> list[Scenario]:
     """The scenarios of a file (default: the built-in one), every one checked."""
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise QcsimInputError(name, path, "the path of a scenario TOML file ([scenario.NAME] tables)")
     path = pathlib.Path(BUILTIN_FILE if path is None else path)
     if not path.is_file():
         raise QcsimInputError(name, str(path), "an existing scenario TOML file ([scenario.NAME] tables)")
