@@ -91,7 +91,7 @@ def pareto_figure(panels: dict, path=None, *, x_label: str, y_label: str, title:
     columns = min(n, 3)
     rows = math.ceil(n / columns)
     fig = new_figure(figsize=(4.6 * columns, 3.9 * rows + 0.6), layout="constrained")
-    fig.suptitle(title)
+    fig.suptitle(f"{title} (the Pareto front: outlined points, dashed)")
     names = sorted({c for panel in panels.values() for c in panel["points"]})
     styles = {c: style(c, i) for i, c in enumerate(names)}
     for k, (group, panel) in enumerate(panels.items()):

@@ -299,12 +299,20 @@ class _SumGroup:
         first = metrics[0]
         self.extra = values[first.name] if first.parameters and not self.elementwise else None
 
-    def add(self, rows, take, weights) -> None:
+    def add(self, rows, take, weights, everyone: bool = False) -> None:
+        """One tick's rows (N, columns) into the sums of the runs `take`; `everyone`: take is all
+        True (the common case: no mask, the same arithmetic)."""
         if self.elementwise:
-            self.total[take] += self.integrand(rows[take][:, self.index])
+            if everyone:
+                self.total += self.integrand(rows[:, self.index])
+            else:
+                self.total[take] += self.integrand(rows[take][:, self.index])
+            return
+        value = self.integrand(*rows[:, self.index].T, weights if self.extra is None else self.extra)
+        if everyone:
+            self.total += value
         else:
-            self.total[take] += self.integrand(*rows[:, self.index].T,
-                                               weights if self.extra is None else self.extra)[take]
+            self.total[take] += value[take]
 
     def values(self, k: int, count) -> dict:
         means = self.total[k] / count if self.elementwise else [self.total[k] / count] * len(self.metrics)
@@ -356,9 +364,12 @@ class RunningSums:
     def add(self, tick: int, rows, alive) -> None:
         """rows (N, columns) sampled at t = tick·Δt; alive (N,) bool."""
         take = alive & in_window(tick * self.dt, self.t0, self.t1)
+        everyone = bool(take.all())
         for group in self.groups:
-            group.add(rows, take, self.weights)
-        if self.peak_index:
+            group.add(rows, take, self.weights, everyone)
+        if everyone:
+            np.maximum(self.peaks, np.abs(rows[:, self.peak_index]), out=self.peaks)
+        elif take.any():
             self.peaks[take] = np.maximum(self.peaks[take], np.abs(rows[take][:, self.peak_index]))
         self.count[take] += 1
         self.acc[:, tick] = rows[:, self.acc_index]
