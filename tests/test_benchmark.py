@@ -56,6 +56,7 @@ def benchmarked(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # a benchmark of its own: a few seconds
 def test_the_benchmark_writes_what_the_issue_lists(benchmarked):
     names = {p.name for p in benchmarked.iterdir()}
     assert {"leaderboard.csv", "leaderboard.json", "leaderboard.md", "pareto_comfort_road_holding.png",
@@ -72,6 +73,7 @@ def test_the_benchmark_writes_what_the_issue_lists(benchmarked):
     assert "## Ranking rule" in md and "## Group tiny" in md and "## Divergences" in md
 
 
+@pytest.mark.slow  # a benchmark of its own: a few seconds
 def test_every_number_is_qcsim_run_configs_bit_for_bit(benchmarked, tmp_path, capsys):
     """Each settings file, run alone by `qcsim run --config`, gives the leaderboard's numbers exactly
     (the JSON's floats and the CSV's repr both)."""
@@ -241,6 +243,7 @@ def _fake_shipped(monkeypatch):
     monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
 
 
+@pytest.mark.slow  # a benchmark of its own: a few seconds
 def test_shipped_controllers_are_found_when_the_benchmark_runs(monkeypatch, tmp_path, tiny):
     _fake_shipped(monkeypatch)
     assert bench_run.shipped_controllers() == ["test_sky"]

@@ -48,7 +48,8 @@ def _tyre_force_amplitude(p: RigParameters, f_hz: float, amplitude_m: float, dof
     return abs(k2 * (x[1] - amplitude_m))
 
 
-@pytest.mark.parametrize("plant, duration_s, transient_s", [("3dof", 20.0, 12.0), ("2dof", 12.0, 8.0)])
+@pytest.mark.parametrize("plant, duration_s, transient_s", [
+    ("3dof", 20.0, 12.0), pytest.param("2dof", 12.0, 8.0, marks=pytest.mark.slow)])  # scipy's plant: 2 s
 def test_dynamic_tyre_load_ratio_of_a_pure_sine_on_the_linear_passive_rig(plant, duration_s, transient_s):
     """RMS of the tyre force's variation / (m1 + m2)g = |F|/√2 / ((m1 + m2)g), |F| from the linear
     model's tyre-deflection gain. 0.3 mm at 4 Hz keeps |z1 − z2| inside the gap (linear). Tolerance
