@@ -1,5 +1,5 @@
 """The `qcsim` command line: a thin dispatcher to the subcommands of qcsim.studies.commands (`run`,
-`reproduce`, `tune`, `sweep`, `frequency-response`, `identify`, `view`, `bench`; each brings its own
+`reproduce`, `tune`, `sweep`, `benchmark`, `frequency-response`, `identify`, `view`, `bench`; each brings its own
 flags and work).
 
 Bad input is one line on stderr naming the parameter, its value and what is allowed, exit 2.
