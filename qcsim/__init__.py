@@ -1,7 +1,8 @@
 """qcsim: the quarter-car active-suspension rig of Yoshimura et al., simulated in MuJoCo.
 
 The Python API (docs/python-api.md): `run`, `run_batch`, `sweep`, `reproduce` and `record`, their `Result`, and
-`config` to check settings; `qcsim.figures` draws the paper's figures as matplotlib figures;
+`config` to check settings; `linear_model` and `closed_loop_model`, python-control models
+(docs/linear-models.md); `qcsim.figures` draws the paper's figures as matplotlib figures;
 `import qcsim.gym` registers the Gymnasium environment "qcsim/QuarterCar-v0". A controller of your
 own is a factory (see `Controller`, `Measurement` and `PlantDescription`).
 
@@ -19,6 +20,7 @@ from qcsim._version import __version__
 
 # The API is loaded when first used, so that `qcsim.cli` starts (and takes Ctrl-C) at once.
 _NAMES = {"Result": "qcsim.api", "config": "qcsim.api", "record": "qcsim.api", "reproduce": "qcsim.api",
+          "linear_model": "qcsim.api", "closed_loop_model": "qcsim.api",
           "run": "qcsim.api", "run_batch": "qcsim.api", "sweep": "qcsim.api",
           "Controller": "qcsim.controllers.base", "Measurement": "qcsim.controllers.base",
           "PlantDescription": "qcsim.controllers.design_model", "QcsimInputError": "qcsim.errors",

@@ -92,6 +92,58 @@ def config(settings: SettingsLike = None, *, controller: ControllerLike = None) 
     return config_from(settings, method)
 
 
+def linear_model(settings: SettingsLike = None, dof: int = 3):
+    """The rig about its static equilibrium, bump springs inactive, as a continuous
+    `control.StateSpace` (python-control): dof=3 the linearisation of eq. 2-4 (the MuJoCo rig:
+    body, wheel and vibrator table), dof=2 eq. 5's model (the one the paper designs on).
+
+    Inputs w_m (the road, m) and u_N (the actuator force, N: +u on the body, −u on the wheel);
+    outputs acc_z1_m_per_s2, vel_z1_m_per_s, z1_m, vel_z2_m_per_s, z2_m, u_applied_N (the measured
+    signals, in the order of a plug-in's linear_form), susp_m (z1 − z2) and tire_m (the tyre
+    deflection of the trajectory), then the states not among them (dof=3: vel_w_prime_m_per_s,
+    w_prime_m); states named likewise. settings: as for `config` (the rig's parameters are used).
+
+    Examples:
+        >>> sys = qcsim.linear_model()
+        >>> control.dcgain(sys[["z1_m"], ["w_m"]])   # 1.0: the body follows a slow road
+    """
+    from qcsim.sim.linear import rig_state_space
+
+    return rig_state_space(config(settings).rig, _dof(dof))
+
+
+def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLike = None, dof: int = 3):
+    """The sampled, delayed closed loop of the settings' method as a discrete `control.StateSpace`
+    at dt = Δt (the control period), the model `qcsim frequency-response` and the stability report use.
+
+    The loop over one period: the rig (linear_model, dof) held over Δt (zero-order hold), the
+    pneumatic delay of l = d/Δt periods (eq. 23), and the controller: B, the LQ law (eq. 9) on the
+    predicted state (eq. 26/27) with the road observer (eq. 21-22; or the true road, observer =
+    "true"); D, its linear part: D's loop without its switching term (switch_gain_N = 0), i.e.
+    u = −(gᵀb)⁻¹ gᵀA x̂, the equivalent control of eq. 12 on the linear design model; C, the plant
+    alone held over Δt; a plug-in controller (`controller`, or a SPEC as the method) that declares
+    `linear_form()` (qcsim.controllers.base), its discrete controller. A (sliding mode) and a
+    plug-in without linear_form are not linear: QcsimInputError naming the method.
+
+    Input w_m, the road held over each period at its value at the sampling instant (the engine's
+    road moves within the period: `qcsim frequency-response` puts the sine's exact effect over
+    the period in place of this input column, the same M and C otherwise). Outputs as
+    linear_model's, sampled at the instants (z̈1 with the force applied from then on). Not
+    modelled: the force limit (never clipped), the bump springs, pole friction, the valve lag.
+    States: the plant's, then the controller's (B, D: w_star_m, the observer's ŵ*), then the l
+    forces in the delay line (u_pending_1_N oldest).
+    """
+    from qcsim.sim.linear import closed_loop_state_space
+
+    return closed_loop_state_space(config(settings, controller=controller), _dof(dof))
+
+
+def _dof(dof) -> int:
+    if isinstance(dof, bool) or dof not in (2, 3):
+        raise QcsimInputError("dof", dof, "2 (eq. 5's model, the one the paper designs on) or 3 (eq. 2-4, the rig)")
+    return int(dof)
+
+
 def _settings_list(settings_list, name: str) -> list:
     """A list (or tuple) of settings, each as `config` takes it: not one dict, path or text."""
     if not isinstance(settings_list, (list, tuple)):

@@ -12,7 +12,8 @@ Two sources:
     gain and phase fitted (least squares on sin and cos) over the last ENGINE_FIT_S of each run.
     For A and D (nonlinear laws) this is their describing-function response at that amplitude.
 The sliding modes have no linear model; D's linear part alone is not a loop that runs, so the
-model covers C and B.
+model covers C and B. The loops are qcsim.sim.linear's (qcsim.closed_loop_model), and for B the
+margins of the loop cut at the actuator's input (qcsim.sim.linear.margins) are reported beside.
 """
 
 from __future__ import annotations
@@ -20,8 +21,6 @@ from __future__ import annotations
 import numpy as np
 
 from qcsim.controllers.lq import zoh
-from qcsim.controllers.stability import closed_loop
-from qcsim.rig.equations import linear_3dof_matrices
 
 OUTPUTS = ("acc_z1", "susp", "tire")
 UNITS = {"acc_z1": "(m/s²)/m", "susp": "m/m", "tire": "m/m"}
@@ -37,55 +36,48 @@ CURVE_HZ = np.geomspace(0.5, 20.0, 240)  # the model's curves in figures
 
 
 def _sampled_loop(params, config):
-    """(A, b, Φ, b_w, M, applied_row) of the sampled loop of `config`'s method (B or C) on `params`."""
-    from qcsim.sim.design import plant_description, solve_design
+    """The sampled loop of `config`'s method (B or C) on the 3-DOF rig `params`
+    (qcsim.sim.linear.sampled_loop: the model of qcsim.closed_loop_model)."""
+    from qcsim.sim.linear import sampled_loop
 
-    A, b, C = linear_3dof_matrices(params)
-    b_w = np.zeros(len(A))
-    b_w[4] = params.K_support_N_per_m / params.m3_kg  # f_e = K·w on m3
-    dt = params.control_period_s
-    Phi, _ = zoh(A, b[:, None], dt)
-    n_p = len(A)
-    if config.method == "B":  # the loop with the road at zero; the road enters through E below
-        description = plant_description(params, config.control.design_weights)
-        g = solve_design(description, config.control.design).g
-        st = config.control.settings
-        M, applied_row = closed_loop(A, b, C, description, g, T=st.T, predictor=st.predictor, observer="on")
-    else:  # passive: the plant alone
-        M, applied_row = Phi, np.zeros(n_p)
-    return A, b, Phi, b_w, M, applied_row
+    return sampled_loop(config, 3, params)
 
 
 def spectral_radius(params, config) -> float:
     """The largest |eigenvalue| of the sampled loop's map over one period: below 1 the loop settles
     and its model response is the steady state; at or above 1 there is no steady state to show."""
-    return float(np.max(np.abs(np.linalg.eigvals(_sampled_loop(params, config)[4]))))
+    return _sampled_loop(params, config).spectral_radius
 
 
-def model_response(params, config, frequencies_hz) -> dict:
+def model_response(params, config, frequencies_hz, loop=None) -> dict:
     """{output: (n,) complex gain per metre of road} of the linear sampled loop of `config`'s method
     (B or C) on the 3-DOF rig `params` (module docstring). NaN if that loop is unstable
-    (spectral_radius >= 1): a linear solve would still give numbers, but no run settles to them."""
-    A, b, Phi, b_w, M, applied_row = _sampled_loop(params, config)
-    ratio = params.tire_deflection_ratio
+    (spectral_radius >= 1): a linear solve would still give numbers, but no run settles to them.
+    loop: that SampledLoop, if already built.
+
+    The loop's matrices are those of qcsim.closed_loop_model (M, and the outputs' C at the sampling
+    instants); only the road's column differs: the model's StateSpace holds w over each period,
+    while here the road is the sine itself, E(ω) its exact effect over one period."""
+    loop = _sampled_loop(params, config) if loop is None else loop
+    A, b_u, M = loop.A_p, loop.b_u, loop.M
     dt = params.control_period_s
     n_p = len(A)
     n = len(M)
-    if np.max(np.abs(np.linalg.eigvals(M))) >= 1.0:
+    if loop.spectral_radius >= 1.0:
         return {k: np.full(len(frequencies_hz), np.nan + 0j) for k in OUTPUTS}
+    Phi, _ = zoh(A, b_u[:, None], dt)
+    C, names = loop.outputs(params)
+    rows = {k: C[names.index(COLUMNS[k])] for k in OUTPUTS}
     result = {k: np.empty(len(frequencies_hz), dtype=complex) for k in OUTPUTS}
     for i, f in enumerate(frequencies_hz):
         jw = 2j * np.pi * f
         z_of = np.exp(jw * dt)
-        G = np.linalg.solve(jw * np.eye(n_p) - A, (z_of * np.eye(n_p) - Phi) @ b_w)
-        E = np.zeros(n, dtype=complex)
+        G = np.linalg.solve(jw * np.eye(n_p) - A, (z_of * np.eye(n_p) - Phi) @ loop.b_w)
+        E = loop.road.astype(complex)  # what the controller reads of w[k] itself (the true road's observer)
         E[:n_p] = G
         Z = np.linalg.solve(z_of * np.eye(n) - M, E)
-        x_p = Z[:n_p]
-        applied = applied_row @ Z
-        result["acc_z1"][i] = A[0] @ x_p + b[0] * applied
-        result["susp"][i] = x_p[1] - x_p[3]
-        result["tire"][i] = ratio * (x_p[3] - x_p[5])
+        for k in OUTPUTS:
+            result[k][i] = rows[k] @ Z
     return result
 
 
