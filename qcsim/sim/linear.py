@@ -34,6 +34,20 @@ INPUTS = ("w_m", "u_N")
 LINEAR_METHODS = "B, C, D (its linear part) or a plug-in controller with linear_form()"
 
 
+def foh_columns(A, b, dt: float):
+    """(Γ0, Γ1) of the exact first-order hold: with u varying linearly from u_k to u_k+1 over dt,
+    x_k+1 = e^{A dt} x_k + Γ0 u_k + Γ1 u_k+1, Γ1 = (1/dt)∫₀^dt e^{Aτ}(dt − τ) dτ b and Γ0 + Γ1 the
+    zero-order hold's ∫₀^dt e^{Aτ} dτ b (one block matrix exponential)."""
+    import scipy.linalg
+
+    n = len(A)
+    block = np.zeros((n + 2, n + 2))
+    block[:n, :n], block[:n, n], block[n, n + 1] = A * dt, np.asarray(b, dtype=float) * dt, 1.0
+    e = scipy.linalg.expm(block)
+    held, ramp = e[:n, n], e[:n, n + 1]  # ∫ e^{Aτ} dτ b and ∫ e^{A(dt−s)} (s/dt) ds b
+    return held - ramp, ramp
+
+
 def _check_dof(dof) -> int:
     if isinstance(dof, bool) or dof not in (2, 3):
         raise QcsimInputError("dof", dof, "2 (eq. 5's model, the one the paper designs on) or 3 (eq. 2-4, the rig)")
@@ -88,6 +102,8 @@ class SampledLoop:
     Attributes: method (its letter or SPEC), dof, dt_s; A_p, b_w, b_u (the continuous plant);
     M, road, applied; states (names of z); broken: (A, B, C, D) of the loop cut at the actuator's
     input (from the force entering the delay line to the controller's command), None for C.
+    road_now, road_next: the road taken as linear between the sampling instants (first-order
+    hold), z[k+1] = M z[k] + road_now w[k] + road_next w[k+1] (road_next on the plant's rows only).
     """
 
     method: str
@@ -101,6 +117,19 @@ class SampledLoop:
     applied: np.ndarray
     states: tuple[str, ...]
     broken: tuple | None
+
+    @property
+    def road_now(self) -> np.ndarray:
+        g0, _ = foh_columns(self.A_p, self.b_w, self.dt_s)
+        out = self.road.copy()
+        out[:self.n_plant] = g0  # the controller's rows (the true road's reading) stay as held
+        return out
+
+    @property
+    def road_next(self) -> np.ndarray:
+        out = np.zeros(len(self.M))
+        out[:self.n_plant] = foh_columns(self.A_p, self.b_w, self.dt_s)[1]
+        return out
 
     @property
     def n_plant(self) -> int:
@@ -133,13 +162,12 @@ def linear_form_of(controller, who: str):
     try:
         Ac, Bc, Cc, Dc = (np.asarray(m, dtype=float) for m in form())
         n = Ac.shape[0] if Ac.ndim == 2 else -1
-        ok = (Ac.shape == (n, n) and Bc.reshape(n, -1).shape == (n, 6) and Cc.reshape(-1, n).shape == (1, n)
-              and Dc.reshape(-1).shape == (6,))
+        ok = Ac.shape == (n, n) and Bc.shape == (n, 6) and Cc.shape == (1, n) and Dc.shape == (1, 6)
     except (TypeError, ValueError):
         ok = False
     if not ok or not all(np.all(np.isfinite(m)) for m in (Ac, Bc, Cc, Dc)):
         raise QcsimInputError("controller", who, allowed)
-    return Ac, Bc.reshape(n, 6), Cc.reshape(1, n), Dc.reshape(1, 6)
+    return Ac, Bc, Cc, Dc
 
 
 def sampled_loop(config, dof: int = 3, params=None) -> SampledLoop:
@@ -191,15 +219,21 @@ def sampled_loop(config, dof: int = 3, params=None) -> SampledLoop:
 
 
 def closed_loop_state_space(config, dof: int = 3):
-    """`sampled_loop(config, dof)` as a discrete `control.StateSpace` at dt = Δt: input w_m, the road
-    held over each period (its value at the sampling instant); outputs OUTPUTS then the plant
-    states not among them, sampled at the instants (SampledLoop.outputs)."""
+    """`sampled_loop(config, dof)` as a discrete `control.StateSpace` at dt = Δt, input w_m: the road
+    as sampled at the instants, w[k] = w(kΔt), taken as linear in between (a first-order hold, as
+    python-control's c2d(..., "foh") takes an input): exact for a road linear over each period, and
+    for a sine within (ωΔt)²/12 of the engine's response (a held road would lag it by ωΔt/2).
+    Written in c2d's form: the state ζ[k] = z[k] − road_next·w[k] (the plant's states less the
+    hold's share of the next sample; z itself where w[k] = 0), so x[k+1] = M ζ[k] + (M road_next +
+    road_now) w[k], y[k] = C ζ[k] + C road_next w[k]. Outputs OUTPUTS then the plant states not
+    among them, sampled at the instants (SampledLoop.outputs)."""
     import control
 
     loop = sampled_loop(config, dof)
     C, names = loop.outputs(config.rig)
-    return control.ss(loop.M, loop.road[:, None], C, np.zeros((len(names), 1)), loop.dt_s, inputs=["w_m"],
-                      outputs=names, states=list(loop.states), name=f"qcsim_loop_{loop.method}")
+    nxt = loop.road_next
+    return control.ss(loop.M, (loop.M @ nxt + loop.road_now)[:, None], C, (C @ nxt)[:, None], loop.dt_s,
+                      inputs=["w_m"], outputs=names, states=list(loop.states), name=f"qcsim_loop_{loop.method}")
 
 
 def loop_transfer(loop: SampledLoop):
@@ -214,22 +248,64 @@ def loop_transfer(loop: SampledLoop):
     return control.ss(A, B, -C, -D, loop.dt_s, inputs=["v_N"], outputs=["minus_u_N"], name=f"loop_{loop.method}")
 
 
-def margins(loop: SampledLoop) -> dict:
-    """Gain and phase margins of `loop_transfer` (control.stability_margins on the discrete loop):
-    {"gain_margin", "gain_margin_dB", "phase_margin_deg", "gain_crossover_hz", "phase_crossover_hz"},
-    a margin None where it is not defined (no crossing) and the whole None for C (no loop)."""
+def margins(loop: SampledLoop, grid_points: int = 4000) -> dict | None:
+    """Gain and phase margins of `loop_transfer` L (the loop cut at the actuator's input), from
+    0 Hz up to the Nyquist frequency: {"gain_margin", "gain_margin_dB", "phase_margin_deg",
+    "phase_crossover_hz", "gain_crossover_hz"}, None for C (no loop), a margin None where L has no
+    such crossing. As python-control's control.stability_margins defines and chooses them: the
+    gain margin −1/L at the phase crossovers (L real and negative), the smallest; the phase margin
+    180° + ∠L in (−180°, 180°] at the gain crossovers (|L| = 1), the one of least magnitude (a
+    negative one means a phase lead of that much would reach −1; a conditionally stable loop can
+    have one).
+
+    The crossings: control.stability_margins's (its polynomial method) and the sign changes of a
+    scan of `grid_points` frequencies, each solved on L(e^{jωΔt}) itself (brentq). Why not
+    python-control's numbers alone: on this loop of 11 states with poles from z = 0 (the delay)
+    to near z = 1 its polynomial roots are inexact, and some are none (B's default loop: a "gain
+    crossover" at 45.6 Hz where |L| = 0.49); its frequency-response method misses the crossing at
+    exactly 0 Hz that sets B's gain margin."""
     import control
+    from scipy.optimize import brentq
 
     L = loop_transfer(loop)
     if L is None:
         return None
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(L)
+    A, B, C, D = (np.asarray(m) for m in (L.A, L.B, L.C, L.D))
+    dt, nyquist = loop.dt_s, np.pi / loop.dt_s
+    eye = np.eye(len(A))
 
-    def hertz(w, defined):
-        return float(w) / (2 * np.pi) if defined and np.isfinite(w) else None
+    def response(w):
+        z = np.exp(1j * np.atleast_1d(w) * dt)
+        x = np.linalg.solve(z[:, None, None] * eye - A, np.broadcast_to(B, (len(z), *B.shape)))
+        return (C @ x)[:, 0, 0] + D[0, 0]
 
-    has_gm, has_pm = bool(np.isfinite(gm) and gm > 0), bool(np.isfinite(pm))
-    return {"gain_margin": float(gm) if has_gm else None,
-            "gain_margin_dB": float(20 * np.log10(gm)) if has_gm else None,
-            "phase_margin_deg": float(pm) if has_pm else None,
-            "phase_crossover_hz": hertz(wpc, has_gm), "gain_crossover_hz": hertz(wgc, has_pm)}
+    def gain_minus_one(w):
+        return float(np.abs(response(w)[0]) - 1)
+
+    def imaginary(w):
+        return float(response(w)[0].imag)
+
+    grid = np.linspace(0.0, nyquist, grid_points + 1)
+    _, _, _, wpc, wgc, _ = (np.atleast_1d(v) for v in control.stability_margins(L, returnall=True))
+    step = grid[1]
+    found = {"gain": set(), "phase": set()}
+    for kind, f, seeds in (("gain", gain_minus_one, wgc), ("phase", imaginary, wpc)):
+        values = np.abs(response(grid)) - 1 if kind == "gain" else response(grid).imag
+        brackets = [(grid[i], grid[i + 1]) for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)]
+        brackets += [(max(w - step / 50, 0.0), min(w + step / 50, nyquist)) for w in seeds if 0 <= w <= nyquist]
+        for lo, hi in brackets:
+            if f(lo) * f(hi) < 0:
+                found[kind].add(round(brentq(f, lo, hi, xtol=1e-12), 9))
+            elif f(lo) == 0:
+                found[kind].add(lo)
+        if kind == "phase" and values[0] == 0:  # L is real at 0 Hz (and at the Nyquist frequency)
+            found[kind].add(0.0)
+    gains = {w: float(-1 / response(w)[0].real) for w in found["phase"] if response(w)[0].real < 0}
+    phases = {w: float((np.degrees(np.angle(response(w)[0])) + 360) % 360 - 180) for w in found["gain"]}
+    gm_at = min(gains, key=gains.get) if gains else None
+    pm_at = min(phases, key=lambda w: abs(phases[w])) if phases else None
+    return {"gain_margin": None if gm_at is None else gains[gm_at],
+            "gain_margin_dB": None if gm_at is None else float(20 * np.log10(gains[gm_at])),
+            "phase_margin_deg": None if pm_at is None else phases[pm_at],
+            "phase_crossover_hz": None if gm_at is None else gm_at / (2 * np.pi),
+            "gain_crossover_hz": None if pm_at is None else pm_at / (2 * np.pi)}

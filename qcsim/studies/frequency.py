@@ -166,7 +166,8 @@ def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITU
 
 def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_HZ,
                        amplitude_m: float = ENGINE_AMPLITUDE_M, nthread: int = 2,
-                       engine_duration_s: float | None = None, engine_fit_s: float | None = None) -> dict:
+                       engine_duration_s: float | None = None, engine_fit_s: float | None = None,
+                       progress=None) -> dict:
     """{"frequencies_hz", "engine": {label: {output: gains}}, "model": {label: ...}, "diverged":
     {label: engine_divergences}, "unstable_model": {label: spectral radius}} for `methods` (letters
     or controller SPECs): every method × frequency one rig of one batch. `frequencies_hz` are
@@ -174,8 +175,14 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
 
     engine_duration_s, engine_fit_s: each stepped sine's length and the seconds at its end its gains
     are fitted over (engine_configs; checked as a run's duration_s and transient_s are). None:
-    ENGINE_DURATION_S and ENGINE_FIT_S (the command line's --sine-duration and --fit-window)."""
+    ENGINE_DURATION_S and ENGINE_FIT_S (the command line's --sine-duration and --fit-window).
+
+    progress: a tqdm bar advanced by one per stepped sine; with one the methods run one batch each
+    (the same bits: a batch's rigs are its single runs), so that the bar moves as each ends.
+    doc["margins"]: {label: qcsim.sim.linear.margins} of each modelled method's loop cut at the
+    actuator's input (None for C: no loop)."""
     from qcsim.sim.batch import run_batch
+    from qcsim.sim.linear import margins
 
     sines = {"duration_s": ENGINE_DURATION_S if engine_duration_s is None else engine_duration_s,
              "fit_s": ENGINE_FIT_S if engine_fit_s is None else engine_fit_s}
@@ -188,20 +195,27 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
         mine = engine_configs(tables, frequencies_hz, amplitude_m, **sines)
         configs += mine
         owners.append((mine[0].label, mine[0]))
-    results = run_batch(configs, nthread=nthread)
     n = len(frequencies_hz)
+    if progress is None:
+        results = run_batch(configs, nthread=nthread)
+    else:
+        results = []
+        for j in range(len(owners)):
+            results += run_batch(configs[j * n:(j + 1) * n], nthread=nthread)
+            progress.update(n)
     doc = {"frequencies_hz": list(map(float, frequencies_hz)), "amplitude_m": amplitude_m, "engine": {}, "model": {},
-           "curves": {}, "diverged": {}, "unstable_model": {}}
+           "curves": {}, "diverged": {}, "unstable_model": {}, "margins": {}}
     for j, (label, config) in enumerate(owners):
         mine = results[j * n:(j + 1) * n]
         doc["engine"][label] = engine_response(mine, frequencies_hz, amplitude_m)
         doc["diverged"][label] = engine_divergences(mine, frequencies_hz)
         if config.method in MODEL_METHODS:
-            radius = spectral_radius(config.rig, config)
-            if radius >= 1.0:
-                doc["unstable_model"][label] = radius
-            doc["model"][label] = model_response(config.rig, config, frequencies_hz)
-            doc["curves"][label] = model_response(config.rig, config, CURVE_HZ)
+            loop = _sampled_loop(config.rig, config)
+            if loop.spectral_radius >= 1.0:
+                doc["unstable_model"][label] = loop.spectral_radius
+            doc["model"][label] = model_response(config.rig, config, frequencies_hz, loop)
+            doc["curves"][label] = model_response(config.rig, config, CURVE_HZ, loop)
+            doc["margins"][label] = margins(loop)
     return doc
 
 
@@ -225,6 +239,7 @@ def agreement(doc: dict) -> dict:
 def model_curves(configs) -> dict:
     """A document with the model's curves only (no runs), for configs of methods B and C."""
     return {"frequencies_hz": [], "amplitude_m": None, "engine": {}, "model": {}, "diverged": {}, "unstable_model": {},
+            "margins": {},
             "curves": {c.label: model_response(c.rig, c, CURVE_HZ) for c in configs if c.method in MODEL_METHODS}}
 
 
@@ -270,31 +285,55 @@ def write_outputs(folder, doc: dict, figure: str = "frequency_response.png") -> 
     plot(doc, folder / figure)
 
 
+def _phase_deg(h) -> np.ndarray:
+    """Phase in degrees, unwrapped along frequency (NaN kept where there is no number)."""
+    h = np.asarray(h)
+    out = np.full(len(h), np.nan)
+    ok = np.isfinite(h)
+    if ok.any():
+        out[ok] = np.degrees(np.unwrap(np.angle(h[ok])))
+    return out
+
+
 def plot(doc: dict, path=None):
-    """Gain per metre of road against frequency, one panel per output; model lines, engine markers."""
+    """Gain per metre of road (top row) and phase against the road (bottom row) against frequency,
+    one column per output; model lines, engine markers. The engine's phases are unwrapped onto the
+    model's branch where there is one (the same angle, shifted by whole turns)."""
     import pathlib
 
     from qcsim.outputs.figures import _styles, new_figure
 
     f = np.array(doc["frequencies_hz"])
     styles = _styles(list(dict.fromkeys([*doc["engine"], *doc["curves"]])))
-    fig = new_figure(figsize=(13, 3.8))
-    axes = fig.subplots(1, len(OUTPUTS))
+    fig = new_figure(figsize=(13, 6.4))
+    axes = fig.subplots(2, len(OUTPUTS), sharex="col")
     unstable, diverged = doc.get("unstable_model", {}), doc.get("diverged", {})
-    for ax, y in zip(axes, OUTPUTS, strict=True):
+    for ax, ph, y in zip(axes[0], axes[1], OUTPUTS, strict=True):
         for m, st in styles.items():
+            curve = None
             if m in doc["curves"]:
                 note = f": unstable loop, spectral radius {unstable[m]:.4g}" if m in unstable else ""
                 ax.loglog(CURVE_HZ, np.abs(doc["curves"][m][y]), "-", color=st["color"], lw=1.2,
                           label=f"{st['label']} (model{note})")
+                curve = _phase_deg(doc["curves"][m][y])
+                ph.semilogx(CURVE_HZ, curve, "-", color=st["color"], lw=1.2)
             if m in doc["engine"]:
                 lost = ", ".join(f"{d['frequency_hz']:g}" for d in diverged.get(m, []))
                 note = f"; diverged at {lost} Hz" if lost else ""
-                ax.loglog(f, np.abs(doc["engine"][m][y]), "o", color=st["color"], ms=3.5,
-                          label=f"{st['label']} (engine{note})")
-        ax.set(title=f"road → {y}", xlabel="frequency [Hz]", ylabel=f"gain [{UNITS[y]}]")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+                h = doc["engine"][m][y]
+                ax.loglog(f, np.abs(h), "o", color=st["color"], ms=3.5, label=f"{st['label']} (engine{note})")
+                phase = np.degrees(np.angle(h))
+                if curve is not None and np.isfinite(curve).any():  # onto the model's branch
+                    ref = np.interp(f, CURVE_HZ, curve)
+                    phase = phase + 360.0 * np.round((ref - phase) / 360.0)
+                else:
+                    phase = _phase_deg(h)
+                ph.semilogx(f, phase, "o", color=st["color"], ms=3.5)
+        ax.set(title=f"road → {y}", ylabel=f"gain [{UNITS[y]}]")
+        ph.set(xlabel="frequency [Hz]", ylabel="phase [°]")
+        for a in (ax, ph):
+            a.grid(True, which="both", alpha=0.3)
+    axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     engine = f", road amplitude {1e3 * doc['amplitude_m']:g} mm (engine)" if doc["engine"] else ""
     fig.suptitle(f"Transmissibility: the sampled, delayed linear loop (model){engine}")
     fig.tight_layout()
@@ -306,7 +345,10 @@ def plot(doc: dict, path=None):
 
 def as_document(doc: dict) -> dict:
     """frequency_response.json: gains and phases (degrees) as numbers, NaN as null; `diverged`:
-    {method: [{frequency_hz, diverged_at_s, reason}]}, `unstable_model`: {method: spectral radius}."""
+    {method: [{frequency_hz, diverged_at_s, reason}]}, `unstable_model`: {method: spectral radius},
+    `margins`: {method: gain and phase margins of the loop cut at the actuator's input, or null}
+    (qcsim.sim.linear.margins: gain_margin, gain_margin_dB, phase_margin_deg, phase_crossover_hz,
+    gain_crossover_hz; null where a margin is not defined)."""
     def parts(h):
         return {"gain": [None if not np.isfinite(v) else float(abs(v)) for v in h],
                 "phase_deg": [None if not np.isfinite(v) else float(np.degrees(np.angle(v))) for v in h]}
@@ -314,4 +356,5 @@ def as_document(doc: dict) -> dict:
     return {"frequencies_hz": doc["frequencies_hz"], "amplitude_m": doc["amplitude_m"],
             **{source: {m: {y: parts(h) for y, h in outputs.items()} for m, outputs in doc[source].items()}
                for source in ("engine", "model")},
-            "diverged": doc.get("diverged", {}), "unstable_model": doc.get("unstable_model", {})}
+            "diverged": doc.get("diverged", {}), "unstable_model": doc.get("unstable_model", {}),
+            "margins": doc.get("margins", {})}

@@ -55,8 +55,13 @@ def run(args) -> int:
     if args.frequencies is not None:  # given, even empty: '' is a mistake, not "the defaults"
         freqs = frequency.parse_frequencies(args.frequencies, 0.5 / configs[0].rig.control_period_s)
     out = check_output_dir(args.out, command="frequency-response", names=names)
-    doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs,
-                                       engine_duration_s=sines["duration_s"], engine_fit_s=sines["fit_s"])
+    from tqdm import tqdm
+
+    with tqdm(total=len(methods) * len(freqs), desc="frequency-response", unit="sine",
+              disable=not sys.stderr.isatty(), leave=False) as bar:
+        doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude,
+                                           frequencies_hz=freqs, engine_duration_s=sines["duration_s"],
+                                           engine_fit_s=sines["fit_s"], progress=bar)
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
         frequency.write_outputs(tmp, doc)
     at = int(np.argmin(np.abs(np.array(freqs) - 4.0)))
@@ -74,6 +79,14 @@ def run(args) -> int:
         print(f"{label}: engine against model, worst over outputs and frequencies: gain "
               f"{100 * max(v['gain_rel'] for v in outputs.values()):.2g} %, phase "
               f"{max(v['phase_deg'] for v in outputs.values()):.2g}°")
+    for label, m in doc["margins"].items():
+        if m is not None:
+            print(f"{label}: loop cut at the actuator's input: " + "; ".join(filter(None, (
+                m["gain_margin"] is not None and f"gain margin {m['gain_margin']:.4g} ({m['gain_margin_dB']:.3g} dB) "
+                                                f"at {m['phase_crossover_hz']:.4g} Hz",
+                m["phase_margin_deg"] is not None and f"phase margin {m['phase_margin_deg']:.4g}° "
+                                                      f"at {m['gain_crossover_hz']:.4g} Hz")))
+                  or "no margin defined (no crossing)")
     print(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
     for label, runs in doc["diverged"].items():
         if runs:
