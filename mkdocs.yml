@@ -22,6 +22,7 @@ nav:
   - Using it:
       - The command line: cli.md
       - The Python API: python-api.md
+      - Linear models (python-control): linear-models.md
       - Gymnasium: gym.md
       - Your own controller, roads and metrics: extending.md
       - File formats: formats.md

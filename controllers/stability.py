@@ -6,6 +6,12 @@ transition matrix is built column by column from one tick of the loop applied to
 the loop is stable iff its spectral radius is < 1. The plant is any linear model
 ẋ_p = A_p x_p + b_p u with the measured x1 = [ż1, z1, ż2, z2] = C x_p and the road at zero:
 the reduced model (eq. 7 without w) or the 3-DOF linearisation of eq. 2-4.
+
+`closed_loop` is the one builder of B's loop (qcsim.sim.linear's closed_loop_model, qcsim
+frequency-response and the stability report all take it from here); `linear_controller_loop`
+closes the same plant and delay line through a linear discrete controller (a plug-in's
+linear_form); both, and `lq_loop_broken_at_actuator`, can also give the loop cut at the
+actuator's input, whose margins qcsim.sim.linear computes.
 """
 
 from __future__ import annotations

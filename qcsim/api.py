@@ -112,7 +112,8 @@ def linear_model(settings: SettingsLike = None, dof: int = 3):
     return rig_state_space(config(settings).rig, _dof(dof))
 
 
-def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLike = None, dof: int = 3):
+def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLike = None, dof: int = 3,
+                      cut: bool = False):
     """The sampled, delayed closed loop of the settings' method as a discrete `control.StateSpace`
     at dt = Δt (the control period), the model `qcsim frequency-response` and the stability report use.
 
@@ -132,10 +133,23 @@ def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLi
     modelled: the force limit (never clipped), the bump springs, pole friction, the valve lag.
     States: the plant's, then the controller's (B, D: w_star_m, the observer's ŵ*), then the l
     forces in the delay line (u_pending_1_N oldest).
-    """
-    from qcsim.sim.linear import closed_loop_state_space
 
-    return closed_loop_state_space(config(settings, controller=controller), _dof(dof))
+    cut=True: instead, the loop cut at the actuator's input, road at zero: L from the force v_N
+    entering the delay line to minus_u_N, minus the controller's command (so that the loop is L's
+    negative feedback, python-control's convention for margins); the margins `qcsim
+    frequency-response` reports are L's. C has no loop to cut (QcsimInputError).
+    """
+    from qcsim.sim.linear import closed_loop_state_space, loop_transfer, sampled_loop
+
+    _require_flag("cut", cut)
+    run_config = config(settings, controller=controller)
+    if not cut:
+        return closed_loop_state_space(run_config, _dof(dof))
+    loop = loop_transfer(sampled_loop(run_config, _dof(dof)))
+    if loop is None:
+        raise QcsimInputError("run.method", run_config.method, "a method with a controller to cut the loop of "
+                                                               "(B, D or a linear plug-in; C has none)")
+    return loop
 
 
 def _dof(dof) -> int:

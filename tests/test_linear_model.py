@@ -258,10 +258,12 @@ def test_margins_are_where_the_loop_turns_unstable():
     assert (180 + np.degrees(np.angle(h)) + 180) % 360 - 180 == pytest.approx(m["phase_margin_deg"], abs=1e-4)
     # every crossing of a dense scan up to the Nyquist frequency: none with a smaller margin
     f = np.linspace(0.0, 0.5 / loop.dt_s, 4001)[:-1]
-    H = np.array([complex(L(z)) for z in np.exp(2j * np.pi * f * loop.dt_s)])
+    z = np.exp(2j * np.pi * f * loop.dt_s)
+    H = control.frd(L, 2 * np.pi * f).frdata[0, 0]  # python-control's own evaluation of L(e^{jωΔt})
+    assert H[[0, 1000]] == pytest.approx([complex(L(z[0])), complex(L(z[1000]))], rel=1e-9)
     crossing = np.flatnonzero(np.diff(np.sign(np.abs(H) - 1)))
     pm = (180 + np.degrees(np.angle(H[crossing])) + 180) % 360 - 180
-    assert len(crossing) >= 1 and np.min(np.abs(pm)) > abs(m["phase_margin_deg"]) - 0.5
+    assert len(crossing) >= 1 and np.min(np.abs(pm)) > abs(m["phase_margin_deg"]) - 1.0  # the scan's 0.0125 Hz
     real_negative = np.flatnonzero((np.diff(np.sign(H.imag)) != 0) & (H.real[:-1] < 0))
     assert np.all(-1 / H.real[real_negative] > m["gain_margin"] * 0.999)
     assert linear.margins(linear.sampled_loop(qcsim.config({"run": {"method": "C"}}))) is None
@@ -304,3 +306,50 @@ def test_frequency_response_model_is_the_closed_loop_models_with_the_exact_sine(
         for y in frequency.OUTPUTS:
             mine = complex(sys[[frequency.COLUMNS[y]], ["w_m"]](np.exp(2j * np.pi * f * dt)))
             assert abs(model[y][i] / mine - 1) < 1.2 * (2 * np.pi * f * dt) ** 2 / 12, (f, y)
+
+
+@pytest.mark.slow
+def test_frequency_response_reports_margins_phase_and_progress():
+    """One short stepped sine of B and C: the document carries B's margins (C has no loop), the JSON
+    too, the figure a phase row, and the progress bar counts every stepped sine."""
+    import json
+
+    from qcsim.sim import linear
+
+    class Bar:
+        n = 0
+
+        def update(self, k):
+            self.n += k
+
+    bar = Bar()
+    doc = frequency.frequency_response(["B", "C"], frequencies_hz=(4.0,), engine_duration_s=3.0, engine_fit_s=1.0,
+                                       progress=bar)
+    assert bar.n == 2
+    expected = linear.margins(linear.sampled_loop(qcsim.config({"run": {"method": "B"}})))
+    assert doc["margins"] == {"B": expected, "C": None} and expected["gain_margin"] > 1
+    written = json.loads(json.dumps(frequency.as_document(doc)))
+    assert written["margins"]["B"] == pytest.approx(expected) and written["margins"]["C"] is None
+    fig = frequency.plot(doc)
+    phases = [ax for ax in fig.axes if ax.get_ylabel() == "phase [°]"]
+    assert len(phases) == len(frequency.OUTPUTS) and all(len(ax.lines) == 4 for ax in phases)
+
+
+@pytest.mark.parametrize("method, controller", [("B", {}), ("D", {"switch_gain_N": 0.0})])
+def test_closed_loop_model_against_the_engine(method, controller):
+    """B's loop, and D's linear part (D run with switch_gain_N = 0), simulated from the model with
+    the road as sampled against the engine's run on a 0.1 mm, 1.5 Hz sine below the bump gap: the
+    model's road is linear between the samples, the engine's moves every physics step, which costs
+    (ωΔt)²/12 = 7e-4 on the sine and more on its fade-in's transient; measured ≤ 0.35 % of the
+    peak, 1 % asked."""
+    settings = {"run": {"method": method, "duration_s": 4.0, "transient_s": 1.0}, "controller": controller,
+                "road": {"kind": "sine", "amplitude_m": 1e-4, "frequency_hz": 1.5}}
+    config = qcsim.config(settings)
+    run = qcsim.run(settings)
+    loop = qcsim.closed_loop_model(config)
+    t = run.trajectory["time_s"]
+    model = control.forced_response(loop, T=t, U=config.make_road()(t)).outputs
+    assert np.max(np.abs(run.trajectory["susp_m"])) < config.rig.a_m
+    for name in ("acc_z1_m_per_s2", "z1_m", "susp_m", "tire_m", "u_applied_N"):
+        engine = run.trajectory[name]
+        assert np.max(np.abs(model[loop.output_labels.index(name)] - engine)) < 0.01 * np.max(np.abs(engine)), name

@@ -63,7 +63,8 @@ def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=
     """Closed-loop spectral radius of the sampled, delayed LQ loop (with the configured observer
     and predictor) on the reduced model and on the 3-DOF linearisation (`loops`), for both designs
     (`variants`; a study that needs one asks for that one only). `designs`: {variant: LQDesign}
-    already solved for these parameters (each is solved once)."""
+    already solved for these parameters (each is solved once). The 3-DOF loop is the one of
+    qcsim.closed_loop_model (both built by qcsim.controllers.stability.closed_loop)."""
     description = plant_description(params, control.design_weights)
     st = control.settings
     report = {"design_r": control.design_r, "observer": st.observer, "predictor": st.predictor}

@@ -248,7 +248,7 @@ def loop_transfer(loop: SampledLoop):
     return control.ss(A, B, -C, -D, loop.dt_s, inputs=["v_N"], outputs=["minus_u_N"], name=f"loop_{loop.method}")
 
 
-def margins(loop: SampledLoop, grid_points: int = 4000) -> dict | None:
+def margins(loop: SampledLoop, grid_points: int = 2000) -> dict | None:
     """Gain and phase margins of `loop_transfer` L (the loop cut at the actuator's input), from
     0 Hz up to the Nyquist frequency: {"gain_margin", "gain_margin_dB", "phase_margin_deg",
     "phase_crossover_hz", "gain_crossover_hz"}, None for C (no loop), a margin None where L has no
