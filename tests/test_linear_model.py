@@ -353,3 +353,21 @@ def test_closed_loop_model_against_the_engine(method, controller):
     for name in ("acc_z1_m_per_s2", "z1_m", "susp_m", "tire_m", "u_applied_N"):
         engine = run.trajectory[name]
         assert np.max(np.abs(model[loop.output_labels.index(name)] - engine)) < 0.01 * np.max(np.abs(engine)), name
+
+
+def test_frequency_response_models_a_linear_plug_in():
+    """A plug-in with linear_form has frequency-response's model (its closed loop's response to the
+    exact sine) and margins; one without has neither, as A and D."""
+    from qcsim.sim import linear
+
+    spec = "test_linear_model:LowPassSkyhook"
+    config = qcsim.config({"run": {"method": spec}})
+    assert frequency._model_loop(config) is not None
+    assert frequency._model_loop(qcsim.config({"run": {"method": "test_linear_model:NotLinear"}})) is None
+    assert frequency._model_loop(qcsim.config({"run": {"method": "D"}})) is None
+    loop = linear.sampled_loop(config)
+    model = frequency.model_response(config.rig, config, [2.0, 8.0], loop)
+    sys = qcsim.closed_loop_model(config)
+    held = complex(sys[["susp_m"], ["w_m"]](np.exp(2j * np.pi * 2.0 * config.rig.control_period_s)))
+    assert abs(model["susp"][0] / held - 1) < 1.2 * (2 * np.pi * 2.0 * config.rig.control_period_s) ** 2 / 12
+    assert linear.margins(loop)["gain_margin"] > 1

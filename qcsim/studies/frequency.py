@@ -11,9 +11,10 @@ Two sources:
   * engine: stepped sines on the MuJoCo rig, every frequency and method one rig of one batch, the
     gain and phase fitted (least squares on sin and cos) over the last ENGINE_FIT_S of each run.
     For A and D (nonlinear laws) this is their describing-function response at that amplitude.
-The sliding modes have no linear model; D's linear part alone is not a loop that runs, so the
-model covers C and B. The loops are qcsim.sim.linear's (qcsim.closed_loop_model), and for B the
-margins of the loop cut at the actuator's input (qcsim.sim.linear.margins) are reported beside.
+The sliding modes have no linear model; D's linear part (qcsim.closed_loop_model has it) is not the
+loop D runs, so the model covers C, B and any plug-in controller that declares linear_form(). The loops are
+qcsim.sim.linear's (qcsim.closed_loop_model), and the margins of each loop cut at the actuator's
+input (qcsim.sim.linear.margins) are reported beside.
 """
 
 from __future__ import annotations
@@ -41,6 +42,25 @@ def _sampled_loop(params, config):
     from qcsim.sim.linear import sampled_loop
 
     return sampled_loop(config, 3, params)
+
+
+def _model_loop(config):
+    """The sampled loop frequency-response models `config`'s method with: B and C (MODEL_METHODS),
+    and a plug-in controller that declares linear_form(); None for the others (A and D switch, a
+    plug-in without linear_form)."""
+    from qcsim.controllers.methods import METHODS
+    from qcsim.errors import QcsimInputError
+
+    if config.method in MODEL_METHODS:
+        return _sampled_loop(config.rig, config)
+    if config.method in METHODS:
+        return None
+    try:
+        return _sampled_loop(config.rig, config)
+    except QcsimInputError as e:
+        if "a linear method" in str(e):  # no linear_form: no model, as for A and D
+            return None
+        raise
 
 
 def spectral_radius(params, config) -> float:
@@ -209,8 +229,8 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
         mine = results[j * n:(j + 1) * n]
         doc["engine"][label] = engine_response(mine, frequencies_hz, amplitude_m)
         doc["diverged"][label] = engine_divergences(mine, frequencies_hz)
-        if config.method in MODEL_METHODS:
-            loop = _sampled_loop(config.rig, config)
+        loop = _model_loop(config)
+        if loop is not None:
             if loop.spectral_radius >= 1.0:
                 doc["unstable_model"][label] = loop.spectral_radius
             doc["model"][label] = model_response(config.rig, config, frequencies_hz, loop)
