@@ -153,9 +153,9 @@ def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLi
 
 
 def _dof(dof) -> int:
-    if isinstance(dof, bool) or dof not in (2, 3):
-        raise QcsimInputError("dof", dof, "2 (eq. 5's model, the one the paper designs on) or 3 (eq. 2-4, the rig)")
-    return int(dof)
+    from qcsim.sim.linear import check_dof
+
+    return check_dof(dof)
 
 
 def _settings_list(settings_list, name: str) -> list:

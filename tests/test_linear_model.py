@@ -74,6 +74,9 @@ def test_static_gains(params, dof):
     k1 = params.k1_N_per_m
     assert dc[:, 0] == pytest.approx([1.0, 0.0, 0.0, 0.0], abs=1e-12)
     assert dc[:, 1] == pytest.approx([1 / k1, 1 / k1, 0.0, 1.0], rel=1e-12, abs=1e-18)
+    passive = qcsim.closed_loop_model({"run": {"method": "C"}}, dof=dof)  # the sampled plant: the same at DC
+    dc = control.dcgain(passive[["z1_m", "susp_m", "tire_m"], ["w_m"]])
+    assert dc == pytest.approx([1.0, 0.0, 0.0], abs=1e-9)
 
 
 def test_names_and_types():

@@ -48,7 +48,8 @@ def foh_columns(A, b, dt: float):
     return held - ramp, ramp
 
 
-def _check_dof(dof) -> int:
+def check_dof(dof) -> int:
+    """`dof`, 2 or 3 (not a bool); else QcsimInputError naming it."""
     if isinstance(dof, bool) or dof not in (2, 3):
         raise QcsimInputError("dof", dof, "2 (eq. 5's model, the one the paper designs on) or 3 (eq. 2-4, the rig)")
     return int(dof)
@@ -58,7 +59,7 @@ def rig_matrices(params, dof: int = 3):
     """(A, b_w, b_u) of ẋ = A x + b_w w + b_u u, the rig about its equilibrium, bump springs inactive:
     dof=3, x = [ż1, z1, ż2, z2, ẇ', w'] (eq. 2-4; the road enters as f_e = K·w on the table m3);
     dof=2, x = [ż1, z1, ż2, z2] (eq. 2 and 5; the road through the equivalent tyre k2)."""
-    if _check_dof(dof) == 3:
+    if check_dof(dof) == 3:
         A, b, _ = linear_3dof_matrices(params)
         b_w = np.zeros(len(A))
         b_w[4] = params.K_support_N_per_m / params.m3_kg  # f_e = K·w on m3
@@ -86,7 +87,7 @@ def rig_state_space(params, dof: int = 3):
     z1_m, vel_z2_m_per_s, z2_m, u_applied_N, susp_m, tire_m) then the states not among them."""
     import control
 
-    dof = _check_dof(dof)
+    dof = check_dof(dof)
     A, b_w, b_u = rig_matrices(params, dof)
     C, D, names = output_matrices(params, dof, A, b_w, b_u)
     return control.ss(A, np.column_stack([b_w, b_u]), C, D, inputs=list(INPUTS), outputs=names,
@@ -136,14 +137,20 @@ class SampledLoop:
         return len(self.A_p)
 
     def outputs(self, params):
-        """(C, names) with y[k] = C z[k] at the sampling instants: OUTPUTS (the accelerometer with the
-        force applied from that instant on), then the plant states not among them."""
+        """(C, names) with y[k] = C z[k] + d_w w[k] at the sampling instants (d_w: road_feedthrough):
+        OUTPUTS (the accelerometer with the force applied from that instant on), then the plant
+        states not among them."""
         n, n_p = len(self.M), self.n_plant
         C_p, D_p, names = output_matrices(params, self.dof, self.A_p, self.b_w, self.b_u)
         C = np.zeros((len(names), n))
         C[:, :n_p] = C_p
-        C += np.outer(D_p[:, 1], self.applied)  # the force term (z̈1, u_applied); w enters no sampled output
+        C += np.outer(D_p[:, 1], self.applied)  # the force term (z̈1, u_applied)
         return C, names
+
+    def road_feedthrough(self, params) -> np.ndarray:
+        """d_w of `outputs`: the road's direct share of each output, the tyre deflection z2 − w of
+        eq. 5's model (dof=2); zero on the 3-DOF rig, where w acts through the table."""
+        return output_matrices(params, self.dof, self.A_p, self.b_w, self.b_u)[1][:, 0]
 
     @property
     def spectral_radius(self) -> float:
@@ -185,7 +192,7 @@ def sampled_loop(config, dof: int = 3, params=None) -> SampledLoop:
     from qcsim.controllers.lq import zoh
     from qcsim.controllers.methods import METHODS
 
-    dof = _check_dof(dof)
+    dof = check_dof(dof)
     params, method = config.rig if params is None else params, config.method
     A_p, b_w, b_u = rig_matrices(params, dof)
     C1 = np.eye(4, len(A_p))
@@ -224,15 +231,17 @@ def closed_loop_state_space(config, dof: int = 3):
     python-control's c2d(..., "foh") takes an input): exact for a road linear over each period, and
     for a sine within (ωΔt)²/12 of the engine's response (a held road would lag it by ωΔt/2).
     Written in c2d's form: the state ζ[k] = z[k] − road_next·w[k] (the plant's states less the
-    hold's share of the next sample; z itself where w[k] = 0), so x[k+1] = M ζ[k] + (M road_next +
-    road_now) w[k], y[k] = C ζ[k] + C road_next w[k]. Outputs OUTPUTS then the plant states not
+    hold's share of the next sample; z itself where w[k] = 0), so ζ[k+1] = M ζ[k] + (M road_next +
+    road_now) w[k], y[k] = C ζ[k] + (C road_next + d_w) w[k] (d_w: the road's direct share, the
+    tyre deflection z2 − w of dof=2). Outputs OUTPUTS then the plant states not
     among them, sampled at the instants (SampledLoop.outputs)."""
     import control
 
     loop = sampled_loop(config, dof)
     C, names = loop.outputs(config.rig)
     nxt = loop.road_next
-    return control.ss(loop.M, (loop.M @ nxt + loop.road_now)[:, None], C, (C @ nxt)[:, None], loop.dt_s,
+    D = C @ nxt + loop.road_feedthrough(config.rig)
+    return control.ss(loop.M, (loop.M @ nxt + loop.road_now)[:, None], C, D[:, None], loop.dt_s,
                       inputs=["w_m"], outputs=names, states=list(loop.states), name=f"qcsim_loop_{loop.method}")
 
 
