@@ -142,9 +142,10 @@ def _zoh(A, B, h):
 def test_engine_sine_below_the_gap_has_the_linear_models_gain_and_phase():
     """Method C's stepped sines on the MuJoCo rig against the continuous model simulated with the
     same road (held over each 0.5 ms physics step at its midpoint, as the engine's vibrator force):
-    gain and phase fitted on the same window. RK4 at h = 0.5 ms errs by ~(ω h)⁴ on the fastest
-    mode (the table, ~50 Hz: 1e-5): 1e-4 relative and 0.01° asked. And both against the steady
-    state G(jω) of linear_model, to the transient left after 6 s (2 %)."""
+    gain and phase fitted on the same window: what is left is MuJoCo's RK4 at h = 0.5 ms, whose
+    error per step is O((ω h)⁵) on the fastest mode (the table, 46 Hz: ωh = 0.14); measured
+    ≤ 1.3e-7 and 2e-5°, asked 1e-5 and 1e-3°. And both against the steady state G(jω) of
+    linear_model, to the transient left after 6 s (measured ≤ 1.5e-3; 2 % asked)."""
     freqs, amplitude = (1.0, 4.0, 12.0), 1e-4
     configs = frequency.engine_configs({"run": {"method": "C"}}, freqs, amplitude, duration_s=6.0, fit_s=3.0)
     results = run_batch(configs, nthread=0)
@@ -159,7 +160,7 @@ def test_engine_sine_below_the_gap_has_the_linear_models_gain_and_phase():
         for y in frequency.OUTPUTS:
             mine = frequency._phasor(t[keep], rows[keep, sys.output_labels.index(frequency.COLUMNS[y])], freqs[i])
             ratio = engine[y][i] * amplitude / mine
-            assert abs(abs(ratio) - 1) < 1e-4 and abs(np.degrees(np.angle(ratio))) < 0.01, (freqs[i], y, ratio)
+            assert abs(abs(ratio) - 1) < 1e-5 and abs(np.degrees(np.angle(ratio))) < 1e-3, (freqs[i], y, ratio)
             steady = complex(sys[[frequency.COLUMNS[y]], ["w_m"]](2j * np.pi * freqs[i]))
             assert abs(engine[y][i] / steady - 1) < 0.02, (freqs[i], y)
 
@@ -220,7 +221,7 @@ def test_a_linear_plug_in_closes_the_same_loop_as_its_run(factory):
     """closed_loop_model of a plug-in with linear_form against (1) a direct simulation of its loop
     with the road linear between the instants, the model's input (1e-9 of the peak), and (2) the engine's run of
     the plug-in itself on a 0.1 mm sine below the bump gap, against the direct simulation with the
-    engine's road (RK4 at h = 0.5 ms: 1e-4 of the peak)."""
+    engine's road (RK4 at h = 0.5 ms: measured 4e-8 of the peak, 1e-6 asked). Measured: 2e-13 for (1)."""
     settings = {"run": {"duration_s": 3.0}, "road": {"kind": "sine", "amplitude_m": 1e-4, "frequency_hz": 3.0}}
     config = qcsim.config(settings, controller=factory)
     loop = qcsim.closed_loop_model(config)
@@ -241,7 +242,7 @@ def test_a_linear_plug_in_closes_the_same_loop_as_its_run(factory):
     assert np.max(np.abs(run.trajectory["susp_m"])) < p.a_m
     for name in ("acc_z1_m_per_s2", "z1_m", "susp_m", "tire_m", "u_applied_N"):
         a, b = run.trajectory[name], direct[:, names.index(name)]
-        assert np.max(np.abs(a - b)) < 1e-4 * np.max(np.abs(b)), name
+        assert np.max(np.abs(a - b)) < 1e-6 * np.max(np.abs(b)), name
 
 
 def test_margins_are_where_the_loop_turns_unstable():
