@@ -11,8 +11,10 @@ Two sources:
   * engine: stepped sines on the MuJoCo rig, every frequency and method one rig of one batch, the
     gain and phase fitted (least squares on sin and cos) over the last ENGINE_FIT_S of each run.
     For A and D (nonlinear laws) this is their describing-function response at that amplitude.
-The sliding modes have no linear model; D's linear part alone is not a loop that runs, so the
-model covers C and B.
+The sliding modes have no linear model; D's linear part (qcsim.closed_loop_model has it) is not the
+loop D runs, so the model covers C, B and any plug-in controller that declares linear_form(). The loops are
+qcsim.sim.linear's (qcsim.closed_loop_model), and the margins of each loop cut at the actuator's
+input (qcsim.sim.linear.margins) are reported beside.
 """
 
 from __future__ import annotations
@@ -20,8 +22,6 @@ from __future__ import annotations
 import numpy as np
 
 from qcsim.controllers.lq import zoh
-from qcsim.controllers.stability import closed_loop
-from qcsim.rig.equations import linear_3dof_matrices
 
 OUTPUTS = ("acc_z1", "susp", "tire")
 UNITS = {"acc_z1": "(m/s²)/m", "susp": "m/m", "tire": "m/m"}
@@ -37,55 +37,67 @@ CURVE_HZ = np.geomspace(0.5, 20.0, 240)  # the model's curves in figures
 
 
 def _sampled_loop(params, config):
-    """(A, b, Φ, b_w, M, applied_row) of the sampled loop of `config`'s method (B or C) on `params`."""
-    from qcsim.sim.design import plant_description, solve_design
+    """The sampled loop of `config`'s method (B or C) on the 3-DOF rig `params`
+    (qcsim.sim.linear.sampled_loop: the model of qcsim.closed_loop_model)."""
+    from qcsim.sim.linear import sampled_loop
 
-    A, b, C = linear_3dof_matrices(params)
-    b_w = np.zeros(len(A))
-    b_w[4] = params.K_support_N_per_m / params.m3_kg  # f_e = K·w on m3
-    dt = params.control_period_s
-    Phi, _ = zoh(A, b[:, None], dt)
-    n_p = len(A)
-    if config.method == "B":  # the loop with the road at zero; the road enters through E below
-        description = plant_description(params, config.control.design_weights)
-        g = solve_design(description, config.control.design).g
-        st = config.control.settings
-        M, applied_row = closed_loop(A, b, C, description, g, T=st.T, predictor=st.predictor, observer="on")
-    else:  # passive: the plant alone
-        M, applied_row = Phi, np.zeros(n_p)
-    return A, b, Phi, b_w, M, applied_row
+    return sampled_loop(config, 3, params)
+
+
+def _model_loop(config):
+    """The sampled loop frequency-response models `config`'s method with: B and C (MODEL_METHODS),
+    and a plug-in controller that declares linear_form(); None for the others (A and D switch, a
+    plug-in without linear_form)."""
+    from qcsim.controllers.methods import METHODS
+    from qcsim.errors import QcsimInputError
+
+    if config.method in MODEL_METHODS:
+        return _sampled_loop(config.rig, config)
+    if config.method in METHODS:
+        return None
+    try:
+        return _sampled_loop(config.rig, config)
+    except QcsimInputError as e:
+        if "a linear method" in str(e):  # no linear_form: no model, as for A and D
+            return None
+        raise
 
 
 def spectral_radius(params, config) -> float:
     """The largest |eigenvalue| of the sampled loop's map over one period: below 1 the loop settles
     and its model response is the steady state; at or above 1 there is no steady state to show."""
-    return float(np.max(np.abs(np.linalg.eigvals(_sampled_loop(params, config)[4]))))
+    return _sampled_loop(params, config).spectral_radius
 
 
-def model_response(params, config, frequencies_hz) -> dict:
+def model_response(params, config, frequencies_hz, loop=None) -> dict:
     """{output: (n,) complex gain per metre of road} of the linear sampled loop of `config`'s method
     (B or C) on the 3-DOF rig `params` (module docstring). NaN if that loop is unstable
-    (spectral_radius >= 1): a linear solve would still give numbers, but no run settles to them."""
-    A, b, Phi, b_w, M, applied_row = _sampled_loop(params, config)
-    ratio = params.tire_deflection_ratio
+    (spectral_radius >= 1): a linear solve would still give numbers, but no run settles to them.
+    loop: that SampledLoop, if already built.
+
+    The loop's matrices are those of qcsim.closed_loop_model (M, and the outputs' C at the sampling
+    instants); only the road's column differs: the model's StateSpace holds w over each period,
+    while here the road is the sine itself, E(ω) its exact effect over one period."""
+    loop = _sampled_loop(params, config) if loop is None else loop
+    A, b_u, M = loop.A_p, loop.b_u, loop.M
     dt = params.control_period_s
     n_p = len(A)
     n = len(M)
-    if np.max(np.abs(np.linalg.eigvals(M))) >= 1.0:
+    if loop.spectral_radius >= 1.0:
         return {k: np.full(len(frequencies_hz), np.nan + 0j) for k in OUTPUTS}
+    Phi, _ = zoh(A, b_u[:, None], dt)
+    C, names = loop.outputs(params)
+    rows = {k: C[names.index(COLUMNS[k])] for k in OUTPUTS}
     result = {k: np.empty(len(frequencies_hz), dtype=complex) for k in OUTPUTS}
     for i, f in enumerate(frequencies_hz):
         jw = 2j * np.pi * f
         z_of = np.exp(jw * dt)
-        G = np.linalg.solve(jw * np.eye(n_p) - A, (z_of * np.eye(n_p) - Phi) @ b_w)
-        E = np.zeros(n, dtype=complex)
+        G = np.linalg.solve(jw * np.eye(n_p) - A, (z_of * np.eye(n_p) - Phi) @ loop.b_w)
+        E = loop.road.astype(complex)  # what the controller reads of w[k] itself (the true road's observer)
         E[:n_p] = G
         Z = np.linalg.solve(z_of * np.eye(n) - M, E)
-        x_p = Z[:n_p]
-        applied = applied_row @ Z
-        result["acc_z1"][i] = A[0] @ x_p + b[0] * applied
-        result["susp"][i] = x_p[1] - x_p[3]
-        result["tire"][i] = ratio * (x_p[3] - x_p[5])
+        for k in OUTPUTS:
+            result[k][i] = rows[k] @ Z
     return result
 
 
@@ -175,7 +187,8 @@ def engine_response(results, frequencies_hz, amplitude_m: float = ENGINE_AMPLITU
 
 def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_HZ,
                        amplitude_m: float = ENGINE_AMPLITUDE_M, nthread: int = 2,
-                       engine_duration_s: float | None = None, engine_fit_s: float | None = None) -> dict:
+                       engine_duration_s: float | None = None, engine_fit_s: float | None = None,
+                       progress=None) -> dict:
     """{"frequencies_hz", "engine": {label: {output: gains}}, "model": {label: ...}, "diverged":
     {label: engine_divergences}, "unstable_model": {label: spectral radius}} for `methods` (letters
     or controller SPECs): every method × frequency one rig of one batch. `frequencies_hz` are
@@ -183,8 +196,14 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
 
     engine_duration_s, engine_fit_s: each stepped sine's length and the seconds at its end its gains
     are fitted over (engine_configs; checked as a run's duration_s and transient_s are). None:
-    ENGINE_DURATION_S and ENGINE_FIT_S (the command line's --sine-duration and --fit-window)."""
+    ENGINE_DURATION_S and ENGINE_FIT_S (the command line's --sine-duration and --fit-window).
+
+    progress: a tqdm bar advanced by one per stepped sine; with one the methods run one batch each
+    (the same bits: a batch's rigs are its single runs), so that the bar moves as each ends.
+    doc["margins"]: {label: qcsim.sim.linear.margins} of each modelled method's loop cut at the
+    actuator's input (None for C: no loop)."""
     from qcsim.sim.batch import run_batch
+    from qcsim.sim.linear import margins
 
     sines = {"duration_s": ENGINE_DURATION_S if engine_duration_s is None else engine_duration_s,
              "fit_s": ENGINE_FIT_S if engine_fit_s is None else engine_fit_s}
@@ -197,20 +216,27 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
         mine = engine_configs(tables, frequencies_hz, amplitude_m, **sines)
         configs += mine
         owners.append((mine[0].label, mine[0]))
-    results = run_batch(configs, nthread=nthread)
     n = len(frequencies_hz)
+    if progress is None:
+        results = run_batch(configs, nthread=nthread)
+    else:
+        results = []
+        for j in range(len(owners)):
+            results += run_batch(configs[j * n:(j + 1) * n], nthread=nthread)
+            progress.update(n)
     doc = {"frequencies_hz": list(map(float, frequencies_hz)), "amplitude_m": amplitude_m, "engine": {}, "model": {},
-           "curves": {}, "diverged": {}, "unstable_model": {}}
+           "curves": {}, "diverged": {}, "unstable_model": {}, "margins": {}}
     for j, (label, config) in enumerate(owners):
         mine = results[j * n:(j + 1) * n]
         doc["engine"][label] = engine_response(mine, frequencies_hz, amplitude_m)
         doc["diverged"][label] = engine_divergences(mine, frequencies_hz)
-        if config.method in MODEL_METHODS:
-            radius = spectral_radius(config.rig, config)
-            if radius >= 1.0:
-                doc["unstable_model"][label] = radius
-            doc["model"][label] = model_response(config.rig, config, frequencies_hz)
-            doc["curves"][label] = model_response(config.rig, config, CURVE_HZ)
+        loop = _model_loop(config)
+        if loop is not None:
+            if loop.spectral_radius >= 1.0:
+                doc["unstable_model"][label] = loop.spectral_radius
+            doc["model"][label] = model_response(config.rig, config, frequencies_hz, loop)
+            doc["curves"][label] = model_response(config.rig, config, CURVE_HZ, loop)
+            doc["margins"][label] = margins(loop)
     return doc
 
 
@@ -234,6 +260,7 @@ def agreement(doc: dict) -> dict:
 def model_curves(configs) -> dict:
     """A document with the model's curves only (no runs), for configs of methods B and C."""
     return {"frequencies_hz": [], "amplitude_m": None, "engine": {}, "model": {}, "diverged": {}, "unstable_model": {},
+            "margins": {},
             "curves": {c.label: model_response(c.rig, c, CURVE_HZ) for c in configs if c.method in MODEL_METHODS}}
 
 
@@ -279,31 +306,55 @@ def write_outputs(folder, doc: dict, figure: str = "frequency_response.png") -> 
     plot(doc, folder / figure)
 
 
+def _phase_deg(h) -> np.ndarray:
+    """Phase in degrees, unwrapped along frequency (NaN kept where there is no number)."""
+    h = np.asarray(h)
+    out = np.full(len(h), np.nan)
+    ok = np.isfinite(h)
+    if ok.any():
+        out[ok] = np.degrees(np.unwrap(np.angle(h[ok])))
+    return out
+
+
 def plot(doc: dict, path=None):
-    """Gain per metre of road against frequency, one panel per output; model lines, engine markers."""
+    """Gain per metre of road (top row) and phase against the road (bottom row) against frequency,
+    one column per output; model lines, engine markers. The engine's phases are unwrapped onto the
+    model's branch where there is one (the same angle, shifted by whole turns)."""
     import pathlib
 
     from qcsim.outputs.figures import _styles, new_figure
 
     f = np.array(doc["frequencies_hz"])
     styles = _styles(list(dict.fromkeys([*doc["engine"], *doc["curves"]])))
-    fig = new_figure(figsize=(13, 3.8))
-    axes = fig.subplots(1, len(OUTPUTS))
+    fig = new_figure(figsize=(13, 6.4))
+    axes = fig.subplots(2, len(OUTPUTS), sharex="col")
     unstable, diverged = doc.get("unstable_model", {}), doc.get("diverged", {})
-    for ax, y in zip(axes, OUTPUTS, strict=True):
+    for ax, ph, y in zip(axes[0], axes[1], OUTPUTS, strict=True):
         for m, st in styles.items():
+            curve = None
             if m in doc["curves"]:
                 note = f": unstable loop, spectral radius {unstable[m]:.4g}" if m in unstable else ""
                 ax.loglog(CURVE_HZ, np.abs(doc["curves"][m][y]), "-", color=st["color"], lw=1.2,
                           label=f"{st['label']} (model{note})")
+                curve = _phase_deg(doc["curves"][m][y])
+                ph.semilogx(CURVE_HZ, curve, "-", color=st["color"], lw=1.2)
             if m in doc["engine"]:
                 lost = ", ".join(f"{d['frequency_hz']:g}" for d in diverged.get(m, []))
                 note = f"; diverged at {lost} Hz" if lost else ""
-                ax.loglog(f, np.abs(doc["engine"][m][y]), "o", color=st["color"], ms=3.5,
-                          label=f"{st['label']} (engine{note})")
-        ax.set(title=f"road → {y}", xlabel="frequency [Hz]", ylabel=f"gain [{UNITS[y]}]")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+                h = doc["engine"][m][y]
+                ax.loglog(f, np.abs(h), "o", color=st["color"], ms=3.5, label=f"{st['label']} (engine{note})")
+                phase = np.degrees(np.angle(h))
+                if curve is not None and np.isfinite(curve).any():  # onto the model's branch
+                    ref = np.interp(f, CURVE_HZ, curve)
+                    phase = phase + 360.0 * np.round((ref - phase) / 360.0)
+                else:
+                    phase = _phase_deg(h)
+                ph.semilogx(f, phase, "o", color=st["color"], ms=3.5)
+        ax.set(title=f"road → {y}", ylabel=f"gain [{UNITS[y]}]")
+        ph.set(xlabel="frequency [Hz]", ylabel="phase [°]")
+        for a in (ax, ph):
+            a.grid(True, which="both", alpha=0.3)
+    axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     engine = f", road amplitude {1e3 * doc['amplitude_m']:g} mm (engine)" if doc["engine"] else ""
     fig.suptitle(f"Transmissibility: the sampled, delayed linear loop (model){engine}")
     fig.tight_layout()
@@ -315,7 +366,10 @@ def plot(doc: dict, path=None):
 
 def as_document(doc: dict) -> dict:
     """frequency_response.json: gains and phases (degrees) as numbers, NaN as null; `diverged`:
-    {method: [{frequency_hz, diverged_at_s, reason}]}, `unstable_model`: {method: spectral radius}."""
+    {method: [{frequency_hz, diverged_at_s, reason}]}, `unstable_model`: {method: spectral radius},
+    `margins`: {method: gain and phase margins of the loop cut at the actuator's input, or null}
+    (qcsim.sim.linear.margins: gain_margin, gain_margin_dB, phase_margin_deg, phase_crossover_hz,
+    gain_crossover_hz; null where a margin is not defined)."""
     def parts(h):
         return {"gain": [None if not np.isfinite(v) else float(abs(v)) for v in h],
                 "phase_deg": [None if not np.isfinite(v) else float(np.degrees(np.angle(v))) for v in h]}
@@ -323,4 +377,5 @@ def as_document(doc: dict) -> dict:
     return {"frequencies_hz": doc["frequencies_hz"], "amplitude_m": doc["amplitude_m"],
             **{source: {m: {y: parts(h) for y, h in outputs.items()} for m, outputs in doc[source].items()}
                for source in ("engine", "model")},
-            "diverged": doc.get("diverged", {}), "unstable_model": doc.get("unstable_model", {})}
+            "diverged": doc.get("diverged", {}), "unstable_model": doc.get("unstable_model", {}),
+            "margins": doc.get("margins", {})}

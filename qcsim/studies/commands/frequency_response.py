@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import sys
 
 from qcsim.studies.commands.flags import number, method_list
 
@@ -55,8 +54,15 @@ def run(args) -> int:
     if args.frequencies is not None:  # given, even empty: '' is a mistake, not "the defaults"
         freqs = frequency.parse_frequencies(args.frequencies, 0.5 / configs[0].rig.control_period_s)
     out = check_output_dir(args.out, command="frequency-response", names=names)
-    doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude, frequencies_hz=freqs,
-                                       engine_duration_s=sines["duration_s"], engine_fit_s=sines["fit_s"])
+    from tqdm import tqdm
+
+    from qcsim.outputs import terminal
+
+    with tqdm(total=len(methods) * len(freqs), desc="frequency-response", unit="sine",
+              disable=not terminal.show_progress(), leave=False) as bar:
+        doc = frequency.frequency_response(methods, base_tables=base, amplitude_m=args.amplitude,
+                                           frequencies_hz=freqs, engine_duration_s=sines["duration_s"],
+                                           engine_fit_s=sines["fit_s"], progress=bar)
     with output_dir(out, extra={"command_line": args.argv}) as tmp:
         frequency.write_outputs(tmp, doc)
     at = int(np.argmin(np.abs(np.array(freqs) - 4.0)))
@@ -69,15 +75,22 @@ def run(args) -> int:
             line += f"; the sampled-loop model is unstable (spectral radius {doc['unstable_model'][label]:.4g})"
         elif model:
             line += f", {abs(model['acc_z1'][at]):.4g} in the sampled-loop model"
-        print(line)
+        terminal.report(line)
     for label, outputs in frequency.agreement(doc).items():
-        print(f"{label}: engine against model, worst over outputs and frequencies: gain "
+        terminal.report(f"{label}: engine against model, worst over outputs and frequencies: gain "
               f"{100 * max(v['gain_rel'] for v in outputs.values()):.2g} %, phase "
               f"{max(v['phase_deg'] for v in outputs.values()):.2g}°")
-    print(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
+    for label, m in doc["margins"].items():
+        if m is not None:
+            terminal.report(f"{label}: loop cut at the actuator's input: " + "; ".join(filter(None, (
+                m["gain_margin"] is not None and f"gain margin {m['gain_margin']:.4g} ({m['gain_margin_dB']:.3g} dB) "
+                                                f"at {m['phase_crossover_hz']:.4g} Hz",
+                m["phase_margin_deg"] is not None and f"phase margin {m['phase_margin_deg']:.4g}° "
+                                                      f"at {m['gain_crossover_hz']:.4g} Hz")))
+                  or "no margin defined (no crossing)")
+    terminal.report(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
     for label, runs in doc["diverged"].items():
         if runs:
-            print(f"qcsim: method {label} DIVERGED at " + "; ".join(
-                f"{d['frequency_hz']:g} Hz (t = {d['diverged_at_s']:.3f} s: {d['reason']})"
-                for d in runs), file=sys.stderr)
+            terminal.warn(f"method {label} DIVERGED at " + "; ".join(
+                f"{d['frequency_hz']:g} Hz (t = {d['diverged_at_s']:.3f} s: {d['reason']})" for d in runs))
     return 1 if any(doc["diverged"].values()) else 0
