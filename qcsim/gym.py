@@ -8,20 +8,24 @@ settings' [noise] table (`Noise`, seeded by its seed, the same stream every epis
 divergence checks, and the settings' one check (`qcsim.config`). An episode with a given sequence
 of actions observes, bit for bit, what a controller commanding them would measure in `qcsim.run`.
 
-Observation (float64, SI units), what the `Measurement` of a controller holds (with the sensor
-noise; the reward is of the true signals):
+Observation: what the `Measurement` of a controller holds (with the sensor noise; the reward is
+of the true signals). By default (observation="scaled") float32, each signal divided by its scale
+below and clipped to ±SCALED_OBSERVATION_BOUND (10: ten scales, far beyond the paper's runs);
+observation="si": the raw float64 signals in SI units, unbounded.
 
-| index | name               | sensor                                      | unit   |
-|-------|--------------------|---------------------------------------------|--------|
-| 0     | acc_z1_m_per_s2    | S1 body acceleration (gravity removed)      | m/s²   |
-| 1     | vel_z1_m_per_s     | S2 body velocity                            | m/s    |
-| 2     | z1_m               | S4 body displacement from equilibrium       | m      |
-| 3     | vel_z2_m_per_s     | S3 wheel velocity                           | m/s    |
-| 4     | z2_m               | S5 wheel displacement from equilibrium      | m      |
-| 5     | u_applied_N        | force the actuator applies now (delayed u)  | N      |
+| index | name               | sensor                                      | unit   | scale (OBSERVATION_SCALE) |
+|-------|--------------------|---------------------------------------------|--------|---------------------------|
+| 0     | acc_z1_m_per_s2    | S1 body acceleration (gravity removed)      | m/s²   | 1 m/s²                    |
+| 1     | vel_z1_m_per_s     | S2 body velocity                            | m/s    | 0.05 m/s                  |
+| 2     | z1_m               | S4 body displacement from equilibrium       | m      | 0.005 m                   |
+| 3     | vel_z2_m_per_s     | S3 wheel velocity                           | m/s    | 0.05 m/s                  |
+| 4     | z2_m               | S5 wheel displacement from equilibrium      | m      | 0.005 m                   |
+| 5     | u_applied_N        | force the actuator applies now (delayed u)  | N      | the force bound B         |
 
-Action: the commanded force u in newtons, shape (1,) (or one number), within ±(the rig's force
-limit, or `max_force_N` if it has none); actions outside are clipped. An action that is not
+(The scales are the passive rig's peaks on the paper's random road, rounded: the signals are of
+order one.) Action: by default (action="unit") float32 a in [−1, 1], shape (1,), the commanded
+force u = a·B newtons; action="newton": u itself in newtons (float64) within ±B. B is the rig's
+force limit, or `max_force_N` if it has none. Actions outside are clipped. An action that is not
 finite numbers of that shape (text, None, NaN, a list of two) is refused with a one-line
 QcsimInputError (a ValueError) naming it; so is stepping before reset() or after the episode
 ended (gymnasium.error.ResetNeeded: call reset() first).
@@ -29,35 +33,83 @@ Reward: by default −(q1ż1² + q2(z1 − z2)² + q3ż2² + q4(z2 − w)² + r 
 J (eq. 8) at the new true sample with the weights of the settings' [controller] table, so that the
 mean reward over the window is −J; or `reward(true_row: dict, u_N) -> float` of your own.
 terminated: the run diverged (info["diverged_reason"] says why); truncated: the run's duration.
-`reset(seed=...)` seeds the road (random and ISO 8608 roads; a sine has nothing to seed), not the
-sensor noise (its seed is the settings' [noise] seed).
+
+Episodes: every reset() draws the episode's road seed (and, with mass_variation v > 0, the body
+and wheel masses, each × U(1 − v, 1 + v)) from the environment's own generator `np_random`, which
+`reset(seed=...)` seeds (Gymnasium's convention: seed once, and every later episode follows from
+it; never seeded, it starts from fresh entropy). info of reset() records the episode's
+"road_seed", "m1_kg" and "m2_kg", so `qcsim.run` with that road seed (and masses) reruns it.
+`reset(options={"road_seed": N})` pins this episode's road seed to N (the draw still happens, so
+the later episodes do not move). A sine road has nothing to seed: the same every episode. The
+sensor noise is the settings' [noise] seed, the same every episode.
+The default settings (settings=None) are qcsim's defaults on the paper's random road (the 5 Hz
+band-limited road of Table 2) rather than its sine, so that episodes differ; MAX_EPISODE_STEPS
+(2000: the default 20 s run at Δt = 10 ms) is the registration's `max_episode_steps`.
+
+Render: render_mode="rgb_array" draws the rig with MuJoCo's offscreen renderer (`mujoco.Renderer`;
+displacements magnified RENDER_MAGNIFICATION times, the rig's millimetres being invisible at its
+scale); on Linux without a display and without MUJOCO_GL it uses EGL, else OSMesa; with neither a
+one-line QcsimInputError naming render_mode. render_mode="human" opens MuJoCo's own viewer window
+(`mujoco.viewer.launch_passive`), updated at every step; it needs a display, so it is offered
+(metadata["render_modes"]) only where there is one.
+
+Environments pickle: the unpickled one has the same settings, options and generator state (its
+next reset() gives the episode the original's would); an episode under way is not carried (the
+copy needs reset()). `sb3_vec_env` wraps the vector environment as a stable-baselines3 VecEnv.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import numbers
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from qcsim.errors import QcsimInputError, require_finite, require_seed
+from qcsim.errors import QcsimInputError, one_line, require_finite, require_seed
 from qcsim.rig.equations import cost_integrand
 from qcsim.rig.model import build_model
 from qcsim.rig.simulators import COL, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.batch import check_batchable
-from qcsim.sim.config import config_from
+from qcsim.sim.config import RunConfig, config_from
 from qcsim.sim.metrics import J_COLUMNS
 from qcsim.sim.simulation import MAX_FORCE_N, Noise, divergence
 
 OBSERVATION = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m", "u_applied_N")
+# Each observed signal's scale in its SI unit (observation="scaled" divides by it); None: the force bound B.
+OBSERVATION_SCALE: dict[str, float | None] = {"acc_z1_m_per_s2": 1.0, "vel_z1_m_per_s": 0.05, "z1_m": 0.005,
+                                              "vel_z2_m_per_s": 0.05, "z2_m": 0.005, "u_applied_N": None}
+SCALED_OBSERVATION_BOUND = 10.0  # the scaled observation is clipped to ± this (its Box's bounds)
 DEFAULT_MAX_FORCE_N = 500.0  # the action bound for a rig without a force limit
+# settings=None: qcsim's defaults on the paper's random road (Table 2's), so that episodes differ.
+DEFAULT_SETTINGS = {"road": {"kind": "random", "bandwidth_hz": 5.0}}
+MAX_EPISODE_STEPS = 2000  # the default settings' 20 s at Δt = 10 ms: the registration's max_episode_steps
+RENDER_MAGNIFICATION = 20.0  # rgb_array/human draw displacements this many times their size
 ENV_ID = "qcsim/QuarterCar-v0"
+ObservationForm = Literal["scaled", "si"]
+ActionForm = Literal["unit", "newton"]
+RenderMode = Literal["rgb_array", "human"]
+RewardFunction = Callable[[dict, float], float]
+Settings = dict | str | os.PathLike | RunConfig | None
 _OBS = [COL[c] for c in OBSERVATION]
 _J = [COL[c] for c in J_COLUMNS]
+_SEED_RANGE = 2**31  # episodes' road seeds are drawn in [0, 2**31)
+
+
+def _has_display() -> bool:
+    """A window can open here: macOS and Windows, or an X11/Wayland display on other systems."""
+    return sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+RENDER_MODES = ["rgb_array", "human"] if _has_display() else ["rgb_array"]
 
 
 class _Rigs:
@@ -74,13 +126,15 @@ class _Rigs:
         weights = [c.control.weights for c in configs]
         self.weights = dataclasses.replace(weights[0], **{f.name: np.array([getattr(w, f.name) for w in weights])
                                                           for f in dataclasses.fields(weights[0])})
-        self.models = [build_model(c.rig) for c in configs]
+        self.settings_models = self.models = [build_model(c.rig) for c in configs]
         self.plant = None
         self.running = False  # an episode is under way: step() may be called
 
-    def reset(self, roads):
+    def reset(self, roads, rigs=None):
+        """A new episode on `roads`; rigs: each rig's RigParameters this episode (None: the settings')."""
         if self.plant is not None:
             self.plant.close()
+        self.models = self.settings_models if rigs is None else [build_model(r) for r in rigs]
         self.plant = MujocoRigs(None, roads, nthread=self.nthread, models=self.models)
         self.plant.reset(self.ticks)
         self.noise = Noise([c.noise for c in self.configs], min(ROAD_BLOCK_PERIODS, self.ticks + 1))  # as run_configs
@@ -123,7 +177,7 @@ class _Rigs:
 
 
 def _forces(action, shapes, low, high, allowed: str) -> np.ndarray:
-    """The action as commanded forces (flat), clipped to [low, high]; an action of another shape, of
+    """The action as float64 numbers (flat), clipped to [low, high]; an action of another shape, of
     values that are not numbers (text, None, booleans) or not finite: a one-line QcsimInputError."""
     try:
         a = np.asarray(action)
@@ -148,13 +202,25 @@ def _shown(action):
     return f"<{type(action).__name__} of shape {getattr(action, 'shape', '?')}>"
 
 
-def _check_options(max_force_N, reward, nthread) -> None:
+def _check_options(max_force_N, reward, nthread, observation="si", action="newton", mass_variation=0.0,
+                   render_mode=None, render_modes=()) -> None:
     require_finite("max_force_N", max_force_N, f"a finite force > 0 and <= {MAX_FORCE_N:g} N (beyond it MuJoCo "
                                                "discards the command)", lambda v: 0 < v <= MAX_FORCE_N)
     if reward is not None and not callable(reward):
         raise QcsimInputError("reward", reward, "None (the integrand of J) or a function reward(row, u_N) -> float")
     if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 0:
         raise QcsimInputError("nthread", nthread, "a whole number >= 0")
+    if not isinstance(observation, str) or observation not in ("scaled", "si"):
+        raise QcsimInputError("observation", observation, "'scaled' (float32, each signal over its scale) or 'si' "
+                                                          "(float64 SI units)")
+    if not isinstance(action, str) or action not in ("unit", "newton"):
+        raise QcsimInputError("action", action, "'unit' (float32 in [-1, 1] times the force bound) or 'newton'")
+    require_finite("mass_variation", mass_variation, "a fraction >= 0 and < 1 (0.2: each mass x U(0.8, 1.2))",
+                   lambda v: 0 <= v < 1)
+    if render_mode is not None and (not isinstance(render_mode, str) or render_mode not in render_modes):
+        why = "" if render_mode != "human" else " ('human' opens a window: there is no display here)"
+        raise QcsimInputError("render_mode", render_mode,
+                              "None or one of " + ", ".join(repr(m) for m in render_modes) + why)
 
 
 def _roads(configs, seeds):
@@ -186,98 +252,306 @@ def _noise_seeds(configs):
             for k, c in enumerate(configs)]
 
 
+def _settings(settings: Settings) -> RunConfig:
+    return config_from(DEFAULT_SETTINGS if settings is None else settings)
+
+
+def _pinned_seed(options) -> int | None:
+    """reset's options: None, or {"road_seed": a whole number >= 0} (this episode's road seed)."""
+    if options is None:
+        return None
+    if not isinstance(options, dict) or set(options) - {"road_seed"}:
+        raise QcsimInputError("options", options, "None or {'road_seed': a whole number >= 0}")
+    seed = options.get("road_seed")
+    if seed is not None:
+        require_seed("options.road_seed", seed)
+        seed = int(seed)
+    return seed
+
+
+def _draw(rng: np.random.Generator, config: RunConfig, mass_variation: float, pinned: int | None):
+    """One episode's road seed and rig from the generator: the seed first, then (with a variation)
+    the two masses' factors, so the stream advances alike whatever is pinned."""
+    seed = int(rng.integers(_SEED_RANGE))
+    rig = config.rig
+    if mass_variation > 0:
+        f1, f2 = rng.uniform(1.0 - mass_variation, 1.0 + mass_variation, size=2)
+        rig = dataclasses.replace(rig, m1_kg=rig.m1_kg * float(f1), m2_kg=rig.m2_kg * float(f2))
+    return (seed if pinned is None else pinned), rig
+
+
+class _Scaling:
+    """The observation and action forms of the options: raw SI newtons, or scaled float32."""
+
+    def __init__(self, bounds: np.ndarray, observation: ObservationForm, action: ActionForm):
+        self.observation, self.action, self.bounds = observation, action, bounds
+        self.scale = np.array([[b if OBSERVATION_SCALE[n] is None else OBSERVATION_SCALE[n] for n in OBSERVATION]
+                               for b in bounds])  # (N, 6)
+
+    def observation_box(self) -> spaces.Box:
+        if self.observation == "si":
+            return spaces.Box(-np.inf, np.inf, shape=(len(OBSERVATION),), dtype=np.float64)
+        b = SCALED_OBSERVATION_BOUND
+        return spaces.Box(-b, b, shape=(len(OBSERVATION),), dtype=np.float32)
+
+    def action_box(self, bound: float) -> spaces.Box:
+        if self.action == "newton":
+            return spaces.Box(-bound, bound, shape=(1,), dtype=np.float64)
+        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def observe(self, si: np.ndarray) -> np.ndarray:
+        """(N, 6) SI signals in the observation's form."""
+        if self.observation == "si":
+            return si
+        b = SCALED_OBSERVATION_BOUND
+        return np.clip(si / self.scale, -b, b).astype(np.float32)
+
+    def forces(self, action, shapes, what: str) -> np.ndarray:
+        """The action (checked, clipped) as forces in N, one a rig."""
+        if self.action == "newton":
+            return _forces(action, shapes, -self.bounds, self.bounds, f"finite forces in N: {what}")
+        unit = _forces(action, shapes, -1.0, 1.0, f"finite numbers in [-1, 1] (x the force bound): {what}")
+        return unit * self.bounds
+
+
+class _Picture:
+    """The rig drawn from a MuJoCo state: an offscreen `mujoco.Renderer` (rgb_array) or MuJoCo's
+    viewer window (human), displacements magnified RENDER_MAGNIFICATION times."""
+
+    WIDTH, HEIGHT = 480, 480
+
+    def __init__(self, model, mode: RenderMode):
+        import mujoco
+
+        self.mode, self.model = mode, model
+        self.data = mujoco.MjData(model)
+        self.renderer = self.viewer = None
+        try:
+            if mode == "rgb_array":
+                _headless_gl()
+                self.renderer = mujoco.Renderer(model, self.HEIGHT, self.WIDTH)
+            else:
+                import mujoco.viewer
+
+                self.viewer = mujoco.viewer.launch_passive(model, self.data, show_left_ui=False, show_right_ui=False)
+        except QcsimInputError:
+            raise
+        except Exception as error:  # no OpenGL, no window: the one line says which, not a traceback
+            raise QcsimInputError("render_mode", mode, "a mode this machine can draw: MuJoCo could not "
+                                  f"({type(error).__name__}: {one_line(error, 160)}); set MUJOCO_GL=egl or "
+                                  "osmesa, or render_mode=None") from None
+        self.camera = mujoco.MjvCamera()
+        self.camera.lookat[:] = (0.0, 0.0, 0.45)
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = 1.9, 90.0, -8.0
+        if self.viewer is not None:
+            with self.viewer.lock():
+                self.viewer.cam.lookat[:] = self.camera.lookat
+                self.viewer.cam.distance = self.camera.distance
+                self.viewer.cam.azimuth, self.viewer.cam.elevation = self.camera.azimuth, self.camera.elevation
+
+    def draw(self, model, state) -> np.ndarray | None:
+        """The frame (H, W, 3) uint8 of the rig at `state` (a full-physics state; None: at rest)."""
+        import mujoco
+
+        mujoco.mj_resetData(model, self.data)
+        if state is not None:
+            mujoco.mj_setState(model, self.data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            self.data.qpos[:] *= RENDER_MAGNIFICATION  # qpos: displacements from equilibrium (models/quarter_car.xml)
+        mujoco.mj_kinematics(model, self.data)
+        if self.viewer is not None:
+            self.viewer.sync()
+            return None
+        self.renderer.update_scene(self.data, camera=self.camera)
+        return self.renderer.render()
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+        if self.viewer is not None:
+            self.viewer.close()
+        self.renderer = self.viewer = None
+
+
+def _headless_gl() -> None:
+    """On Linux with no display and no MUJOCO_GL, make MuJoCo's offscreen renderer use EGL, else
+    OSMesa (its default, GLFW, needs a display); MUJOCO_GL set: MuJoCo's own choice stands.
+    MuJoCo reads MUJOCO_GL when it is imported, so the choice is made here, the first time."""
+    if not sys.platform.startswith("linux") or os.environ.get("MUJOCO_GL") or _has_display():
+        return
+    from mujoco.rendering.classic import gl_context
+
+    if getattr(gl_context, "_qcsim_headless", False):
+        return
+    errors = []
+    for backend in ("egl", "osmesa"):
+        try:
+            module = __import__(f"mujoco.{backend}", fromlist=["GLContext"])
+            module.GLContext(1, 1).free()  # it works here
+        except Exception as error:
+            errors.append(f"{backend}: {type(error).__name__}")
+            continue
+        gl_context.GLContext, gl_context._qcsim_headless = module.GLContext, True
+        return
+    raise QcsimInputError("render_mode", "rgb_array", "a mode this machine can draw: no display, and neither EGL "
+                          f"nor OSMesa works ({'; '.join(errors)}); install one, or render_mode=None")
+
+
 class QuarterCarEnv(gymnasium.Env):
-    """One rig (module docstring). settings: as for `qcsim.run` (dict, TOML path or RunConfig;
-    its run.method is ignored: the agent controls). reward: None (−integrand of J) or a callable."""
+    """One rig (module docstring: observation and action forms, reward, episodes, render).
 
-    metadata = {"render_modes": []}
+    settings: as for `qcsim.run` (dict, TOML path or RunConfig; its run.method is ignored: the
+    agent controls); None: DEFAULT_SETTINGS (the paper's random road). reward: None (−integrand of
+    J) or a callable. observation: "scaled" (float32) or "si" (float64, SI units). action: "unit"
+    (float32 in [−1, 1] × the force bound) or "newton". mass_variation: v in [0, 1), each episode's
+    body and wheel masses × U(1 − v, 1 + v) (0: the settings' masses). render_mode: None,
+    "rgb_array" or "human" (metadata["render_modes"])."""
 
-    def __init__(self, settings=None, *, reward=None, max_force_N: float = DEFAULT_MAX_FORCE_N):
-        _check_options(max_force_N, reward, 0)
-        self.config = config_from(settings)
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 100}
+
+    def __init__(self, settings: Settings = None, *, reward: RewardFunction | None = None,
+                 max_force_N: float = DEFAULT_MAX_FORCE_N, observation: ObservationForm = "scaled",
+                 action: ActionForm = "unit", mass_variation: float = 0.0, render_mode: RenderMode | None = None):
+        _check_options(max_force_N, reward, 0, observation, action, mass_variation, render_mode, RENDER_MODES)
+        self.config = _settings(settings)
         self._rigs = _Rigs([self.config], nthread=0)
+        self._options = {"reward": reward, "max_force_N": max_force_N, "observation": observation, "action": action,
+                         "mass_variation": mass_variation, "render_mode": render_mode}
         bound = _bound(self.config, max_force_N)
-        self.action_space = spaces.Box(-bound, bound, shape=(1,), dtype=np.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBSERVATION),), dtype=np.float64)
-        self.reward_fn = reward
-        self._seed = None
+        self._scaling = _Scaling(np.array([bound]), observation, action)
+        self.action_space = self._scaling.action_box(bound)
+        self.observation_space = self._scaling.observation_box()
+        self.reward_fn, self.mass_variation, self.render_mode = reward, float(mass_variation), render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.rig.control_period_s)}
+        self._picture = None if render_mode is None else _Picture(self._rigs.models[0], render_mode)
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         if seed is not None:
             require_seed("seed", seed)
-            seed = self._seed = int(seed)  # numpy's integers too
+            seed = int(seed)  # numpy's integers too
+        pinned = _pinned_seed(options)
         super().reset(seed=seed)
-        self._rigs.reset(_roads([self.config], [self._seed]))
-        return self._rigs.measured()[0], {"t_s": 0.0}
+        road_seed, rig = _draw(self.np_random, self.config, self.mass_variation, pinned)
+        self._rigs.reset(_roads([self.config], [road_seed]), None if rig is self.config.rig else [rig])
+        if self.render_mode == "human":
+            self.render()
+        observation = self._scaling.observe(self._rigs.measured())[0]
+        return observation, {"t_s": 0.0, "road_seed": road_seed, "m1_kg": rig.m1_kg, "m2_kg": rig.m2_kg}
 
-    def step(self, action):
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         rigs = self._rigs
         rigs.require_running()
-        u = _forces(action, ((1,), ()), self.action_space.low, self.action_space.high,
-                    "a finite force in N: an array of shape (1,), or one number")
+        u = self._scaling.forces(action, ((1,), ()), "an array of shape (1,), or one number")
         sample, sick = rigs.step(u)
         row = sample[0]
         info = {"t_s": rigs.tick * self.config.rig.control_period_s, "u_command_N": float(u[0])}
-        observation = rigs.measured()[0]
+        measured = rigs.measured()
+        if self.render_mode == "human":
+            self.render()
         if sick:
             info["diverged_reason"] = sick[0]
-            return np.nan_to_num(observation, posinf=0.0, neginf=0.0), 0.0, True, False, info
+            return self._scaling.observe(np.nan_to_num(measured, posinf=0.0, neginf=0.0))[0], 0.0, True, False, info
         if self.reward_fn is None:
             reward = float(rigs.rewards(sample)[0])
         else:
             reward = _user_reward(self.reward_fn, row, float(u[0]))
-        return observation, reward, False, rigs.tick >= rigs.ticks, info
+        return self._scaling.observe(measured)[0], reward, False, rigs.tick >= rigs.ticks, info
 
-    def close(self):
+    def render(self) -> np.ndarray | None:
+        """rgb_array: the rig now, (480, 480, 3) uint8; human: the viewer window updated (None)."""
+        if self._picture is None:
+            return None
+        plant = self._rigs.plant
+        return self._picture.draw(self._rigs.models[0], None if plant is None else plant.state[0])
+
+    def close(self) -> None:
         self._rigs.close()
+        if self._picture is not None:
+            self._picture.close()
+            self._picture = None
+
+    def __getstate__(self) -> dict:
+        generator = None if self._np_random is None else self._np_random.bit_generator.state
+        return {"config": self.config, "options": self._options, "generator": generator,
+                "np_random_seed": self._np_random_seed}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["config"], **state["options"])
+        if state["generator"] is not None:
+            self._np_random, _ = seeding.np_random(0)
+            self._np_random.bit_generator.state = state["generator"]
+            self._np_random_seed = state["np_random_seed"]
 
 
 class QuarterCarVectorEnv(VectorEnv):
     """N rigs stepped together by the batch engine (one `mujoco.rollout` call per step, `nthread`
-    threads), each with its own road seed (seed + k). All N episodes run in lockstep: every rig is
-    truncated at the run's duration and the next step resets them all (autoreset "next step"); a
-    rig that diverges is terminated there, and until that reset its observation stays frozen and
-    its reward is 0. settings: one for all rigs (rig k's sensor noise then from [noise] seed + k),
-    or a list of num_envs (one duration, Δt and delay). Actions: shape (num_envs, 1) or (num_envs,),
-    finite numbers; reset(seed=...): a whole number (rig k's road from seed + k) or a list of
-    num_envs of them (None: the settings' road seed)."""
+    threads). All N episodes run in lockstep: every rig is truncated at the run's duration and the
+    next step resets them all (autoreset "next step"); a rig that diverges is terminated there, and
+    until that reset its observation stays frozen and its reward is 0. settings: one for all rigs
+    (rig k's sensor noise then from [noise] seed + k; None: DEFAULT_SETTINGS), or a list of
+    num_envs (one duration, Δt and delay). Rig k has its own generator: reset(seed=...) seeds rig k's
+    with seed + k (a whole number) or with the list's k-th entry (num_envs of them; None leaves that
+    rig's generator as it is), and each reset draws each rig's road seed (and masses) from its own,
+    as QuarterCarEnv does: rig k with seed s + k is the single environment with seed s + k, bit for
+    bit. reset's info: "road_seed", "m1_kg", "m2_kg" per rig. Actions: shape (num_envs, 1) or
+    (num_envs,), finite numbers; observation, action, mass_variation and reward as QuarterCarEnv's."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int | None = None, settings=None, *, nthread: int = 2, reward=None,
-                 max_force_N: float = DEFAULT_MAX_FORCE_N):
-        _check_options(max_force_N, reward, nthread)
+    def __init__(self, num_envs: int | None = None, settings: Settings | Sequence[Settings] = None, *,
+                 nthread: int = 2, reward: RewardFunction | None = None, max_force_N: float = DEFAULT_MAX_FORCE_N,
+                 observation: ObservationForm = "scaled", action: ActionForm = "unit", mass_variation: float = 0.0):
+        _check_options(max_force_N, reward, nthread, observation, action, mass_variation)
         many = isinstance(settings, (list, tuple))
         if num_envs is not None and (isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral)
                                      or num_envs < 1 or (many and num_envs != len(settings))):
             raise QcsimInputError("num_envs", num_envs, "a whole number >= 1"
                                   + (f", the length of the settings list ({len(settings)})" if many else ""))
         if many:
-            self.configs = [config_from(s) for s in settings]
+            self.configs = [_settings(s) for s in settings]
         else:
-            self.configs = _noise_seeds([config_from(settings)] * int(num_envs or 1))
+            self.configs = _noise_seeds([_settings(settings)] * int(num_envs or 1))
+        self._options = {"nthread": nthread, "reward": reward, "max_force_N": max_force_N, "observation": observation,
+                         "action": action, "mass_variation": mass_variation}
         self.num_envs = len(self.configs)
         self._rigs = _Rigs(self.configs, nthread=nthread)
         bounds = np.array([_bound(c, max_force_N) for c in self.configs])
-        self.single_action_space = spaces.Box(-bounds.min(), bounds.min(), shape=(1,), dtype=np.float64)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBSERVATION),), dtype=np.float64)
-        self.action_space = spaces.Box(-bounds[:, None], bounds[:, None], dtype=np.float64)
-        self._low, self._high = -bounds, bounds
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, len(OBSERVATION)), dtype=np.float64)
-        self.reward_fn = reward
-        self._seeds = [None] * self.num_envs
+        self._scaling = _Scaling(bounds, observation, action)
+        self.single_action_space = self._scaling.action_box(float(bounds.min()))
+        self.single_observation_space = self._scaling.observation_box()
+        if action == "newton":
+            self.action_space = spaces.Box(-bounds[:, None], bounds[:, None], dtype=np.float64)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(self.num_envs, 1), dtype=np.float32)
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.reward_fn, self.mass_variation = reward, float(mass_variation)
+        self.render_mode = None
+        self._generators: list[np.random.Generator | None] = [None] * self.num_envs
         self._needs_reset = False
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict | None = None) -> tuple[np.ndarray, dict]:
         if seed is not None:
-            self._seeds = self._seed_list(seed)
-        self._rigs.reset(_roads(self.configs, self._seeds))
+            for k, s in enumerate(self._seed_list(seed)):
+                if s is not None:
+                    self._generators[k] = seeding.np_random(s)[0]
+        pinned = _pinned_seed(options)
+        for k, g in enumerate(self._generators):
+            if g is None:
+                self._generators[k] = seeding.np_random()[0]
+        drawn = [_draw(g, c, self.mass_variation, pinned) for g, c in zip(self._generators, self.configs, strict=True)]
+        rigs = [rig for _, rig in drawn]
+        varied = any(rig is not c.rig for rig, c in zip(rigs, self.configs, strict=True))
+        self._rigs.reset(_roads(self.configs, [s for s, _ in drawn]), rigs if varied else None)
         self._needs_reset = False
-        self._obs = self._rigs.measured().copy()
-        return self._obs.copy(), {}
+        self._obs = self._scaling.observe(self._rigs.measured()).copy()
+        every = np.ones(self.num_envs, bool)
+        info = {"road_seed": np.array([s for s, _ in drawn], dtype=np.int64), "_road_seed": every,
+                "m1_kg": np.array([r.m1_kg for r in rigs]), "_m1_kg": every,
+                "m2_kg": np.array([r.m2_kg for r in rigs]), "_m2_kg": every}
+        return self._obs.copy(), info
 
     def _seed_list(self, seed) -> list:
-        """Each rig's road seed: `seed` + k, or the list's k-th entry (exactly num_envs of them)."""
+        """Each rig's generator seed: `seed` + k, or the list's k-th entry (exactly num_envs of them)."""
         allowed = f"a whole number >= 0, or a list of {self.num_envs} (num_envs) whole numbers >= 0 (or None)"
         if isinstance(seed, np.ndarray):
             seed = seed.tolist()
@@ -287,9 +561,9 @@ class QuarterCarVectorEnv(VectorEnv):
         if len(seed) != self.num_envs or not all(s is None or (isinstance(s, numbers.Integral)
                                                               and not isinstance(s, bool) and s >= 0) for s in seed):
             raise QcsimInputError("seed", seed, allowed)
-        return list(seed)
+        return [None if s is None else int(s) for s in seed]
 
-    def step(self, actions):
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         if self._needs_reset:
             obs, info = self.reset()
             zeros = np.zeros(self.num_envs)
@@ -297,8 +571,7 @@ class QuarterCarVectorEnv(VectorEnv):
         rigs = self._rigs
         rigs.require_running()
         n = self.num_envs
-        u = _forces(actions, ((n, 1), (n,)), self._low, self._high,
-                    f"finite forces in N: an array of shape ({n}, 1), or ({n},)")
+        u = self._scaling.forces(actions, ((n, 1), (n,)), f"an array of shape ({n}, 1), or ({n},)")
         was_alive = rigs.alive.copy()
         sample, sick = rigs.step(u)
         terminated = np.zeros(self.num_envs, bool)
@@ -308,7 +581,7 @@ class QuarterCarVectorEnv(VectorEnv):
         else:
             rewards = np.array([_user_reward(self.reward_fn, sample[k], u[k]) if rigs.alive[k] else 0.0
                                 for k in range(self.num_envs)])
-        self._obs[rigs.alive] = rigs.measured()[rigs.alive]
+        self._obs[rigs.alive] = self._scaling.observe(rigs.measured())[rigs.alive]
         truncated = np.full(self.num_envs, rigs.tick >= rigs.ticks) & was_alive & ~terminated
         self._needs_reset = rigs.tick >= rigs.ticks or not rigs.alive.any()
         info = {"t_s": rigs.tick * self.configs[0].rig.control_period_s}
@@ -316,10 +589,118 @@ class QuarterCarVectorEnv(VectorEnv):
             info["diverged_reason"] = np.array([sick.get(k, "") for k in range(self.num_envs)], dtype=object)
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def close(self, **kwargs):
+    def close(self, **kwargs) -> None:
         self._rigs.close()
+
+    def __getstate__(self) -> dict:
+        return {"configs": self.configs, "options": self._options,
+                "generators": [None if g is None else g.bit_generator.state for g in self._generators]}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(len(state["configs"]), state["configs"], **state["options"])
+        for k, g in enumerate(state["generators"]):
+            if g is not None:
+                self._generators[k] = seeding.np_random(0)[0]
+                self._generators[k].bit_generator.state = g
+
+
+def sb3_vec_env(n_envs: int, settings: Settings | Sequence[Settings] = None, **options: Any):
+    """A stable-baselines3 VecEnv (`QuarterCarSB3VecEnv`) over QuarterCarVectorEnv(n_envs, settings,
+    **options): the batch engine, one rollout call a step. Needs stable-baselines3 (the rl extra)."""
+    return _sb3_class()(QuarterCarVectorEnv(n_envs, settings, **options))
+
+
+_SB3_CLASS: list = []
+
+
+def _sb3_class():
+    """QuarterCarSB3VecEnv, defined the first time it is asked for (stable-baselines3 is imported then)."""
+    if _SB3_CLASS:
+        return _SB3_CLASS[0]
+    try:
+        from stable_baselines3.common.vec_env import VecEnv
+    except ImportError:
+        raise QcsimInputError("sb3_vec_env", "stable-baselines3", "installed: pip install 'qcsim-rig[rl]'") from None
+
+    class QuarterCarSB3VecEnv(VecEnv):
+        """stable-baselines3's VecEnv over a QuarterCarVectorEnv `venv`, with SB3's semantics: reset()
+        returns the observations only (reset_infos the infos: road seeds, masses); step returns
+        (obs, rewards, dones, infos) with dones = terminated | truncated, and where an episode ended
+        infos[k]["terminal_observation"] is its last observation and infos[k]["TimeLimit.truncated"]
+        whether the time limit ended it; the episodes run in lockstep and end together at the run's
+        duration, when every rig is reset at once (new roads, from each rig's generator) and obs is
+        the new episode's. A rig that diverges is done there; until the others end it idles (frozen
+        observation, reward 0) and is done again (truncated) with them. seed(s): rig k's generator
+        from s + k at the next reset (SB3's convention)."""
+
+        def __init__(self, venv: QuarterCarVectorEnv):
+            self.venv = venv
+            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+            self._actions = None
+
+        def reset(self) -> np.ndarray:
+            seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+            obs, info = self.venv.reset(seed=seeds)
+            self.reset_infos = [{key: info[key][k].item() for key in ("road_seed", "m1_kg", "m2_kg")}
+                                for k in range(self.num_envs)]
+            self._reset_seeds()
+            self._reset_options()
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = actions
+
+        def step_wait(self):
+            actions = np.asarray(self._actions).reshape(self.num_envs, -1)
+            obs, rewards, terminated, truncated, info = self.venv.step(actions)
+            infos: list[dict] = [{} for _ in range(self.num_envs)]
+            reasons = info.get("diverged_reason")
+            dones = terminated | truncated
+            ending = self.venv._needs_reset  # every episode ends now: the next step would reset them all
+            if ending:
+                dones = np.ones(self.num_envs, bool)
+            for k in np.flatnonzero(dones):
+                infos[k]["terminal_observation"] = obs[k].copy()
+                infos[k]["TimeLimit.truncated"] = bool(not terminated[k])
+                if reasons is not None and reasons[k]:
+                    infos[k]["diverged_reason"] = reasons[k]
+            if ending:
+                obs = self.reset()
+            return obs, rewards.astype(np.float32), dones, infos
+
+        def close(self) -> None:
+            self.venv.close()
+
+        def get_attr(self, attr_name: str, indices=None) -> list:
+            return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+        def set_attr(self, attr_name: str, value, indices=None) -> None:
+            setattr(self.venv, attr_name, value)
+
+        def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+            result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+            return [result] * len(self._get_indices(indices))
+
+        def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+            return [False] * len(self._get_indices(indices))
+
+        def _get_indices(self, indices) -> list[int]:
+            if indices is None:
+                return list(range(self.num_envs))
+            return [indices] if isinstance(indices, int) else list(indices)
+
+    QuarterCarSB3VecEnv.__module__ = __name__
+    globals()["QuarterCarSB3VecEnv"] = QuarterCarSB3VecEnv
+    _SB3_CLASS.append(QuarterCarSB3VecEnv)
+    return QuarterCarSB3VecEnv
+
+
+def __getattr__(name: str):
+    if name == "QuarterCarSB3VecEnv":  # pickle finds the lazily defined class by its name
+        return _sb3_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="qcsim.gym:QuarterCarEnv",
-                       vector_entry_point="qcsim.gym:QuarterCarVectorEnv")
+                       vector_entry_point="qcsim.gym:QuarterCarVectorEnv", max_episode_steps=MAX_EPISODE_STEPS)

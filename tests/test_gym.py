@@ -11,10 +11,11 @@ import qcsim.gym  # noqa: E402
 from qcsim.rig.equations import cost_integrand  # noqa: E402
 
 SETTINGS = {"run": {"duration_s": 1.0, "transient_s": 0.0}, "road": {"kind": "random", "rms_m": 1e-3, "seed": 7}}
+RAW = {"observation": "si", "action": "newton"}  # the raw forms: float64 SI signals, forces in N
 
 
 def _episode(env, actions):
-    obs, _ = env.reset(seed=7)
+    obs, _ = env.reset(options={"road_seed": 7})  # the settings' road (seed 7) this episode
     rows, rewards = [obs], []
     for u in actions:
         obs, reward, terminated, truncated, info = env.step(np.array([u]))
@@ -34,7 +35,7 @@ def test_registered_and_passes_check_env():
 
 
 def test_zero_action_is_the_passive_run_bit_for_bit_and_the_reward_is_eq8():
-    env = qcsim.gym.QuarterCarEnv(SETTINGS)
+    env = qcsim.gym.QuarterCarEnv(SETTINGS, **RAW)
     rows, rewards, terminated, truncated, _ = _episode(env, np.zeros(1000))
     assert truncated and not terminated and len(rows) == 101
     passive = qcsim.run({**SETTINGS, "run": {**SETTINGS["run"], "method": "C"}}).trajectory
@@ -47,7 +48,7 @@ def test_zero_action_is_the_passive_run_bit_for_bit_and_the_reward_is_eq8():
 
 
 def test_the_action_reaches_the_rig_after_the_delay_and_is_clipped():
-    env = qcsim.gym.QuarterCarEnv(SETTINGS, max_force_N=100.0)
+    env = qcsim.gym.QuarterCarEnv(SETTINGS, max_force_N=100.0, **RAW)
     rows, *_ = _episode(env, np.full(1000, 250.0))
     n_delay = qcsim.run(SETTINGS).config.rig.delay_periods
     # Tick i applies the command of i − l (l = n_delay).
@@ -55,7 +56,7 @@ def test_the_action_reaches_the_rig_after_the_delay_and_is_clipped():
 
 
 def test_divergence_terminates_with_its_reason():
-    env = qcsim.gym.QuarterCarEnv(SETTINGS, max_force_N=1e7)
+    env = qcsim.gym.QuarterCarEnv(SETTINGS, max_force_N=1e7, **RAW)
     rows, rewards, terminated, truncated, info = _episode(env, np.full(1000, 1e7))
     assert terminated and not truncated and "displacement beyond" in info["diverged_reason"]
 
@@ -73,7 +74,7 @@ def test_reset_seeds_the_road():
 
 def test_vector_env_equals_single_envs_and_resets_in_lockstep():
     n = 3
-    vector = qcsim.gym.QuarterCarVectorEnv(n, SETTINGS, nthread=2)
+    vector = qcsim.gym.QuarterCarVectorEnv(n, SETTINGS, nthread=2, **RAW)
     obs, _ = vector.reset(seed=[5, 6, 7])
     gains = np.array([0.0, 200.0, 500.0])
     rows = [obs]
@@ -82,7 +83,7 @@ def test_vector_env_equals_single_envs_and_resets_in_lockstep():
         rows.append(obs)
     assert truncated.all() and not terminated.any()
     for k in range(n):
-        single = qcsim.gym.QuarterCarEnv(SETTINGS)
+        single = qcsim.gym.QuarterCarEnv(SETTINGS, **RAW)
         o, _ = single.reset(seed=5 + k)
         mine = [o]
         for _ in range(100):

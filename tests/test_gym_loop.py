@@ -15,6 +15,7 @@ NOISY = {"run": {"duration_s": 1.0, "transient_s": 0.0}, "road": {"kind": "rando
          "rig": {"valve_time_constant_s": 0.005, "pole_friction_z1_N": 2.0},
          "noise": {"acc_m_per_s2": 0.05, "vel_m_per_s": 1e-3, "pos_m": 1e-3, "force_N": 1.0, "seed": 11,
                    "acc_bias_m_per_s2": 0.01, "encoder_resolution_m": 1e-5}}
+RAW = {"observation": "si", "action": "newton"}  # the raw forms: float64 SI signals, forces in N
 ACTIONS = np.random.default_rng(0).uniform(-200.0, 200.0, 100)
 
 
@@ -42,7 +43,7 @@ class Replay:
 
 
 def _episode(env, seed=7):
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(options={"road_seed": seed})  # the settings' road (seed 7) this episode
     rows, rewards = [obs], []
     for u in ACTIONS:
         obs, reward, terminated, truncated, _ = env.step(np.array([u]))
@@ -54,7 +55,7 @@ def _episode(env, seed=7):
 
 
 def test_an_episode_observes_what_a_controller_measures_in_qcsim_run_bit_for_bit():
-    rows, rewards = _episode(qcsim.gym.QuarterCarEnv(NOISY))
+    rows, rewards = _episode(qcsim.gym.QuarterCarEnv(NOISY, **RAW))
     replay = qcsim.run({**NOISY, "controller": {"options": {"u_N": ACTIONS.tolist()}}}, controller=Replay)
     t = replay.trajectory
     assert not replay.diverged and len(rows) == len(t["time_s"]) == 101
@@ -67,19 +68,19 @@ def test_an_episode_observes_what_a_controller_measures_in_qcsim_run_bit_for_bit
 
 
 def test_the_noise_is_the_settings_and_the_same_every_episode():
-    env = qcsim.gym.QuarterCarEnv(NOISY)
+    env = qcsim.gym.QuarterCarEnv(NOISY, **RAW)
     first, _ = _episode(env)
     again, _ = _episode(env)
-    quiet, _ = _episode(qcsim.gym.QuarterCarEnv({k: v for k, v in NOISY.items() if k != "noise"}))
-    other, _ = _episode(qcsim.gym.QuarterCarEnv({**NOISY, "noise": {**NOISY["noise"], "seed": 12}}))
+    quiet, _ = _episode(qcsim.gym.QuarterCarEnv({k: v for k, v in NOISY.items() if k != "noise"}, **RAW))
+    other, _ = _episode(qcsim.gym.QuarterCarEnv({**NOISY, "noise": {**NOISY["noise"], "seed": 12}}, **RAW))
     assert np.array_equal(first, again)
     assert not np.array_equal(first, quiet) and not np.array_equal(first, other)
 
 
 def test_vector_env_rig_k_has_noise_seed_plus_k_and_equals_the_single_env():
     n = 2
-    vector = qcsim.gym.QuarterCarVectorEnv(n, NOISY, nthread=0)
-    obs, _ = vector.reset(seed=[7, 7])
+    vector = qcsim.gym.QuarterCarVectorEnv(n, NOISY, nthread=0, **RAW)
+    obs, _ = vector.reset(options={"road_seed": 7})
     rows = [obs]
     for u in ACTIONS:
         obs, *_ = vector.step(np.full((n, 1), u))
@@ -87,5 +88,5 @@ def test_vector_env_rig_k_has_noise_seed_plus_k_and_equals_the_single_env():
     rows = np.array(rows)
     for k in range(n):
         single = {**NOISY, "noise": {**NOISY["noise"], "seed": NOISY["noise"]["seed"] + k}}
-        assert np.array_equal(rows[:, k], _episode(qcsim.gym.QuarterCarEnv(single))[0]), k
+        assert np.array_equal(rows[:, k], _episode(qcsim.gym.QuarterCarEnv(single, **RAW))[0]), k
     assert not np.array_equal(rows[:, 0], rows[:, 1])  # one road, but each rig's own noise
