@@ -372,28 +372,32 @@ class _Picture:
         self.renderer = self.viewer = None
 
 
+def _gl_library(name: str) -> str | None:
+    """The system's OpenGL library `name` (EGL, OSMesa), or None where it is not installed."""
+    import ctypes.util
+
+    return ctypes.util.find_library(name)
+
+
 def _headless_gl() -> None:
-    """On Linux with no display and no MUJOCO_GL, make MuJoCo's offscreen renderer use EGL, else
-    OSMesa (its default, GLFW, needs a display); MUJOCO_GL set: MuJoCo's own choice stands.
-    MuJoCo reads MUJOCO_GL when it is imported, so the choice is made here, the first time."""
+    """On Linux with no display and no MUJOCO_GL, make MuJoCo's offscreen renderer use EGL where
+    its library is installed, else OSMesa (MuJoCo's default, GLFW, needs a display); MUJOCO_GL set:
+    MuJoCo's own choice stands. MuJoCo reads MUJOCO_GL when it is imported, and PyOpenGL fixes its
+    platform when first loaded, so the choice is made once, by the libraries present, before either
+    is loaded."""
     if not sys.platform.startswith("linux") or os.environ.get("MUJOCO_GL") or _has_display():
         return
     from mujoco.rendering.classic import gl_context
 
     if getattr(gl_context, "_qcsim_headless", False):
         return
-    errors = []
-    for backend in ("egl", "osmesa"):
-        try:
-            module = __import__(f"mujoco.{backend}", fromlist=["GLContext"])
-            module.GLContext(1, 1).free()  # it works here
-        except Exception as error:
-            errors.append(f"{backend}: {type(error).__name__}")
-            continue
-        gl_context.GLContext, gl_context._qcsim_headless = module.GLContext, True
-        return
-    raise QcsimInputError("render_mode", "rgb_array", "a mode this machine can draw: no display, and neither EGL "
-                          f"nor OSMesa works ({'; '.join(errors)}); install one, or render_mode=None")
+    backend = next((b for b, lib in (("egl", "EGL"), ("osmesa", "OSMesa")) if _gl_library(lib)), None)
+    if backend is None:
+        raise QcsimInputError("render_mode", "rgb_array", "a mode this machine can draw: there is no display, and "
+                              "neither EGL nor OSMesa is installed (libEGL, libOSMesa); install one, or "
+                              "render_mode=None")
+    module = __import__(f"mujoco.{backend}", fromlist=["GLContext"])
+    gl_context.GLContext, gl_context._qcsim_headless = module.GLContext, True
 
 
 class QuarterCarEnv(gymnasium.Env):
@@ -602,6 +606,41 @@ class QuarterCarVectorEnv(VectorEnv):
             if g is not None:
                 self._generators[k] = seeding.np_random(0)[0]
                 self._generators[k].bit_generator.state = g
+
+
+def scaled_observation(signals_si: Sequence[float] | np.ndarray, force_bound_N: float) -> np.ndarray:
+    """The observation="scaled" form (float32, shape (6,)) of the six signals in SI units, in
+    OBSERVATION's order, for a rig whose force bound is B = force_bound_N (module docstring)."""
+    si = np.asarray(signals_si, dtype=float).reshape(1, len(OBSERVATION))
+    return _Scaling(np.array([float(force_bound_N)]), "scaled", "unit").observe(si)[0]
+
+
+class PolicyController:
+    """A policy trained on the environment's default forms, as a qcsim controller (the factory
+    interface of qcsim.sim.plugins: `qcsim.run(settings, controller=functools.partial(
+    PolicyController, policy=f))`): each control period its Measurement as the scaled
+    observation, a = policy(observation) clipped to [−1, 1], u = a·B newtons (B: the rig's force
+    limit, or max_force_N). It commands, tick by tick, what the policy would in the environment, so
+    its runs are evaluated by qcsim's own metrics, comparable with Tables 1-2."""
+
+    signal_names = ()
+    uses_acceleration = True
+
+    def __init__(self, plant, policy: Callable[[np.ndarray], Any], max_force_N: float = DEFAULT_MAX_FORCE_N):
+        self.bound = float(plant.force_limit_N if plant.force_limit_N is not None else max_force_N)
+        self.policy = policy
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, m) -> float:
+        obs = scaled_observation([m.acc_z1_m_per_s2, m.vel_z1_m_per_s, m.z1_m, m.vel_z2_m_per_s, m.z2_m,
+                                  m.u_applied_N], self.bound)
+        a = float(np.clip(np.asarray(self.policy(obs), dtype=float).reshape(-1)[0], -1.0, 1.0))
+        return a * self.bound
+
+    def signals(self) -> tuple:
+        return ()
 
 
 def sb3_vec_env(n_envs: int, settings: Settings | Sequence[Settings] = None, **options: Any):

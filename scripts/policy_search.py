@@ -32,7 +32,7 @@ ROAD = {"kind": "random", "rms_m": 0.001, "bandwidth_hz": 5.0, "seed": 0}
 
 def episode_returns(env, thetas, seed: int) -> np.ndarray:
     """Mean reward of each policy θ_k (one rig each) over one episode of the vector environment."""
-    obs, _ = env.reset(seed=[seed] * env.num_envs)
+    obs, _ = env.reset(options={"road_seed": seed})  # every rig on the same road, seed `seed`
     total, steps = np.zeros(env.num_envs), 0
     alive = np.ones(env.num_envs, dtype=bool)
     while True:
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     generations, directions, duration = (2, 4, 3.0) if args.quick else (30, 8, 10.0)
     step_size, sigma, top = 0.05, 0.1, max(1, directions // 2)
     settings = {"run": {"duration_s": duration, "transient_s": 0.0}, "road": ROAD}
-    env = qcsim.gym.QuarterCarVectorEnv(2 * directions + 1, settings, nthread=2)
+    env = qcsim.gym.QuarterCarVectorEnv(2 * directions + 1, settings, nthread=2, observation="si", action="newton")
     rng = np.random.default_rng(args.seed)
     theta = np.zeros(len(SCALE))
     history = []
