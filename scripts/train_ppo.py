@@ -41,21 +41,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-cpu-seconds", type=float, default=None,
                    help="stop training once this process has used this many CPU seconds, whatever --steps says "
                         "(on a shared machine a budget of one core's time, not of the wall clock)")
+    p.add_argument("--max-wall-seconds", type=float, default=None,
+                   help="stop training after this many seconds of the wall clock, whatever else says")
     p.add_argument("--nthread", type=int, default=1, help="MuJoCo threads of the vector environment (default 1)")
     return p
 
 
-def _time_limit(seconds: float | None):
+def _time_limit(seconds: float | None, wall_seconds: float | None = None):
     """A stable-baselines3 callback that ends training once the process has used `seconds` of CPU
-    time since training started (None: never)."""
+    time since training started, or `wall_seconds` have passed (None: no such limit)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class TimeLimit(BaseCallback):
         def _on_training_start(self) -> None:
-            self.start = time.process_time()
+            self.start, self.wall_start = time.process_time(), time.perf_counter()
 
         def _on_step(self) -> bool:
-            return seconds is None or time.process_time() - self.start < seconds
+            return ((seconds is None or time.process_time() - self.start < seconds)
+                    and (wall_seconds is None or time.perf_counter() - self.wall_start < wall_seconds))
 
     return TimeLimit()
 
@@ -110,7 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, learning_rate=3e-4, gamma=0.99,
                 seed=args.seed, device="cpu", verbose=0)
     t1, cpu1 = time.perf_counter(), time.process_time()
-    model.learn(total_timesteps=steps, callback=_time_limit(args.max_cpu_seconds))
+    model.learn(total_timesteps=steps, callback=_time_limit(args.max_cpu_seconds, args.max_wall_seconds))
     t_train, cpu_train = time.perf_counter() - t1, time.process_time() - cpu1
 
     def policy(obs):
