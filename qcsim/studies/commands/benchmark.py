@@ -3,6 +3,8 @@ leaderboard, Pareto figures and recordings (qcsim.studies.benchmark)."""
 
 from __future__ import annotations
 
+import sys
+
 from qcsim.studies.commands.flags import require_count, whole
 
 NAME = "benchmark"
@@ -50,8 +52,8 @@ def run(args) -> int:
     code = 0
     for r in document["runs"]:
         if r["diverged"] and r["controller"] in yours:
-            terminal.warn(f"controller {r['controller']} DIVERGED on {r['scenario']} "
-                          f"at t = {r['diverged_at_s']:.3f} s: {r['diverged_reason']}")
+            print(f"qcsim: controller {r['controller']} DIVERGED on {r['scenario']} "  # shown with -q too
+                  f"at t = {r['diverged_at_s']:.3f} s: {r['diverged_reason']}", file=sys.stderr)
             code = 1
     terminal.report(f"wrote {args.out}: leaderboard.md, leaderboard.csv, leaderboard.json, Pareto figures, "
                     "recordings, settings/")

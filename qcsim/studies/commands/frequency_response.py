@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import sys
+
 
 from qcsim.studies.commands.flags import number, method_list
 
@@ -91,6 +93,7 @@ def run(args) -> int:
     terminal.report(f"wrote {out.path}: frequency_response.csv, .png, .svg, .json")
     for label, runs in doc["diverged"].items():
         if runs:
-            terminal.warn(f"method {label} DIVERGED at " + "; ".join(
-                f"{d['frequency_hz']:g} Hz (t = {d['diverged_at_s']:.3f} s: {d['reason']})" for d in runs))
+            print(f"qcsim: method {label} DIVERGED at " + "; ".join(  # a run's outcome, shown with -q too
+                f"{d['frequency_hz']:g} Hz (t = {d['diverged_at_s']:.3f} s: {d['reason']})" for d in runs),
+                  file=sys.stderr)
     return 1 if any(doc["diverged"].values()) else 0
