@@ -123,3 +123,14 @@ def test_both_paths_give_the_same_document_shape():
     assert list(summed.metrics) == list(sampled.metrics) and list(summed.metrics["rms"]) == list(sampled.metrics["rms"])
     for metric in metrics_mod.MEAN_METRICS:
         assert metric.value(summed.metrics) == pytest.approx(metric.value(sampled.metrics), rel=1e-12)
+
+
+def test_the_road_flag_names_every_road_kind():
+    # The command line builds its parser without numpy (it starts and takes Ctrl-C at once), so its
+    # --road help names the kinds in words; this holds it to the registry.
+    from qcsim import cli
+
+    road = next(a for a in cli._parser()._subparsers._group_actions[0].choices["run"]._actions
+                if "--road" in a.option_strings)
+    named = {w.strip(" ,") for w in road.help.split("(")[0].replace(" or ", ", ").split(",")}
+    assert named == set(roads.ROADS), road.help
