@@ -87,3 +87,14 @@ def worker_started() -> None:
     end_with_parent()
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP)
+
+
+def close_workers(executor, *, interrupted: bool) -> None:
+    """Shut down a process pool qcsim started: after Ctrl-C its workers are ended at once (running
+    batches are lost either way), and it is waited for even then (the workers are gone, so it is
+    quick): an executor left running is woken at exit through a pipe already closed, and Python
+    prints a traceback."""
+    if interrupted:
+        for process in list((getattr(executor, "_processes", None) or {}).values()):
+            process.terminate()
+    executor.shutdown(wait=True, cancel_futures=True)

@@ -178,7 +178,7 @@ def _run_all(chosen, who, jobs, *, workers, executor, batch_size, progress):
     calibrations, the scenarios with their calibrated roads)."""
     from tqdm import tqdm
 
-    from qcsim.lifetime import signals_held, worker_started
+    from qcsim.lifetime import close_workers, signals_held, worker_started
     from qcsim.outputs.terminal import show_progress
 
     workers = workers or os.cpu_count() or 1
@@ -220,10 +220,7 @@ def _run_all(chosen, who, jobs, *, workers, executor, batch_size, progress):
     finally:
         bar.close()
         if own:
-            if interrupted:
-                for process in list((getattr(executor, "_processes", None) or {}).values()):
-                    process.terminate()
-            executor.shutdown(wait=True, cancel_futures=True)
+            close_workers(executor, interrupted=interrupted)
     return results, calibrations, chosen
 
 

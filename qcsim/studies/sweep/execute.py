@@ -10,7 +10,7 @@ import json
 import pathlib
 
 from qcsim.errors import QcsimInputError
-from qcsim.lifetime import signals_held, worker_started
+from qcsim.lifetime import close_workers, signals_held, worker_started
 from qcsim.outputs.terminal import show_progress
 from qcsim.outputs.folders import Appender, OutputDir, check_output_dir, output_dir, start_in_place, write_json
 from qcsim.sim.metrics import BRIEF_METRICS
@@ -148,13 +148,8 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
         raise
     finally:
         bar.close()
-        if own:
-            if interrupted:  # stop now: running batches are lost either way, completed rows are on disk
-                for process in list((getattr(executor, "_processes", None) or {}).values()):
-                    process.terminate()
-            # Waited for even when interrupted (the workers are gone, so it is quick): an executor
-            # left running is woken at exit through a pipe already closed (a traceback from Python).
-            executor.shutdown(wait=True, cancel_futures=True)
+        if own:  # completed rows are on disk already
+            close_workers(executor, interrupted=interrupted)
     summary = summarise(results_csv)
     summary["failed_rows"] = [row for row, _ in failures]
     # An earlier try's failures.csv goes with the commit when every row has now completed.
