@@ -13,6 +13,26 @@ Y_FIELDS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", "z2_m
 ACC, VEL_Z1, Z1, VEL_Z2, Z2, U_APPLIED = range(6)
 
 
+def takes(**defaults):
+    """A decorator declaring the options of a factory `factory(plant, **options)`: its signature
+    becomes `(plant, *, NAME=default, ...)`, so that qcsim, which reads a factory's options from its
+    signature, checks their names and kinds before anything runs, hands each plug-in of a run only
+    the options it takes, and records every option in effect, defaults included, in settings.toml
+    and a sweep's results.csv. A default of None: one that depends on the plant (left out of
+    settings.toml). The factory still checks its options itself (it may be called directly)."""
+    import inspect
+
+    def declare(factory):
+        parameters = [inspect.Parameter("plant", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+        parameters += [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default)
+                       for name, default in defaults.items()]
+        returns = inspect.signature(factory).return_annotation
+        factory.__signature__ = inspect.Signature(parameters, return_annotation=returns)
+        return factory
+
+    return declare
+
+
 def check_names(options: dict, allowed: tuple[str, ...], who: str) -> None:
     """ValueError naming the first option of `options` not among `allowed`."""
     for name in options:

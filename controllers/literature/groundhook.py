@@ -18,13 +18,14 @@ acceleration and, with the delay, the tire deflection too (sine road: z̈1 RMS 1
 
 from __future__ import annotations
 
-from ._options import check_names, real
+from ._options import check_names, real, takes
 from ._velocity import VelocityFeedback
 
 DEFAULT_C_GND_NS_PER_M = 50.0
 OPTIONS = ("c_gnd_Ns_per_m",)
 
 
+@takes(c_gnd_Ns_per_m=DEFAULT_C_GND_NS_PER_M)
 def Groundhook(plant, **options) -> VelocityFeedback:
     """The groundhook u = +c_gnd·ż2 on `plant` (module docstring). Options: c_gnd_Ns_per_m (N s/m,
     finite, >= 0; default 50.0)."""

@@ -17,7 +17,7 @@ margin: z̈1 RMS 1.168 m/s² on the sine road, 0.448 on the random road, spectra
 
 from __future__ import annotations
 
-from ._options import check_names, real
+from ._options import check_names, real, takes
 from ._velocity import VelocityFeedback
 
 DEFAULT_ALPHA = 0.85
@@ -26,6 +26,7 @@ DEFAULT_C_GND_NS_PER_M = 50.0
 OPTIONS = ("alpha", "c_sky_Ns_per_m", "c_gnd_Ns_per_m")
 
 
+@takes(alpha=DEFAULT_ALPHA, c_sky_Ns_per_m=DEFAULT_C_SKY_NS_PER_M, c_gnd_Ns_per_m=DEFAULT_C_GND_NS_PER_M)
 def Hybrid(plant, **options) -> VelocityFeedback:
     """The hybrid u = −α·c_sky·ż1 + (1 − α)·c_gnd·ż2 on `plant` (module docstring). Options: alpha (in
     [0, 1]), c_sky_Ns_per_m and c_gnd_Ns_per_m (N s/m, finite, >= 0)."""

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..design_model import RELATIVE, PlantDescription, relative_model
 from ..lq import sampled_cost, zoh
-from ._options import VEL_Z1, VEL_Z2, Y_FIELDS, Z1, Z2, check_names, limit_of, real
+from ._options import VEL_Z1, VEL_Z2, Y_FIELDS, Z1, Z2, check_names, limit_of, real, takes
 
 DEFAULT_ROAD_RATE_STD = 0.05
 DEFAULT_FORCE_NOISE_STD = 200.0
@@ -154,10 +154,12 @@ def _with_Q(plant: PlantDescription, Q: np.ndarray) -> PlantDescription:
     return dataclasses.replace(plant, Q=Q)
 
 
+@takes(Q=None, r=None, road_rate_std_m_per_s=DEFAULT_ROAD_RATE_STD, force_noise_std_N=DEFAULT_FORCE_NOISE_STD,
+       vel_noise_std_m_per_s=DEFAULT_VEL_NOISE_STD, pos_noise_std_m=DEFAULT_POS_NOISE_STD, delay="augmented")
 def LQG(plant: PlantDescription, **options) -> LQGController:
     """The LQG of the module docstring on `plant`; options there."""
     check_names(options, OPTIONS, "lqg")
-    Q = options.get("Q", plant.Q)
+    Q = plant.Q if options.get("Q") is None else options["Q"]  # None: the plant's (eq. 8's)
     try:
         Q = np.array(Q, dtype=float)
     except (TypeError, ValueError):
@@ -170,7 +172,7 @@ def LQG(plant: PlantDescription, **options) -> LQGController:
     except ValueError:
         raise ValueError(f"Q={options.get('Q')!r} is invalid: a weight on ż1, ż2 and the relative displacements "
                          "z1 − z2, z2 − w only (eq. 8's form)") from None
-    r = real("r", options.get("r", plant.r), "a finite number > 0 (1/N²)", lambda v: v > 0)
+    r = real("r", plant.r if options.get("r") is None else options["r"], "a finite number > 0 (1/N²)", lambda v: v > 0)
     defaults = {"road_rate_std_m_per_s": DEFAULT_ROAD_RATE_STD, "force_noise_std_N": DEFAULT_FORCE_NOISE_STD,
                 "vel_noise_std_m_per_s": DEFAULT_VEL_NOISE_STD, "pos_noise_std_m": DEFAULT_POS_NOISE_STD}
     noise = {name: real(name, options.get(name, default), "a finite number > 0", lambda v: v > 0)

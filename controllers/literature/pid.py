@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._options import VEL_Z1, Y_FIELDS, check_names, limit_of, real
+from ._options import VEL_Z1, Y_FIELDS, check_names, limit_of, real, takes
 
 DEFAULT_KP = 1250.0
 DEFAULT_KI = 1000.0
@@ -88,6 +88,7 @@ class PIDController:
         return Ac, Bc, Cc, Dc
 
 
+@takes(Kp_Ns_per_m=DEFAULT_KP, Ki_N_per_m=DEFAULT_KI, Kd_kg=DEFAULT_KD, tau_d_s=DEFAULT_TAU_D_S)
 def PID(plant, **options) -> PIDController:
     """The PID on ż1 of the module docstring. Options: Kp_Ns_per_m (N s/m), Ki_N_per_m (N/m), Kd_kg (kg),
     each finite and >= 0; tau_d_s (s, finite, > 0), the derivative filter's time constant."""

@@ -19,13 +19,14 @@ the best gain with a spectral radius of at most 0.985; it gives 0.444 m/s² on t
 
 from __future__ import annotations
 
-from ._options import check_names, real
+from ._options import check_names, real, takes
 from ._velocity import VelocityFeedback
 
 DEFAULT_C_SKY_NS_PER_M = 1250.0
 OPTIONS = ("c_sky_Ns_per_m",)
 
 
+@takes(c_sky_Ns_per_m=DEFAULT_C_SKY_NS_PER_M)
 def Skyhook(plant, **options) -> VelocityFeedback:
     """The skyhook u = −c_sky·ż1 on `plant` (module docstring). Options: c_sky_Ns_per_m (N s/m, finite,
     >= 0; default 1250.0)."""

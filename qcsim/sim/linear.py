@@ -167,7 +167,16 @@ def linear_form_of(controller, who: str):
     allowed = ("a plug-in whose linear_form() returns (Ac, Bc, Cc, Dc): finite arrays of shapes (n, n), (n, 6), "
                "(1, n), (1, 6)")
     try:
-        Ac, Bc, Cc, Dc = (np.asarray(m, dtype=float) for m in form())
+        matrices = form()
+    except Exception as e:  # noqa: BLE001 - the user's code: one line naming it, as a factory that raises
+        from qcsim.errors import describe_exception
+
+        raise QcsimInputError("controller", who, f"{allowed}; it raised {describe_exception(e, 300)}") from None
+    try:
+        # Complex entries are refused, not cast: the cast drops their imaginary parts (a wrong model).
+        if any(np.iscomplexobj(m) for m in matrices):
+            raise TypeError("complex")
+        Ac, Bc, Cc, Dc = (np.asarray(m, dtype=float) for m in matrices)
         n = Ac.shape[0] if Ac.ndim == 2 else -1
         ok = Ac.shape == (n, n) and Bc.shape == (n, 6) and Cc.shape == (1, n) and Dc.shape == (1, 6)
     except (TypeError, ValueError):
@@ -242,7 +251,16 @@ def closed_loop_state_space(config, dof: int = 3):
     nxt = loop.road_next
     D = C @ nxt + loop.road_feedthrough(config.rig)
     return control.ss(loop.M, (loop.M @ nxt + loop.road_now)[:, None], C, D[:, None], loop.dt_s,
-                      inputs=["w_m"], outputs=names, states=list(loop.states), name=f"qcsim_loop_{loop.method}")
+                      inputs=["w_m"], outputs=names, states=list(loop.states), name=f"qcsim_loop_{_system_name(loop.method)}")
+
+
+def _system_name(method: str) -> str:
+    """A method's letter or SPEC as a python-control system name, which may not hold a '.' (a SPEC
+    `package.module:NAME` or `path/file.py:NAME` has one): every character but letters, digits
+    and _ becomes _."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_]", "_", method)
 
 
 def loop_transfer(loop: SampledLoop):
@@ -254,7 +272,7 @@ def loop_transfer(loop: SampledLoop):
     if loop.broken is None:
         return None
     A, B, C, D = loop.broken
-    return control.ss(A, B, -C, -D, loop.dt_s, inputs=["v_N"], outputs=["minus_u_N"], name=f"loop_{loop.method}")
+    return control.ss(A, B, -C, -D, loop.dt_s, inputs=["v_N"], outputs=["minus_u_N"], name=f"loop_{_system_name(loop.method)}")
 
 
 def margins(loop: SampledLoop, grid_points: int = 2000) -> dict | None:

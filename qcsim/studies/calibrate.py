@@ -76,8 +76,9 @@ def calibrate_amplitude(config: RunConfig, target_acc_rms: float, *, rtol: float
 def calibrate_amplitudes(jobs, *, nthread: int = 2, rtol: float = 1e-4) -> list[Calibration]:
     """Several calibrations [(config, target), ...] in lockstep: each runs `calibrate_amplitude` in a
     thread of its own, and the runs they ask for at the same time go into one batch (qcsim.sim.batch,
-    `nthread` MuJoCo threads). Every calibration takes the same steps, and the batch gives the same
-    bits as single runs, so the amplitudes are those of calibrating one road at a time."""
+    `nthread` MuJoCo threads), run in the caller's thread. Every calibration takes the same steps, and
+    the batch gives the same bits as single runs, so the amplitudes are those of calibrating one road
+    at a time."""
     lockstep = Lockstep(len(jobs), nthread)
     out, errors = [None] * len(jobs), []
 
@@ -92,29 +93,45 @@ def calibrate_amplitudes(jobs, *, nthread: int = 2, rtol: float = 1e-4) -> list[
     threads = [threading.Thread(target=work, args=(k, c, t), daemon=True) for k, (c, t) in enumerate(jobs)]
     for thread in threads:
         thread.start()
-    for thread in threads:
-        thread.join()
+    try:
+        lockstep.serve()
+    finally:
+        # A Ctrl-C lands here, in the caller's thread, between the engine's ticks. The calibrations
+        # end with it before the caller goes on: a thread still inside MuJoCo while the interpreter
+        # shuts down crashed the process (a segmentation fault, exit 139 instead of 130).
+        lockstep.cancel()
+        for thread in threads:
+            thread.join()
     if errors:
         raise errors[0]
     return out
 
 
+class _Cancelled(BaseException):
+    """A calibration's run that will not come: the caller stopped (Ctrl-C) or failed."""
+
+
 class Lockstep:
     """Runs that several threads ask for are gathered until every active thread waits, then run as
-    one batch by the last one to arrive (the others wait for their result)."""
+    one batch by serve(), in the thread that calls it (the others wait for their result)."""
 
     def __init__(self, threads: int, nthread: int):
         self.cv = threading.Condition()
         self.active, self.nthread = threads, nthread
         self.pending: dict = {}
         self.results: dict = {}
+        self.cancelled = False
 
     def evaluate(self, key, config) -> dict:
         with self.cv:
+            if self.cancelled:
+                raise _Cancelled
             self.pending[key] = config
-            self._run_if_all_wait()
-            while key not in self.results:
+            self.cv.notify_all()
+            while key not in self.results and not self.cancelled:
                 self.cv.wait()
+            if key not in self.results:  # its batch cut short, or never run
+                raise _Cancelled
             result = self.results.pop(key)
         if isinstance(result, BaseException):
             raise result
@@ -123,18 +140,31 @@ class Lockstep:
     def leave(self) -> None:
         with self.cv:
             self.active -= 1
-            self._run_if_all_wait()
+            self.cv.notify_all()
 
-    def _run_if_all_wait(self) -> None:
-        if not self.pending or len(self.pending) < self.active:
-            return
+    def serve(self) -> None:
+        """The batches, each when every active thread waits for its run, until every thread has left."""
         from qcsim.sim.batch import run_batch
 
-        keys = list(self.pending)
-        configs = [self.pending.pop(k) for k in keys]
-        try:
-            metrics = [r.metrics for r in run_batch(configs, nthread=self.nthread)]
-        except BaseException as e:  # noqa: BLE001 - every waiting thread gets the error
-            metrics = [e] * len(keys)
-        self.results.update(zip(keys, metrics, strict=True))
-        self.cv.notify_all()
+        while True:
+            with self.cv:
+                while self.active and len(self.pending) < self.active:
+                    self.cv.wait()
+                if not self.active:
+                    return
+                keys = list(self.pending)
+                configs = [self.pending.pop(k) for k in keys]
+            try:
+                metrics = [r.metrics for r in run_batch(configs, nthread=self.nthread)]
+            except Exception as e:  # noqa: BLE001 - every waiting thread gets the error (a Ctrl-C goes up)
+                metrics = [e] * len(keys)
+            with self.cv:
+                self.results.update(zip(keys, metrics, strict=True))
+                self.cv.notify_all()
+
+    def cancel(self) -> None:
+        """Every waiting thread's run refused, and every later one: they end."""
+        with self.cv:
+            self.cancelled = True
+            self.pending.clear()
+            self.cv.notify_all()

@@ -139,13 +139,20 @@ def choose(scenarios: list[Scenario], *, quick: bool = False, only=()) -> list[S
 
 
 def merged(builtin: list[Scenario], yours: list[Scenario]) -> list[Scenario]:
-    """The built-in scenarios, then the user's; a name twice is refused."""
-    seen = {s.name: s for s in builtin}
+    """The built-in scenarios, then the user's; a name twice is refused, ignoring case (a scenario
+    names a folder of settings/, a group a recording, and on macOS's and Windows' file systems x
+    and X are one file), as the controllers' names are."""
+    seen = {s.name.casefold(): s for s in builtin}
+    groups = {s.group.casefold(): s.group for s in builtin}
     for s in yours:
-        if s.name in seen:
-            raise QcsimInputError(f"scenario.{s.name}", s.source, "a name of its own (a built-in or earlier scenario "
-                                                                  "has it)")
-        seen[s.name] = s
+        if s.name.casefold() in seen:
+            raise QcsimInputError(f"scenario.{s.name}", s.source, "a name of its own, ignoring case (a built-in or "
+                                                                  f"earlier scenario is {seen[s.name.casefold()].name})")
+        if groups.setdefault(s.group.casefold(), s.group) != s.group:
+            raise QcsimInputError(f"scenario.{s.name}.group", s.group, "a group's name as it is spelt elsewhere "
+                                                                       f"({groups[s.group.casefold()]}): groups "
+                                                                       "differ by more than case")
+        seen[s.name.casefold()] = s
     return [*builtin, *yours]
 
 
