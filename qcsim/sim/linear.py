@@ -251,7 +251,8 @@ def closed_loop_state_space(config, dof: int = 3):
     nxt = loop.road_next
     D = C @ nxt + loop.road_feedthrough(config.rig)
     return control.ss(loop.M, (loop.M @ nxt + loop.road_now)[:, None], C, D[:, None], loop.dt_s,
-                      inputs=["w_m"], outputs=names, states=list(loop.states), name=f"qcsim_loop_{_system_name(loop.method)}")
+                      inputs=["w_m"], outputs=names, states=list(loop.states),
+                      name=f"qcsim_loop_{_system_name(loop.method)}")
 
 
 def _system_name(method: str) -> str:
@@ -272,7 +273,8 @@ def loop_transfer(loop: SampledLoop):
     if loop.broken is None:
         return None
     A, B, C, D = loop.broken
-    return control.ss(A, B, -C, -D, loop.dt_s, inputs=["v_N"], outputs=["minus_u_N"], name=f"loop_{_system_name(loop.method)}")
+    return control.ss(A, B, -C, -D, loop.dt_s, inputs=["v_N"], outputs=["minus_u_N"],
+                      name=f"loop_{_system_name(loop.method)}")
 
 
 def margins(loop: SampledLoop, grid_points: int = 2000) -> dict | None:

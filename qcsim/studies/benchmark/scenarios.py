@@ -146,8 +146,9 @@ def merged(builtin: list[Scenario], yours: list[Scenario]) -> list[Scenario]:
     groups = {s.group.casefold(): s.group for s in builtin}
     for s in yours:
         if s.name.casefold() in seen:
+            other = seen[s.name.casefold()].name
             raise QcsimInputError(f"scenario.{s.name}", s.source, "a name of its own, ignoring case (a built-in or "
-                                                                  f"earlier scenario is {seen[s.name.casefold()].name})")
+                                                                  f"earlier scenario is {other})")
         if groups.setdefault(s.group.casefold(), s.group) != s.group:
             raise QcsimInputError(f"scenario.{s.name}.group", s.group, "a group's name as it is spelt elsewhere "
                                                                        f"({groups[s.group.casefold()]}): groups "
