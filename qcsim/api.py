@@ -135,7 +135,10 @@ def linear_model(settings: SettingsLike = None, dof: int = 3):
     """
     from qcsim.sim.linear import rig_state_space
 
-    return rig_state_space(config(settings).rig, _dof(dof))
+    rig = config(settings).rig
+    model = rig_state_space(rig, _dof(dof))
+    _warn_not_modelled(rig)
+    return model
 
 
 def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLike = None, dof: int = 3,
@@ -170,12 +173,27 @@ def closed_loop_model(settings: SettingsLike = None, *, controller: ControllerLi
     _require_flag("cut", cut)
     run_config = config(settings, controller=controller)
     if not cut:
-        return closed_loop_state_space(run_config, _dof(dof))
-    loop = loop_transfer(sampled_loop(run_config, _dof(dof)))
-    if loop is None:
-        raise QcsimInputError("run.method", run_config.method, "a method with a controller to cut the loop of "
-                                                               "(B, D or a linear plug-in; C has none)")
-    return loop
+        model = closed_loop_state_space(run_config, _dof(dof))
+    else:
+        model = loop_transfer(sampled_loop(run_config, _dof(dof)))
+        if model is None:
+            raise QcsimInputError("run.method", run_config.method, "a method with a controller to cut the loop of "
+                                                                   "(B, D or a linear plug-in; C has none)")
+    _warn_not_modelled(run_config.rig)
+    return model
+
+
+def _warn_not_modelled(rig) -> None:
+    """A QcsimWarning when the rig has what a linear model leaves out (as the stability report's
+    `not_in_the_linear_loop` says it): the model is then of the rig without it."""
+    import warnings
+
+    from qcsim.sim.linear import not_modelled
+
+    left_out = not_modelled(rig)
+    if left_out:
+        warnings.warn("the linear model leaves out " + " and ".join(left_out) + ": it is the rig's without them",
+                      QcsimWarning, stacklevel=3)
 
 
 def _dof(dof) -> int:

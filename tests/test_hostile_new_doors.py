@@ -236,3 +236,33 @@ def test_closed_loop_model_of_a_spec_with_dots():
 def test_a_broken_linear_form_is_one_line(factory, words):
     with pytest.raises(QcsimInputError, match=words):
         qcsim.closed_loop_model(None, controller=factory)
+
+
+@pytest.mark.parametrize("dof", [1, "3", True, 3.0, None])
+def test_dof_is_the_whole_number_2_or_3(dof):
+    with pytest.raises(QcsimInputError, match="dof="):
+        qcsim.linear_model(dof=dof)
+    with pytest.raises(QcsimInputError, match="dof="):
+        qcsim.closed_loop_model({"run": {"method": "B"}}, dof=dof)
+
+
+@pytest.mark.parametrize("rig, words", [({"pole_friction_z1_N": 8.0}, "pole friction"),
+                                        ({"valve_time_constant_s": 0.01}, "valve lag")])
+def test_the_linear_models_say_what_of_the_rig_they_leave_out(rig, words):
+    """As the stability report's `not_in_the_linear_loop` does: a QcsimWarning naming it."""
+    from qcsim.errors import QcsimWarning
+
+    for build in (lambda: qcsim.linear_model({"rig": rig}),
+                  lambda: qcsim.closed_loop_model({"run": {"method": "B"}, "rig": rig}),
+                  lambda: qcsim.closed_loop_model({"run": {"method": "B"}, "rig": rig}, cut=True)):
+        with pytest.warns(QcsimWarning, match=words):
+            build()
+
+
+def test_a_plain_rig_has_nothing_left_out():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        qcsim.linear_model()
+        qcsim.closed_loop_model({"run": {"method": "B"}})

@@ -49,10 +49,24 @@ def foh_columns(A, b, dt: float):
 
 
 def check_dof(dof) -> int:
-    """`dof`, 2 or 3 (not a bool); else QcsimInputError naming it."""
-    if isinstance(dof, bool) or dof not in (2, 3):
+    """`dof`, the whole number 2 or 3 (not a bool, not 3.0: a count, as every count of the API);
+    else QcsimInputError naming it."""
+    import numbers
+
+    if isinstance(dof, bool) or not isinstance(dof, numbers.Integral) or dof not in (2, 3):
         raise QcsimInputError("dof", dof, "2 (eq. 5's model, the one the paper designs on) or 3 (eq. 2-4, the rig)")
     return int(dof)
+
+
+def not_modelled(params) -> list[str]:
+    """What of the rig `params` describe the linear models leave out, beyond the force limit and the
+    bump springs (both inactive about the equilibrium): its pole friction, its valve lag."""
+    out = []
+    if params.has_pole_friction:
+        out.append("pole friction (Coulomb friction has no linearisation at zero velocity)")
+    if params.valve_time_constant_s > 0:
+        out.append(f"the valve lag τ = {params.valve_time_constant_s:g} s (the delayed command is applied at once)")
+    return out
 
 
 def rig_matrices(params, dof: int = 3):
