@@ -266,3 +266,21 @@ def test_a_plain_rig_has_nothing_left_out():
         warnings.simplefilter("error")
         qcsim.linear_model()
         qcsim.closed_loop_model({"run": {"method": "B"}})
+
+
+# --- frequency-response of a controller that is not linear ------------------------------------
+
+def test_frequency_response_says_why_a_controller_has_no_model(tmp_path, capsys):
+    """`--controller mpc`: the engine's gains only, and the line and the JSON say why (not linear),
+    where once the model and the margins were silently missing."""
+    import json
+
+    out = tmp_path / "fr"
+    code = main(["frequency-response", "--method", "A", "--controller", "mpc", "--frequencies", "4",
+                 "--sine-duration", "1", "--fit-window", "0.5", "--out", str(out)])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    doc = json.loads((out / "frequency_response.json").read_text())
+    assert set(doc["no_model"]) == {"A", "mpc"} and "mpc" not in doc["model"] and "mpc" not in doc["margins"]
+    line = next(x for x in cap.out.splitlines() if x.startswith("mpc:"))
+    assert "no model curve or margins: not linear" in line, line

@@ -44,6 +44,11 @@ def _sampled_loop(params, config):
     return sampled_loop(config, 3, params)
 
 
+NO_MODEL_SLIDING = ("a sliding mode switches: no linear model (the engine's gains are its describing-function "
+                    "response at this amplitude)")
+NO_MODEL_PLUGIN = "not linear: a plug-in declares linear_form() to have a model and margins (the engine's gains only)"
+
+
 def _model_loop(config):
     """The sampled loop frequency-response models `config`'s method with: B and C (MODEL_METHODS),
     and a plug-in controller that declares linear_form(); None for the others (A and D switch, a
@@ -200,6 +205,7 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
 
     progress: a tqdm bar advanced by one per stepped sine; with one the methods run one batch each
     (the same bits: a batch's rigs are its single runs), so that the bar moves as each ends.
+    doc["no_model"]: {label: why it has no model curve and no margins}.
     doc["margins"]: {label: qcsim.sim.linear.margins} of each modelled method's loop cut at the
     actuator's input (None for C: no loop)."""
     from qcsim.sim.batch import run_batch
@@ -225,13 +231,15 @@ def frequency_response(methods, *, base_tables=None, frequencies_hz=FREQUENCIES_
             results += run_batch(configs[j * n:(j + 1) * n], nthread=nthread)
             progress.update(n)
     doc = {"frequencies_hz": list(map(float, frequencies_hz)), "amplitude_m": amplitude_m, "engine": {}, "model": {},
-           "curves": {}, "diverged": {}, "unstable_model": {}, "margins": {}}
+           "curves": {}, "diverged": {}, "unstable_model": {}, "margins": {}, "no_model": {}}
     for j, (label, config) in enumerate(owners):
         mine = results[j * n:(j + 1) * n]
         doc["engine"][label] = engine_response(mine, frequencies_hz, amplitude_m)
         doc["diverged"][label] = engine_divergences(mine, frequencies_hz)
         loop = _model_loop(config)
-        if loop is not None:
+        if loop is None:  # said, not only left out: a user asked for its curves and margins
+            doc["no_model"][label] = NO_MODEL_SLIDING if config.method in ("A", "D") else NO_MODEL_PLUGIN
+        else:
             if loop.spectral_radius >= 1.0:
                 doc["unstable_model"][label] = loop.spectral_radius
             doc["model"][label] = model_response(config.rig, config, frequencies_hz, loop)
@@ -369,7 +377,8 @@ def as_document(doc: dict) -> dict:
     {method: [{frequency_hz, diverged_at_s, reason}]}, `unstable_model`: {method: spectral radius},
     `margins`: {method: gain and phase margins of the loop cut at the actuator's input, or null}
     (qcsim.sim.linear.margins: gain_margin, gain_margin_dB, phase_margin_deg, phase_crossover_hz,
-    gain_crossover_hz; null where a margin is not defined)."""
+    gain_crossover_hz; null where a margin is not defined), `no_model`: {method: why it has no model
+    curve and no margins} (A, D and plug-ins without linear_form())."""
     def parts(h):
         return {"gain": [None if not np.isfinite(v) else float(abs(v)) for v in h],
                 "phase_deg": [None if not np.isfinite(v) else float(np.degrees(np.angle(v))) for v in h]}
@@ -378,4 +387,4 @@ def as_document(doc: dict) -> dict:
             **{source: {m: {y: parts(h) for y, h in outputs.items()} for m, outputs in doc[source].items()}
                for source in ("engine", "model")},
             "diverged": doc.get("diverged", {}), "unstable_model": doc.get("unstable_model", {}),
-            "margins": doc.get("margins", {})}
+            "margins": doc.get("margins", {}), "no_model": doc.get("no_model", {})}

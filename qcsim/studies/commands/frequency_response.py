@@ -77,6 +77,8 @@ def run(args) -> int:
             line += f"; the sampled-loop model is unstable (spectral radius {doc['unstable_model'][label]:.4g})"
         elif model:
             line += f", {abs(model['acc_z1'][at]):.4g} in the sampled-loop model"
+        elif label in doc["no_model"]:
+            line += f"; no model curve or margins: {doc['no_model'][label]}"
         terminal.report(line)
     for label, outputs in frequency.agreement(doc).items():
         terminal.report(f"{label}: engine against model, worst over outputs and frequencies: gain "
