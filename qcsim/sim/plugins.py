@@ -352,8 +352,8 @@ def check_options(spec: str, options: dict, setting: str = "controller.options")
         default = taken.defaults[name]
         wanted = _kind_wanted(default)
         if wanted is not None and not wanted[0](value):
-            raise QcsimInputError(f"{setting}.{name}", value, f"{wanted[1]} (its default is {default!r}; got "
-                                                                f"{_kind(value)})")
+            raise QcsimInputError(f"{setting}.{name}", value, f"{wanted[1]} (the default of {who}'s option is "
+                                                                f"{default!r}; got {_kind(value)})")
     missing = [n for n, d in taken.defaults.items() if d is NO_DEFAULT and n not in options]
     if missing:
         raise QcsimInputError(f"{setting}.{missing[0]}", None, f"given: {who} requires the options "
