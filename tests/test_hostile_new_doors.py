@@ -270,6 +270,7 @@ def test_a_plain_rig_has_nothing_left_out():
 
 # --- frequency-response of a controller that is not linear ------------------------------------
 
+@pytest.mark.slow
 def test_frequency_response_says_why_a_controller_has_no_model(tmp_path, capsys):
     """`--controller mpc`: the engine's gains only, and the line and the JSON say why (not linear),
     where once the model and the margins were silently missing."""
