@@ -125,6 +125,7 @@ class MujocoRigs:
         self._roller = None
         self._stepped = False  # step_ahead has stepped this tick's period
         self._trace_ticks = None  # trace_physics: the ticks whose physics steps' S1 is kept
+        self._commands = None
 
     def trace_physics(self, span_s: tuple[float, float]) -> None:
         """Keep the body acceleration S1 of every physics step (timestep h, not Δt) in `span_s`, for
@@ -171,6 +172,120 @@ class MujocoRigs:
         self.close()
         self._roller = mj_rollout.Rollout(nthread=self.nthread)
         self._stepped = False
+        self._commands = None  # start_blocks: the commands entered so far, by tick
+
+    @property
+    def block(self) -> int:
+        """Control periods per rollout call in closed loop (run_loop's block path), 0 where it does
+        not apply. The force of period p is the command of tick p − l, so one call may step m periods
+        from tick b once the commands up to tick b + m − 1 − l are in; with the tick's work overlapped
+        (done for the ticks the last call gave, while the next one runs) that holds for 2m ≤ l + 1.
+        A divisor of ROAD_BLOCK_PERIODS (a call never straddles a road block); 0 with a valve lag,
+        a physics trace, step_ahead=False or an open-loop chunk (which take the per-period paths), and
+        with pole friction: that constraint's solver starts each call from its warm start anew, so
+        steps within one call and across calls differ in the last bits."""
+        if not (self._may_step_ahead and self.chunk == 1 and not self.lagged and self._trace_ticks is None
+                and not any(p.has_pole_friction for p in self.params_list)):
+            return 0
+        for m in range((self.delay.periods + 1) // 2, 1, -1):
+            if ROAD_BLOCK_PERIODS % m == 0:
+                return m
+        return 0
+
+    def start_blocks(self) -> None:
+        """Run the periods in blocks (`block`, `step_block`); after reset, before the first block."""
+        m, n = self.block, self.n
+        self._commands = np.zeros((n, self.ticks + 1))
+        # two sets of outputs: the loop reads one block's states while the next block is stepped
+        self._buffers = [(np.empty((n, m * self.steps, self._nstate)),
+                          np.empty((n, m * self.steps, self._out_sensor.shape[2]))) for _ in range(2)]
+        self._flip = 0
+        self._block_control = np.zeros((n, m * self.steps, self._control.shape[2]))
+        self._warned_from = None  # one rig on its own data: the first tick its warning shows at, and the text
+
+    def enter(self, tick: int, u_command_N) -> None:
+        """The commands (N,) of `tick` (block path): the delay line's push, applied l periods on."""
+        self._commands[:, tick] = u_command_N
+
+    def forces(self, first: int, count: int) -> np.ndarray:
+        """(N, count) pneumatic forces over periods [first, first + count) (block path): DelayLine's
+        clipped command of tick p − l, 0 before the first command (the same values as push/upcoming)."""
+        lag, delay = self.delay.periods, self.delay
+        out = np.zeros((self.n, count))
+        lo = max(first, lag)
+        if lo < first + count:
+            out[:, lo - first:] = self._commands[:, lo - lag:first + count - lag]
+        return out if delay.unbounded else np.clip(out, -delay.limit[:, None], delay.limit[:, None])
+
+    def step_block(self, first: int, count: int):
+        """Step periods [first, first + count) from this tick's state in one rollout call (block
+        path; the forces of `forces`). Returns the states (N, count, state) at ticks first + 1 …
+        first + count and the body acceleration (N, count) at ticks first … first + count − 1 (the
+        rollout's sensors at each period's first step): advance()'s values, bit for bit."""
+        steps, n = self.steps, self.n
+        offset = first % ROAD_BLOCK_PERIODS
+        if offset == 0:  # the next road block, as _step
+            block = min(ROAD_BLOCK_PERIODS, self.ticks - first)
+
+            def fill(k):
+                self._forces[k, :block * steps] = vibrator_forces(self.roads[k], self.params_list[k], first, block)
+
+            _each_road(fill, self._same_road, self._forces)
+        if count == self.block:
+            control, (out_state, out_sensor) = self._block_control, self._buffers[self._flip]
+            self._flip ^= 1
+        else:  # a shorter last block: C-contiguous arrays of its size (rollout without checks needs them)
+            control = np.zeros((n, count * steps, self._block_control.shape[2]))
+            out_state = np.empty((n, count * steps, self._nstate))
+            out_sensor = np.empty((n, count * steps, self._buffers[0][1].shape[2]))
+        control[:, :, self._vib] = self._forces[:, offset * steps:(offset + count) * steps]
+        control[:, :, self._pneu] = np.repeat(self.forces(first, count), steps, axis=1)
+        start = self.state
+        self._roller.rollout(self.models, self.datas, start, control, nstep=count * steps,
+                             state=out_state, sensordata=out_sensor, skip_checks=True)
+        if self.n == 1 and self.nthread == 0 and self._warned_from is None and self._warning() is not None:
+            self._warned_from = (self._first_warned(first, count, start, control), self._warning())
+        self.state = out_state[:, -1].copy()
+        self.tick = first + count
+        return out_state[:, steps - 1::steps], out_sensor[:, ::steps, self._acc] - self._gravity[:, None]
+
+    def _first_warned(self, first: int, count: int, start, control) -> int:
+        """The tick a warning of this block shows at, as one call per period would have it (the
+        tick after the period that raised it): the block stepped again period by period (the same
+        bits), the rig's warning counters cleared first. Only after a warning: runs end there."""
+        w, steps, kinds = self.data.warning, self.steps, range(int(mujoco.mjtWarning.mjNWARNING))
+        for k in kinds:
+            w[k].number = 0
+        state = start
+        for j in range(count):
+            out_state = np.empty((1, steps, self._nstate))
+            out_sensor = np.empty((1, steps, self._buffers[0][1].shape[2]))
+            self._roller.rollout(self.models, self.datas, state,
+                                 np.ascontiguousarray(control[:, j * steps:(j + 1) * steps]), nstep=steps,
+                                 state=out_state, sensordata=out_sensor, skip_checks=True)
+            if any(w[k].number > 0 for k in kinds):
+                return first + j + 1
+            state = out_state[:, -1].copy()
+        return first + 1
+
+    def block_rows(self, states, first: int) -> np.ndarray:
+        """sample()'s rows (N, m, PLANT_COLUMNS) at ticks first … first + m − 1 from their states (block
+        path), the acceleration column 0."""
+        m = states.shape[1]
+        rows = self._rows(states, self.w_ticks[:, first:first + m], self.forces(first, m))
+        rows[:, :, COL["acc_z1_m_per_s2"]] = 0.0
+        return rows
+
+    def block_failures(self, states, first: int) -> list:
+        """failures() at ticks first … first + m − 1 from their states (block path): one entry a tick."""
+        m = states.shape[1]
+        if self.n == 1 and self.nthread == 0:
+            warned = self._warned_from
+            return [None if warned is None or first + j < warned[0] else [warned[1]] for j in range(m)]
+        late = self._reset(states[:, :, 0], np.arange(first, first + m))
+        if not late.any():
+            return [None] * m
+        return [[RESET if bad else None for bad in late[:, j]] if late[:, j].any() else None for j in range(m)]
 
     def close(self) -> None:
         if self._roller is not None:
@@ -323,7 +438,7 @@ class MujocoRigs:
     def _forward_acceleration(self) -> np.ndarray:
         """S1 at this tick's state, one forward pass per rig (the same bits as the rollout's first step)."""
         d, out = self.data, np.empty(self.n)
-        upcoming = self.delay.upcoming()
+        upcoming = self.delay.upcoming() if self._commands is None else self.forces(self.tick, 1)[:, 0]
         if self.lagged:  # the force of the first physics step, as the rollout's own S1 at this tick
             upcoming = upcoming + (self.valve - upcoming) * self._lag_mid[:, 0]
         for k, m in enumerate(self.models):

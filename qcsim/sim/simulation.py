@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import numbers
 import threading
@@ -432,7 +433,41 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             extra[:, r] = controller.signals
             return u if everyone or alive.any() else None
 
-        for i in range(first, ticks + 1 if alive.any() else 0):
+        def job(t0, states, accs):
+            """The block path's work: ticks t0 … t0 + m − 1 from their states (N, m, state), each tick's
+            commands entered; accs (N, m − 1): the accelerations of all but the last tick (whose period
+            the plant steps meanwhile). False once every rig's run has ended."""
+            engines = plant.block_failures(states, t0)
+            samples = plant.block_rows(states, t0)
+            for j in range(states.shape[1]):
+                t = t0 + j
+                u = tick(t, engines[j], samples[:, j])
+                if u is None:
+                    return False
+                if t == ticks:
+                    return True
+                plant.enter(t, u if everyone else np.where(alive, u, 0.0))
+                if j < accs.shape[1]:
+                    rows[:, t if sums is None else 0, 0] = accs[:, j]
+            return True
+
+        block = getattr(plant, "block", 0) if thread is not None and not controller.needs_acceleration else 0
+        if block:  # m periods per rollout call, while the other thread works the ticks of the call before
+            plant.start_blocks()
+            b, t0, states, accs = 0, 0, plant.state[:, None], np.empty((n, 0))
+            while True:
+                count = min(block, ticks - b)
+                # the last ticks too (no period after them): every tick in that thread
+                thread.start(functools.partial(job, t0, states, accs))
+                if count:
+                    next_states, next_accs = plant.step_block(b, count)
+                going = thread.result()
+                if not going or not count:
+                    break
+                rows[:, b if sums is None else 0, 0] = next_accs[:, 0]  # the job's last tick is b
+                t0, states, accs = b + 1, next_states, next_accs[:, 1:]
+                b += count
+        for i in range(first, ticks + 1 if alive.any() and not block else 0):
             overlap = thread is not None and i < ticks
             # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first;
             # a sample without one the other thread takes itself.
