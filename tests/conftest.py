@@ -1,10 +1,25 @@
 import hashlib
 import os
 
-import pytest
+# One BLAS thread in each test process, set before numpy and scipy load their BLAS libraries: xdist
+# runs one worker per core, so a worker's own BLAS threads can only spin against the other worker
+# and MuJoCo's (on 2 busy cores the Monte Carlo stability test took 54 s instead of 3 s, its CPU
+# time 19 s instead of 1.2 s). Taken back out of the environment once loaded, so the commands tests
+# start as processes, and tests of thread settings, see the environment as it was; a user's own
+# setting of any of these wins.
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+if not any(name in os.environ for name in _BLAS_THREADS):
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    try:
+        import numpy  # noqa: F401
+        import scipy.linalg  # noqa: F401
+    finally:
+        del os.environ["OPENBLAS_NUM_THREADS"]
 
-from qcsim.controllers.replay import ReplayController
-from qcsim.rig.params import RigParameters
+import pytest  # noqa: E402
+
+from qcsim.controllers.replay import ReplayController  # noqa: E402
+from qcsim.rig.params import RigParameters  # noqa: E402
 
 
 @pytest.fixture

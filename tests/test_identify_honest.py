@@ -34,10 +34,11 @@ def _closed_loop_b(path, rig, duration_s):
 
 @pytest.mark.slow
 def test_the_issues_case_recovers_damping_delay_and_friction(tmp_path):
-    """1.5 s of the issue's data, delays 0-4 periods searched. Noise-free, so what is left is the
+    """0.5 s of the issue's data, delays 0-4 periods searched. Noise-free, so what is left is the
     road spline's error (relative residuals ~1e-5): c and the friction within 0.1 %, d exactly
-    3 periods, fit good."""
-    data = ident.read_data(_closed_loop_b(tmp_path / "b.csv", TRUE, 1.5))
+    3 periods, fit good. (0.5 s, not 1.5: the same verdict and the estimates as close, c within
+    2e-5, in 6 s of CPU instead of 15.)"""
+    data = ident.read_data(_closed_loop_b(tmp_path / "b.csv", TRUE, 0.5))
     result = ident.identify(data, ["c_Ns_per_m", "delay_s", "pole_friction_z1_N"], max_delay_periods=4)
     assert result.fit_quality == "good" and result.intervals_meaningful and result.verdict is None
     assert result.estimates["c_Ns_per_m"] == pytest.approx(150.0, rel=1e-3)
