@@ -42,10 +42,13 @@ def signal_on_parent_death(signum: int = signal.SIGTERM) -> bool:
     return _PRCTL is not None and _PRCTL(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0) == 0
 
 
-def end_with_parent() -> None:
+def end_with_parent(parent_pid: int | None = None) -> None:
     """For a worker process (an executor's initializer): end it when its parent dies, at once on
-    Linux (SIGKILL from the kernel), else within WATCH_PERIOD_S (a daemon watcher thread)."""
-    parent = os.getppid()
+    Linux (SIGKILL from the kernel), else within WATCH_PERIOD_S (a daemon watcher thread).
+    parent_pid: the parent's PID as the parent itself recorded it before starting the worker
+    (`initargs=(os.getpid(),)`); read here instead, a parent killed between the fork and this line
+    would go unseen (the worker would read its new parent's PID and live on)."""
+    parent = os.getppid() if parent_pid is None else parent_pid
     signal_on_parent_death(signal.SIGKILL)
     if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
@@ -78,13 +81,14 @@ def signals_held():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def worker_started() -> None:
-    """A worker process's first step (an executor's initializer): Ctrl-C is the parent's to handle
-    (it stops its workers; no traceback from each), SIGTERM ends the worker quietly, and the worker
-    ends with its parent (end_with_parent). Signals held since the fork are let through last."""
+def worker_started(parent_pid: int | None = None) -> None:
+    """A worker process's first step (an executor's initializer, with `initargs=(os.getpid(),)`):
+    Ctrl-C is the parent's to handle (it stops its workers; no traceback from each), SIGTERM ends
+    the worker quietly, and the worker ends with its parent (end_with_parent). Signals held since
+    the fork are let through last."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    end_with_parent()
+    end_with_parent(parent_pid)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP)
 

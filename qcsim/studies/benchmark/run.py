@@ -184,7 +184,8 @@ def _run_all(chosen, who, jobs, *, workers, executor, batch_size, progress):
     workers = workers or os.cpu_count() or 1
     own = executor is None and workers > 1
     if own:
-        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers, initializer=worker_started)
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers, initializer=worker_started,
+                                                           initargs=(os.getpid(),))
     nthread = 1 if executor is not None else 2
     total = len(chosen) * len(who)
     bar = tqdm(total=total, desc="benchmark", disable=not (progress and show_progress()))

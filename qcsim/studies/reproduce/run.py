@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 import time
 
 from tqdm import tqdm
@@ -58,7 +59,8 @@ def _side_process():
 
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=worker_started)
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=worker_started,
+                                                  initargs=(os.getpid(),))
     try:
         yield pool
     except BaseException:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import io
+import os
 import json
 import pathlib
 
@@ -120,7 +121,8 @@ def _run_in(target: OutputDir, plan: SweepPlan, *, executor, workers, progress, 
     batches = [todo[i:i + plan.batch_size] for i in range(0, len(todo), plan.batch_size)]
     own = executor is None
     if own:
-        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=worker_started)
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1, initializer=worker_started,
+                                                           initargs=(os.getpid(),))
     failures = []
     bar = tqdm(total=len(plan.rows), initial=len(done), desc="sweep", disable=not (progress and show_progress()))
     interrupted = False
