@@ -182,7 +182,10 @@ def _timed(args) -> int:
     if isinstance(config, str):
         terminal.debug(f"settings file: {pathlib.Path(config).expanduser().resolve()}")
     start = time.perf_counter()
-    code = command_modules()[args.command].run(args)
+    from qcsim.sim.threads import single_blas_thread
+
+    with single_blas_thread():  # the whole command: qcsim runs threads of its own (qcsim.sim.threads)
+        code = command_modules()[args.command].run(args)
     terminal.debug(f"{args.command} finished with exit code {code} in {time.perf_counter() - start:.3f} s")
     return code
 

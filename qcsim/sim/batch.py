@@ -31,15 +31,16 @@ import numpy as np
 
 from qcsim.controllers.laws import PASSIVE, ControlSettings
 from qcsim.controllers.methods import METHODS
-from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays, pipeline_arrays
+from qcsim.controllers.pipeline import SIGNALS, Pipeline, PipelineArrays
 from qcsim.sim import metrics as metrics_mod
 from qcsim.sim import plugins
 from qcsim.sim.config import RunConfig
 from qcsim.errors import QcsimInputError
-from qcsim.sim.design import plant_description, solve_design, stability_report
+from qcsim.sim.design import cached_pipeline_arrays, plant_description, stability_report
 from qcsim.sim.results import RunResult
 from qcsim.rig.model import build_model, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, MujocoRigs
+from qcsim.sim.threads import single_blas_thread
 from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
 
 
@@ -62,13 +63,12 @@ def check_batchable(configs, *, name: str = "configs") -> None:
 
 
 def _arrays(config, params):
-    """Pipeline constants and LQ design of one run; a passive rig gets the default settings (its law
-    is u = 0)."""
-    description = plant_description(params, config.control.design_weights)
+    """Pipeline constants and LQ design of one run, computed once per distinct rig and control
+    settings (qcsim.sim.design.cached_pipeline_arrays); a passive rig gets the default settings
+    (its law is u = 0)."""
     method = METHODS[config.method]
     settings = config.control.settings if not method.passive else ControlSettings()
-    design = solve_design(description, config.control.design)
-    return pipeline_arrays(description, design, settings, method.law), design
+    return cached_pipeline_arrays(params, config.control.design_weights, config.control.design, settings, method.law)
 
 
 class PipelineControllers:
@@ -177,6 +177,11 @@ def run_batch(configs, *, nthread: int = 0, stability: bool = False, record: boo
     physics_span_s: also keep the body acceleration of every physics step in this span (Trajectory.physics).
     """
     check_batchable(configs)
+    with single_blas_thread():  # BLAS beside the rollout and control threads (qcsim.sim.threads)
+        return _run_groups(configs, nthread, stability, record, physics_span_s)
+
+
+def _run_groups(configs, nthread, stability, record, physics_span_s) -> list[RunResult]:
     groups: dict[str, list[int]] = {}
     for k, c in enumerate(configs):  # paper methods in one batch, each user SPEC in one of its own
         groups.setdefault(_kind(c), []).append(k)

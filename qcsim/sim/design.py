@@ -4,14 +4,27 @@ delayed loop, and a paper method's or a user's controller built on them.
 
 The equations' side of a run: parameters and settings in, designs and controllers out (no engine,
 no files).
+
+Setup once per design: a reproduction runs eight methods on one rig, a benchmark many controllers,
+a batch hundreds of identical rigs, and each would solve the same Riccati equation, matrix
+exponentials and stability loops again. `cached_design`, `cached_pipeline_arrays` and
+`stability_report` keep their results for each distinct value of the settings they are computed
+from (the key is the settings' exact repr: every field, floats to their last bit; never an
+object's identity), a bounded number of them (least recently used dropped first). What they hand
+out cannot carry one run's changes to another: the designs' and pipeline constants' arrays are
+read-only, and each caller gets its own copy of a stability report.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import functools
 from typing import TYPE_CHECKING
 
 from qcsim.controllers.methods import METHODS
 from qcsim.controllers.lq import DESIGNS, design_lq
+from qcsim.controllers.pipeline import pipeline_arrays
 from qcsim.controllers.stability import loop_stability, reduced_plant
 from qcsim.controllers.design_model import PlantDescription
 from qcsim.rig.equations import CostWeights, linear_3dof_matrices, nonlinear_drift, state_matrices
@@ -41,7 +54,7 @@ def make_controller(method: str, params, control: ControlConfig, design=None):
         from qcsim.sim import plugins
 
         return plugins.make_controller(method, description, control.options)
-    design = design or solve_design(description, control.design)
+    design = design or cached_design(params, control.design_weights, control.design)
     return builtin.controller(description, design, control.settings)
 
 
@@ -58,8 +71,82 @@ def solve_design(description: PlantDescription, variant: str):
     return design
 
 
+CACHE_SIZE = 1024  # distinct designs kept (a 1000-rig batch of different masses); each is a few kB
+
+
+def _read_only(value):
+    """`value` with its arrays (and a dataclass's array fields) set read-only."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        value.setflags(write=False)
+    elif dataclasses.is_dataclass(value):
+        for f in dataclasses.fields(value):
+            _read_only(getattr(value, f.name))
+    return value
+
+
+def cached_design(params, weights: CostWeights, variant: str):
+    """solve_design for the rig `params` and the weights (frozen dataclasses), solved once per
+    distinct value of them (module docstring); its arrays are read-only."""
+    return _design_by_key(_Key((repr(params), repr(weights), variant), (params, weights, variant)))
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _design_by_key(key):
+    params, weights, variant = key[3:]
+    return _read_only(solve_design(plant_description(params, weights), variant))
+
+
+class _Key(tuple):
+    """A cache key: equal and hashed by its first part (the settings' reprs); the values to compute
+    with follow, unseen by the comparison."""
+
+    def __new__(cls, key, values):
+        self = super().__new__(cls, key + values)
+        self.n = len(key)
+        return self
+
+    def __hash__(self):
+        return hash(tuple(self[:self.n]))
+
+    def __eq__(self, other):
+        return isinstance(other, _Key) and tuple(self[:self.n]) == tuple(other[:other.n])
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _pipeline_by_key(key):
+    params, weights, variant, settings, law = key[5:]
+    design = cached_design(params, weights, variant)
+    return _read_only(pipeline_arrays(plant_description(params, weights), design, settings, law)), design
+
+
+def cached_pipeline_arrays(params, weights: CostWeights, variant: str, settings, law: int):
+    """The batch engine's per-rig constants (controllers.pipeline.pipeline_arrays, N = 1) and the
+    LQ design they are built on, once per distinct rig, weights, design variant, controller
+    settings and law (module docstring); every array read-only."""
+    return _pipeline_by_key(_Key((repr(params), repr(weights), variant, repr(settings), law),
+                                 (params, weights, variant, settings, law)))
+
+
 def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof"),
                      designs=None) -> dict:
+    """`_stability_report` (below), computed once per distinct rig and control settings: each call
+    gets its own copy. `designs` are those the settings give (cached_design's), so they are not part
+    of the key."""
+    key = (repr(params), repr(control.design_weights), repr(control.design_r), repr(control.settings),
+           tuple(variants), tuple(loops))
+    return copy.deepcopy(_report_by_key(_Key(key, (params, control))))
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _report_by_key(key):
+    params, control = key[6:]
+    return _stability_report(params, control, variants=key[4], loops=key[5])
+
+
+def _stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof"),
+                      designs=None) -> dict:
     """Closed-loop spectral radius of the sampled, delayed LQ loop (with the configured observer
     and predictor) on the reduced model and on the 3-DOF linearisation (`loops`), for both designs
     (`variants`; a study that needs one asks for that one only). `designs`: {variant: LQDesign}
@@ -78,7 +165,7 @@ def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=
     if omitted:
         report["not_in_the_linear_loop"] = omitted
     for variant in variants:
-        design = (designs or {}).get(variant) or solve_design(description, variant)
+        design = (designs or {}).get(variant) or cached_design(params, control.design_weights, variant)
         entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),
                  "riccati_residual": design.residual}
         plants = {"reduced": lambda: reduced_plant(description), "3dof": lambda: linear_3dof_matrices(params)}

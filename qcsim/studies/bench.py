@@ -136,16 +136,24 @@ def format_benchmark(r: dict) -> str:
         f"{r['batch_seconds']['threads']} threads: {r['batch_seconds']['closed_loop_method_A']:.1f} s against "
         f"{r['batch_seconds']['rollout']:.1f} s, batch_vs_rollout = {r['batch_vs_rollout']:.2f}",
         f"  batch scaling from 1 thread: {r['batch_scaling_1_to_n_threads']:.2f}x",
+        f"  setup of one run {r['setup_seconds_per_run'] * 1e3:.1f} ms; Python per control tick "
+        f"(closed loop - rollout - setup) {r['python_us_per_tick']:.1f} us",
     ]) + ([] if "vector_env_vs_separate_envs" not in r else [
         f"Gymnasium: {r['env_rigs']} rigs x {r['env_duration_s']:g} s, vector env "
         f"{r['env_rig_steps_per_s']['vector_env']:.0f} rig-steps/s against "
         f"{r['env_rig_steps_per_s']['separate_envs']:.0f} "
-        f"for separate envs: vector_env_vs_separate_envs = {r['vector_env_vs_separate_envs']:.2f}",
+        f"for separate envs: vector_env_vs_separate_envs = {r['vector_env_vs_separate_envs']:.2f}"
+        + (f", vector_env_vs_rollout = {r['vector_env_vs_rollout']:.2f}" if "vector_env_vs_rollout" in r else ""),
     ]) + ([] if "small_batch_vs_rollout" not in r else [
         f"  batch of {r['small_batch_seconds']['rigs']} x {r['small_batch_seconds']['duration_s']:g} s: "
         f"{r['small_batch_seconds']['closed_loop_method_A']:.1f} s against "
         f"{r['small_batch_seconds']['rollout']:.1f} s, "
         f"small_batch_vs_rollout = {r['small_batch_vs_rollout']:.2f}",
+    ]) + ([] if "threads" not in r else [
+        f"threads: {r['threads']['cores']} cores; BLAS "
+        + ", ".join(f"{b['prefix']} {b['threads']}" for b in r["threads"]["blas"])
+        + (f" (set by the user: {r['threads']['user_set']})" if r["threads"]["user_set"] else "")
+        + f"; MuJoCo rollout threads {r['threads']['rollout']}",
     ]))
 
 
@@ -194,6 +202,8 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
         single_s = min(single_s, _best(lambda: run(single), 1))
         single_floor = min(single_floor, _raw_rollout_seconds([model], forces[None], steps, 0))
     progress.update(1)
+    setup_s = _best(lambda: _setup_of_one_run(single), repeats)
+    python_us = (single_s - single_floor - setup_s) / round(single_duration_s / p.control_period_s) * 1e6
 
     configs = _method_a_rigs(batch_rigs, batch_duration_s)
     timings = {}
@@ -212,6 +222,8 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
         small_floor = _batch_floor(small, SMALL_BATCH_DURATION_S, nthread)
     progress.update(1)
     return {
+        "setup_seconds_per_run": setup_s,
+        "python_us_per_tick": python_us,
         "single_vs_rollout": single_floor / single_s,
         "single_seconds": {"closed_loop_method_A": single_s, "rollout": single_floor, "duration_s": single_duration_s},
         "batch_vs_rollout": batch_floor / timings[nthread],
@@ -245,11 +257,46 @@ def run_env_benchmark(*, rigs: int = 32, duration_s: float = 5.0, nthread: int =
         for _ in range(steps):
             env.step(actions)
         timings[name] = time.perf_counter() - t0
+        if name == "vector_env":
+            configs = list(env.configs)
         env.close()
     rig_steps = rigs * steps
+    floor = _env_floor(configs, steps, nthread) if configs else None
     return {"env_rigs": rigs, "env_duration_s": duration_s, "env_threads": nthread,
             "env_rig_steps_per_s": {k: rig_steps / v for k, v in timings.items()},
-            "vector_env_vs_separate_envs": timings["separate_envs"] / timings["vector_env"]}
+            "vector_env_vs_separate_envs": timings["separate_envs"] / timings["vector_env"],
+            **({"vector_env_vs_rollout": floor / timings["vector_env"], "env_rollout_seconds": floor}
+               if floor else {})}
+
+
+def _env_floor(configs, steps: int, nthread: int) -> float:
+    """Raw rollout of the vector environment's rigs, its steps, its threads, the road forces."""
+    from qcsim.rig.model import build_model
+
+    models = [build_model(c.rig) for c in configs]
+    p = configs[0].rig
+    nstep = steps * p.steps_per_control
+    forces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(nstep) + 0.5) * p.timestep_s)
+                       for c in configs])
+    return _raw_rollout_seconds(models, forces, nstep, nthread)
+
+
+def _setup_of_one_run(config) -> None:
+    """What one Method A run does before its first tick, as `qcsim.run` does it (its settings
+    cache included: a second run of the same settings pays what this measures): the LQ design,
+    the predictor and observer constants (pipeline_arrays), the stability report, the compiled
+    rig and its road (MujocoRigs), with BLAS as the run has it."""
+    from qcsim.rig.model import build_model
+    from qcsim.rig.simulators import MujocoRigs
+    from qcsim.sim.batch import _loop_controller
+    from qcsim.sim.design import stability_report
+    from qcsim.sim.threads import single_blas_thread
+
+    with single_blas_thread():
+        plant = MujocoRigs(None, [config.make_road()], nthread=0, models=[build_model(config.rig)])
+        _, designs = _loop_controller([config], plant.params_list)
+        stability_report(plant.params_list[0], config.control, designs={config.control.design: designs[0]})
+        plant.close()
 
 
 SMALL_BATCH_DURATION_S = 5.0  # with 200 rigs (the default), the size of a sweep's batch

@@ -27,11 +27,11 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import importlib.metadata
-import os
 import time
 
 from qcsim.errors import QcsimInputError
 from qcsim.sim import plugins
+from qcsim.sim.threads import available_cores
 from qcsim.sim.config import METHODS
 from qcsim.studies.benchmark import ranking
 from qcsim.studies.benchmark.scenarios import calibrate, choose, load_scenarios, merged
@@ -181,7 +181,7 @@ def _run_all(chosen, who, jobs, *, workers, executor, batch_size, progress):
     from qcsim.lifetime import signals_held, worker_started
     from qcsim.outputs.terminal import show_progress
 
-    workers = workers or os.cpu_count() or 1
+    workers = workers or available_cores()  # the cores this process may use (its affinity)
     own = executor is None and workers > 1
     if own:
         executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers, initializer=worker_started)

@@ -66,6 +66,10 @@ def run(args) -> int:
 
             result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration),
                                             nthread=args.threads))
+    from qcsim.sim.threads import thread_counts
+
+    result["threads"] = {**thread_counts(), "rollout": {"single_run": "the calling thread (nthread 0)",
+                                                        "batch_and_vector_env": args.threads}}
     if args.json:  # the data itself, not a report: -q does not hide it
         print(json.dumps(result, indent=2))
     else:

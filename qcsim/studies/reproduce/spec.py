@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from qcsim.sim.threads import available_cores
 from qcsim.studies import paper
 
 ROADS = {
@@ -21,7 +22,8 @@ PRINTED_VARIANTS = {
     "undamped_table": {"rig": {"c3_table_Ns_per_m": 0.0}},   # eq. 4 as printed
 }
 
-NTHREAD = 2  # MuJoCo threads for the batches (the 2-core machines this runs on)
+NTHREAD = min(2, available_cores())  # MuJoCo threads for the batches: two (the 2-core machines this runs on), fewer
+# where the process has fewer cores (threads beyond the cores only wait for each other)
 
 # The transmissibility of B and C from the sampled-loop model (qcsim.studies.frequency), beside Figs 2-7.
 TRANSMISSIBILITY_FIGURE = "fig8_transmissibility.png"

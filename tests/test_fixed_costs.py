@@ -1,0 +1,100 @@
+"""Issue 24's fixed costs: BLAS held to one thread inside qcsim's calls and restored after (the
+user's own environment variable wins), the design cache (bit-identical, read-only, keyed by value),
+and the new keys of `qcsim bench --json`. No timing is asserted."""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_info
+
+import qcsim
+from qcsim.controllers.lq import design_lq
+from qcsim.controllers.pipeline import pipeline_arrays
+from qcsim.sim import design as design_mod
+from qcsim.sim import threads
+from qcsim.sim.config import build_config
+
+
+def _blas_threads():
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+
+def test_limit_inside_a_call_and_restored_after(monkeypatch):
+    for name in threads.USER_THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    before = _blas_threads()
+    with threads.single_blas_thread():
+        assert set(_blas_threads()) == {1}
+        with threads.single_blas_thread():  # nested: still one, and the outer block restores
+            pass
+        assert set(_blas_threads()) == {1}
+    assert _blas_threads() == before
+    qcsim.run({"run": {"method": "A", "duration_s": 0.1}})
+    assert _blas_threads() == before  # an API call leaves the user's process as it found it
+
+
+def test_the_users_environment_variable_wins(monkeypatch):
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    before = _blas_threads()
+    with threads.single_blas_thread():
+        assert _blas_threads() == before
+    code = ("import numpy, scipy.linalg, qcsim.sim.threads as t, threadpoolctl as c\n"
+            "with t.single_blas_thread():\n"
+            "    print(sorted({i['num_threads'] for i in c.threadpool_info() if i['user_api'] == 'blas'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
+    assert out.strip() == "[2]"
+
+
+def test_available_cores():
+    assert 1 <= threads.available_cores() <= (os.cpu_count() or 1)
+
+
+def test_cached_design_is_bit_identical_read_only_and_keyed_by_value():
+    c = build_config({"run": {"method": "A"}})
+    weights = c.control.design_weights
+    cached = design_mod.cached_design(c.rig, weights, "discrete")
+    fresh = design_lq(design_mod.plant_description(c.rig, weights), "discrete")
+    for f in ("g", "P", "g_r", "P_r"):
+        assert np.array_equal(getattr(cached, f), getattr(fresh, f))
+        assert getattr(cached, f).tobytes() == getattr(fresh, f).tobytes()
+        assert not getattr(cached, f).flags.writeable
+    with pytest.raises(ValueError):
+        cached.g[0] = 0.0
+    equal = build_config({"run": {"method": "B"}})  # another object, the same values: shared
+    assert equal.rig is not c.rig
+    assert design_mod.cached_design(equal.rig, equal.control.design_weights, "discrete") is cached
+    other = dataclasses.replace(weights, q1=weights.q1 * 2)  # a changed weight: its own design
+    assert design_mod.cached_design(c.rig, other, "discrete") is not cached
+
+
+def test_cached_pipeline_arrays_and_report_match_fresh_ones():
+    c = build_config({"run": {"method": "A"}, "rig": {"m1_kg": 1.2345}})
+    w, st = c.control.design_weights, c.control.settings
+    arrays, design = design_mod.cached_pipeline_arrays(c.rig, w, "discrete", st, 1)
+    fresh = pipeline_arrays(design_mod.plant_description(c.rig, w),
+                            design_lq(design_mod.plant_description(c.rig, w), "discrete"), st, 1)
+    for f in dataclasses.fields(fresh):
+        assert getattr(arrays, f.name).tobytes() == getattr(fresh, f.name).tobytes()
+        assert not getattr(arrays, f.name).flags.writeable
+    report = design_mod.stability_report(c.rig, c.control)
+    assert report == design_mod._stability_report(c.rig, c.control)
+    report["discrete"]["g"][0] = "changed"  # a caller's copy: the next caller does not see it
+    assert design_mod.stability_report(c.rig, c.control)["discrete"]["g"][0] != "changed"
+
+
+def test_bench_json_has_the_new_keys():
+    out = subprocess.run([sys.executable, "-m", "qcsim", "bench", "--json", "--duration", "0.2", "--repeats", "1",
+                          "--batch-rigs", "1", "--batch-duration", "0.2", "--small-batch-rigs", "0",
+                          "--env-rigs", "1"], capture_output=True, text=True, check=True).stdout
+    r = json.loads(out)
+    for key in ("setup_seconds_per_run", "python_us_per_tick", "vector_env_vs_rollout", "single_vs_rollout",
+                "closed_loop_vs_rollout"):
+        assert isinstance(r[key], float), key
+    assert r["threads"]["cores"] >= 1 and r["threads"]["blas"]
+    assert r["threads"]["rollout"]["batch_and_vector_env"] == 2
