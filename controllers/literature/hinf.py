@@ -114,9 +114,17 @@ def generalized_plant(plant: PlantDescription, *, acc_scale_m_per_s2: float, tra
 def _slycot_single_threaded() -> None:
     """Run slycot's own OpenBLAS (a copy of its own, not numpy's) on one thread: its matrices here are
     ~10×10, and its threads waiting on busy cores made one design take 6 s instead of 0.4 s (measured
-    on 2 shared cores). Nothing happens if the library or the symbol is not there."""
+    on 2 shared cores). Nothing happens if the library or the symbol is not there, or if the user
+    chose BLAS threads themselves (the variables qcsim.sim.threads honours, named again here: this
+    layer imports nothing of qcsim's). Unlike numpy's BLAS (limited only for the time of qcsim's
+    calls), this copy is slycot's alone, so one thread for good changes nothing of the user's."""
     import ctypes
+    import os
     import pathlib
+
+    if any(os.environ.get(name, "").strip() for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                         "MKL_NUM_THREADS")):
+        return
 
     import slycot
 
