@@ -80,6 +80,11 @@ def test_bench_json(tmp_path):
                 "vector_env_vs_separate_envs"):
         assert result[key] > 0
     assert result["physics_steps"] == 2000
+    # issue 24's keys and the thread counts it ran with
+    for key in ("setup_seconds_per_run", "python_us_per_tick", "vector_env_vs_rollout"):
+        assert isinstance(result[key], float), key
+    assert result["threads"]["cores"] >= 1 and result["threads"]["blas"]
+    assert result["threads"]["rollout"]["batch_and_vector_env"] == 2
 
 
 @pytest.mark.slow

@@ -3,7 +3,6 @@ user's own environment variable wins), the design cache (bit-identical, read-onl
 and the new keys of `qcsim bench --json`. No timing is asserted."""
 
 import dataclasses
-import json
 import os
 import subprocess
 import sys
@@ -88,13 +87,5 @@ def test_cached_pipeline_arrays_and_report_match_fresh_ones():
     assert design_mod.stability_report(c.rig, c.control)["discrete"]["g"][0] != "changed"
 
 
-def test_bench_json_has_the_new_keys():
-    out = subprocess.run([sys.executable, "-m", "qcsim", "bench", "--json", "--duration", "0.2", "--repeats", "1",
-                          "--batch-rigs", "1", "--batch-duration", "0.2", "--small-batch-rigs", "0",
-                          "--env-rigs", "1"], capture_output=True, text=True, check=True).stdout
-    r = json.loads(out)
-    for key in ("setup_seconds_per_run", "python_us_per_tick", "vector_env_vs_rollout", "single_vs_rollout",
-                "closed_loop_vs_rollout"):
-        assert isinstance(r[key], float), key
-    assert r["threads"]["cores"] >= 1 and r["threads"]["blas"]
-    assert r["threads"]["rollout"]["batch_and_vector_env"] == 2
+# The bench's new keys (setup_seconds_per_run, python_us_per_tick, vector_env_vs_rollout, threads) are
+# checked in tests/test_cli.py::test_bench_json, on the same command's output.

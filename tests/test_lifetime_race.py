@@ -43,7 +43,7 @@ def test_a_worker_whose_parent_died_before_its_initializer_ends(recorded):
     child = int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
     # a deadline for a hang, not a speed; unrecorded, the child is checked after the kernel's signal
     # and the watcher (WATCH_PERIOD_S) would both have acted
-    deadline = time.monotonic() + (10 if recorded else 3)
+    deadline = time.monotonic() + (10 if recorded else 1.5)
     while _alive(child) and time.monotonic() < deadline:
         time.sleep(0.05)
     try:
