@@ -297,7 +297,9 @@ def test_kill_9_of_a_sweep_ends_its_workers_and_the_sweep_resumes(tmp_path):
 @pytest.mark.slow
 def test_two_sweeps_into_one_folder_one_gets_one_line(tmp_path):
     text = ('[base]\nrun = { duration_s = 4.0 }\n[grid]\n"run.method" = ["A", "B", "C", "D"]\n'
-            '[random]\nsamples = 2\n"road.amplitude_m" = { uniform = [0.0005, 0.002] }\n[sweep]\nbatch_size = 1\n')
+            '[random]\nsamples = 3\n"road.amplitude_m" = { uniform = [0.0005, 0.002] }\n[sweep]\nbatch_size = 1\n')
+    # 12 rows on one worker: long enough that the first is still running when the second has started
+    # (8 rows were not, once, on a fast moment of the engine)
     first, args = _sweep_process(tmp_path, text, workers=1)
     _wait_for((tmp_path / "out" / "sweep.toml").exists)
     second = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=120)
@@ -307,7 +309,7 @@ def test_two_sweeps_into_one_folder_one_gets_one_line(tmp_path):
     assert second.returncode == 2 and "no other qcsim command" in second.stderr
     assert len(second.stderr.strip().splitlines()) == 1
     rows = (tmp_path / "out" / "results.csv").read_text().splitlines()[1:]
-    assert sorted(int(r.split(",")[0]) for r in rows) == list(range(8))
+    assert sorted(int(r.split(",")[0]) for r in rows) == list(range(12))
 
 
 def test_another_commands_folder_is_refused_so_its_inputs_stay(written, tmp_path, capsys):
