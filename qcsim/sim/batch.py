@@ -140,7 +140,7 @@ def run_configs(configs, plant, *, stability: bool = False, record: bool = True,
     def report(k):
         if not stability or _passive(configs[k]) or designs[k] is None:
             return None
-        return stability_report(params[k], configs[k].control, designs={configs[k].control.design: designs[k]})
+        return stability_report(params[k], configs[k].control)  # on the run's design, cached_design's
 
     results = []
     for k, config in enumerate(configs):

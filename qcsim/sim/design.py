@@ -129,11 +129,9 @@ def cached_pipeline_arrays(params, weights: CostWeights, variant: str, settings,
                                  (params, weights, variant, settings, law)))
 
 
-def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof"),
-                     designs=None) -> dict:
+def stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof")) -> dict:
     """`_stability_report` (below), computed once per distinct rig and control settings: each call
-    gets its own copy. `designs` are those the settings give (cached_design's), so they are not part
-    of the key."""
+    gets its own copy. Its designs are cached_design's, the ones the runs use."""
     key = (repr(params), repr(control.design_weights), repr(control.design_r), repr(control.settings),
            tuple(variants), tuple(loops))
     return copy.deepcopy(_report_by_key(_Key(key, (params, control))))
@@ -145,12 +143,11 @@ def _report_by_key(key):
     return _stability_report(params, control, variants=key[4], loops=key[5])
 
 
-def _stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof"),
-                      designs=None) -> dict:
+def _stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops=("reduced", "3dof")) -> dict:
     """Closed-loop spectral radius of the sampled, delayed LQ loop (with the configured observer
     and predictor) on the reduced model and on the 3-DOF linearisation (`loops`), for both designs
-    (`variants`; a study that needs one asks for that one only). `designs`: {variant: LQDesign}
-    already solved for these parameters (each is solved once). The 3-DOF loop is the one of
+    (`variants`; a study that needs one asks for that one only), each design solved once
+    (cached_design). The 3-DOF loop is the one of
     qcsim.closed_loop_model (both built by qcsim.controllers.stability.closed_loop)."""
     description = plant_description(params, control.design_weights)
     st = control.settings
@@ -165,7 +162,7 @@ def _stability_report(params, control: ControlConfig, *, variants=DESIGNS, loops
     if omitted:
         report["not_in_the_linear_loop"] = omitted
     for variant in variants:
-        design = (designs or {}).get(variant) or cached_design(params, control.design_weights, variant)
+        design = cached_design(params, control.design_weights, variant)
         entry = {"g": design.g.tolist(), "gTb": float(design.g @ description.b),
                  "riccati_residual": design.residual}
         plants = {"reduced": lambda: reduced_plant(description), "3dof": lambda: linear_3dof_matrices(params)}

@@ -294,8 +294,8 @@ def _setup_of_one_run(config) -> None:
 
     with single_blas_thread():
         plant = MujocoRigs(None, [config.make_road()], nthread=0, models=[build_model(config.rig)])
-        _, designs = _loop_controller([config], plant.params_list)
-        stability_report(plant.params_list[0], config.control, designs={config.control.design: designs[0]})
+        _loop_controller([config], plant.params_list)
+        stability_report(plant.params_list[0], config.control)
         plant.close()
 
 
