@@ -23,6 +23,7 @@ class DelayLine:
         limit = np.inf if limit is None else limit
         self.limit = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
         self.unbounded = bool(np.all(np.isinf(self.limit)))
+        self.lower, self.upper = -self.limit[:, None], self.limit[:, None]  # bounds of (n, m) blocks
         self.queue = np.zeros((n, periods))
         self.applied = np.zeros(n)
 

@@ -22,7 +22,7 @@ from .delay import DelayLine
 from .design_model import PlantDescription, bump_force
 from .lq import LQDesign
 from .predictor import Predictor
-from .rowwise import SEQUENTIAL_TERMS, dot
+from .rowwise import SEQUENTIAL_TERMS, unrolled_predictor
 
 # The pipeline's own signals, recorded beside the plant's (SI units in the names).
 SIGNALS = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s", "xhat_z2_m",
@@ -102,12 +102,14 @@ class Pipeline:
                            method=int(c.method[0]), observer_on=bool(c.observer_on[0]),
                            law=(float(c.us_star[0]), float(c.epsilon[0]), float(c.switch_gain[0]),
                                 float(c.boundary[0])))
+            self._predict = unrolled_predictor(c.S[0], c.P[0])
 
     def reset(self) -> None:
         self.delay.reset()
         self.w_star[:] = 0.0
         self.signals[:] = 0.0
-        self._queue = [0.0] * self.delay.periods  # the one rig's delay line, oldest first
+        # the one rig's delay line, oldest first, its commands clipped as DelayLine.pending clips them
+        self._pending = [0.0] * self.delay.periods
         self._w_star_one = 0.0
 
     def step(self, x1, w_true, u_applied):
@@ -116,35 +118,54 @@ class Pipeline:
         A rig whose run has diverged may feed non-finite values: its rows compute on them without
         warnings (the caller never uses them), and every other row is unaffected."""
         if self._one:
-            return self._step_one(x1[0].tolist(), float(w_true[0]), float(u_applied[0]))
+            u, self.signals[0] = self._step_one(x1[0].tolist(), float(w_true[0]), float(u_applied[0]))
+            return np.array((u,))
         with np.errstate(all="ignore"):
             return self._step(x1, w_true, u_applied)
 
+    def step_block(self, x1, w_true, u_applied):
+        """`step` for m ticks in turn: x1 (N, m, 4), w_true and u_applied (N, m). Returns the
+        commands (N, m) and the signals (N, m, 8) of each tick; `signals` is the last tick's."""
+        n, m = w_true.shape
+        if self._one:
+            rows, roads, applied = x1[0].tolist(), w_true[0].tolist(), u_applied[0].tolist()
+            out = [self._step_one(rows[j], roads[j], applied[j]) for j in range(m)]
+            u = np.array([[o[0] for o in out]])
+            signals = np.array([[o[1] for o in out]])
+        else:
+            u, signals = np.empty((n, m)), np.empty((n, m, len(SIGNALS)))
+            with np.errstate(all="ignore"):
+                for j in range(m):
+                    u[:, j] = self._step(x1[:, j], w_true[:, j], u_applied[:, j])
+                    signals[:, j] = self.signals
+        self.signals = signals[:, -1].copy()
+        return u, signals
+
     def _step_one(self, x1, w_true, u_applied):
-        """`_step` for one rig, on Python floats (the same functions, the same bits)."""
-        k, limit = self._k, self._k["limit"]
-        w_hat = observer.estimate(self._w_star_one, x1, k["T"]) if k["observer_on"] else w_true
-        x = x1 + [w_hat]
-        pending = [min(max(v, -limit), limit) for v in self._queue]  # np.clip, as DelayLine.pending
-        x_hat = []
-        for S_i, P_i in zip(k["S"], k["P"], strict=True):  # dot(S_i, x) + dot(P_i, pending), inlined: the hot path
-            a = b = 0.0
-            for m, v in zip(S_i, x, strict=True):
-                a += m * v
-            for m, v in zip(P_i, pending, strict=True):
-                b += m * v
-            x_hat.append(a + b)
-        s = laws.sliding_variable(k["g"], x_hat)
-        linear = dot(k["h"], x_hat)
-        u_E = laws.equivalent_control(linear, k["q_bump"], bump_force(x_hat[1] - x_hat[3], k["k_bump"], k["gap"]),
-                                      k["gb"])
+        """`_step` for one rig, on Python floats: the same functions and the same bits, the dot
+        products written out (rowwise.dot's order) on the hot path. Returns u and the signals' tuple."""
+        k = self._k
+        limit = k["limit"]
+        v1, z1, v2, z2 = x1
+        if k["observer_on"]:  # observer.estimate: ŵ* + dot(T, x1) (eq. 22)
+            T0, T1, T2, T3 = k["T"]
+            w_hat = self._w_star_one + (0.0 + T0 * v1 + T1 * z1 + T2 * v2 + T3 * z2)
+        else:
+            w_hat = w_true
+        x_hat = self._predict((v1, z1, v2, z2, w_hat), self._pending)  # eq. 26/27
+        e0, e1, e2, e3, e4 = x_hat
+        g0, g1, g2, g3, g4 = k["g"]
+        s = 0.0 + g0 * e0 + g1 * e1 + g2 * e2 + g3 * e3 + g4 * e4  # laws.sliding_variable (eq. 11)
+        h0, h1, h2, h3, h4 = k["h"]
+        linear = 0.0 + h0 * e0 + h1 * e1 + h2 * e2 + h3 * e3 + h4 * e4
+        u_E = laws.equivalent_control(linear, k["q_bump"], bump_force(e1 - e3, k["k_bump"], k["gap"]), k["gb"])
         u = laws.command_of_one(k["method"], u_E, s, linear, k["gb"], k["law"])
-        if self._queue:
-            self._queue = self._queue[1:] + [u]
-        self._w_star_one = observer.advance(self._w_star_one, x1, u_applied, k["decay"], k["gain"], k["beta"],
-                                            k["gamma"])
-        self.signals[0] = (w_hat, s, u_E, *x_hat)
-        return np.array((u,))
+        if self._pending:
+            self._pending = self._pending[1:] + [min(max(u, -limit), limit)]  # np.clip's value
+        b0, b1, b2, b3 = k["beta"]  # observer.advance (eq. 21)
+        self._w_star_one = (k["decay"] * self._w_star_one
+                            - k["gain"] * ((0.0 + b0 * v1 + b1 * z1 + b2 * v2 + b3 * z2) + k["gamma"] * u_applied))
+        return u, (w_hat, s, u_E, *x_hat)
 
     def _step(self, x1, w_true, u_applied):
         c = self.c

@@ -1,5 +1,5 @@
-"""The loop's block path (MujocoRigs.block, run_loop): m control periods per rollout call while the
-other thread works the ticks of the call before, bit for bit the loop done tick by tick."""
+"""The loop's block path (MujocoRigs.block, run_loop): m control periods per rollout call after the
+ticks whose states the call before gave, bit for bit the loop done tick by tick."""
 
 import threading
 
@@ -33,13 +33,14 @@ def _same(result, reference):
         np.testing.assert_array_equal(result.trajectory.columns[name], column, err_msg=name)
 
 
-def test_the_default_rig_steps_two_periods_a_call_and_other_rigs_as_their_delay_allows():
+def test_the_default_rig_steps_four_periods_a_call_and_other_rigs_as_their_delay_allows():
     def block(**rig):
         return simulators.MujocoRigs([_config(rig=rig).rig], [_config().make_road()]).block
 
-    assert block() == 2  # l = 4: 2m <= l + 1
-    assert block(delay_s=0.02) == 0 and block(delay_s=0.01) == 0  # l = 2, 1: one period a call
-    assert block(delay_s=0.05) == 2 and block(delay_s=0.09) == 5  # l = 5 (3 does not divide 1000), l = 9
+    assert block() == 4  # l = 4: m <= l
+    assert block(delay_s=0.03) == 2 and block(delay_s=0.02) == 2  # l = 3 (3 does not divide 1000), l = 2
+    assert block(delay_s=0.01) == 0 and block(delay_s=0.0) == 0  # l = 1, 0: one period a call
+    assert block(delay_s=0.05) == 5 and block(delay_s=0.09) == 8  # l = 5, l = 9 (9 does not divide 1000)
     assert block(valve_time_constant_s=0.005) == 0 and block(pole_friction_z1_N=3.0) == 0
 
 
@@ -99,11 +100,76 @@ class _Noting:
         return ()
 
 
-def test_a_users_controller_runs_in_the_guarded_thread_on_the_block_path():
+def test_a_users_controller_runs_on_the_block_path_in_the_callers_thread():
     import qcsim
 
     config = qcsim.config({"run": {"duration_s": 1.0, "transient_s": 0.5}}, controller=_Noting)
     _Noting.threads = []
     result = run(config)
-    assert _Noting.threads == ["qcsim-control"] * 101  # every tick, the last too
+    assert _Noting.threads == [threading.current_thread().name] * 101  # every tick, the last too
     _same(result, _in_turn([config])[0])
+
+
+def test_the_unrolled_predictor_is_the_loops_of_dot_bit_for_bit():
+    """controllers.rowwise.unrolled_predictor against its definition (dot(S_i, x) + dot(P_i, p), term
+    by term from 0.0) and against numpy's S @ x + P @ p (rounding only: 1e-14 relative)."""
+    from controllers.rowwise import dot, unrolled_predictor
+
+    rng = np.random.default_rng(7)
+    for periods in (0, 1, 4, 9):
+        S, P = rng.normal(size=(5, 5)), rng.normal(size=(5, periods))
+        predict = unrolled_predictor(S, P)
+        for _ in range(20):
+            x, p = rng.normal(size=5).tolist(), rng.normal(size=periods).tolist()
+            got = predict(x, p)
+            assert got == [dot(S[i].tolist(), x) + dot(P[i].tolist(), p) for i in range(5)]
+            np.testing.assert_allclose(got, S @ x + P @ np.array(p, dtype=float), rtol=1e-14, atol=1e-14)
+
+
+class _Fails:
+    """A user's controller that commands 1e11 N (beyond what MuJoCo takes) or raises at a given tick
+    (mid-block: the block path steps 4 periods a call), else a small force."""
+
+    signal_names = ("n_calls",)
+    uses_acceleration = False
+
+    def __init__(self, plant, at: int = 6, how: str = "huge"):
+        self.at, self.how = at, how
+
+    def reset(self):
+        self.calls = 0
+
+    def __call__(self, m):
+        self.calls += 1
+        if self.calls - 1 == self.at:
+            if self.how == "raise":
+                raise RuntimeError("tick reached")
+            return 1e11
+        return 5.0 * m.vel_z1_m_per_s
+
+    def signals(self):
+        return (float(self.calls),)
+
+
+def test_commands_that_end_runs_within_a_quiet_block_end_them_at_the_tick_of_tick_by_tick():
+    """A user's controller whose command is beyond 1e10 N, or which raises, in the middle of a
+    block, for one rig and for three in a batch (the others go on): the same ends, times, reasons
+    and samples as the loop done tick by tick."""
+    import functools
+
+    import qcsim
+
+    settings = {"run": {"duration_s": 0.2, "transient_s": 0.0}, "road": {"kind": "sine", "amplitude_m": 2e-3}}
+    configs = [qcsim.config(settings, controller=functools.partial(_Fails, at=at, how=how))
+               for at, how in ((6, "huge"), (7, "raise"), (1000, "huge"))]
+    for group in (configs[:1], configs[1:2], configs):
+        reference = _in_turn(group)
+        got = run_batch(group)
+        for result, ref in zip(got, reference, strict=True):
+            assert result.trajectory.diverged_at_s == ref.trajectory.diverged_at_s
+            assert result.trajectory.diverged_reason == ref.trajectory.diverged_reason
+            _same(result, ref)
+    ended = run_batch(configs[:2])
+    assert [r.trajectory.diverged_at_s for r in ended] == [0.06, 0.07]
+    assert "1e+11" in ended[0].trajectory.diverged_reason and "tick reached" in ended[1].trajectory.diverged_reason
+    assert ended[0].trajectory.columns["n_calls"][-1] == 6.0  # one call a tick up to its last sample

@@ -177,17 +177,18 @@ class MujocoRigs:
     @property
     def block(self) -> int:
         """Control periods per rollout call in closed loop (run_loop's block path), 0 where it does
-        not apply. The force of period p is the command of tick p − l, so one call may step m periods
-        from tick b once the commands up to tick b + m − 1 − l are in; with the tick's work overlapped
-        (done for the ticks the last call gave, while the next one runs) that holds for 2m ≤ l + 1.
-        A divisor of ROAD_BLOCK_PERIODS (a call never straddles a road block); 0 with a valve lag,
-        a physics trace, step_ahead=False or an open-loop chunk (which take the per-period paths), and
-        with pole friction: that constraint's solver starts each call from its warm start anew, so
-        steps within one call and across calls differ in the last bits."""
+        not apply. The force of period p is the command of tick p − l, so once the ticks up to b are
+        worked (their commands entered), one call may step m ≤ l periods from tick b: the ticks it
+        gives, b + 1 … b + m, then have every applied force they read already in (m = l + 1 would
+        make the last of them read the first one's command). A divisor of ROAD_BLOCK_PERIODS (a call
+        never straddles a road block); 0 with a valve lag, a physics trace, step_ahead=False or an
+        open-loop chunk (which take the per-period paths), and with pole friction: that constraint's
+        solver starts each call from its warm start anew, so steps within one call and across calls
+        differ in the last bits."""
         if not (self._may_step_ahead and self.chunk == 1 and not self.lagged and self._trace_ticks is None
                 and not any(p.has_pole_friction for p in self.params_list)):
             return 0
-        for m in range((self.delay.periods + 1) // 2, 1, -1):
+        for m in range(self.delay.periods, 1, -1):
             if ROAD_BLOCK_PERIODS % m == 0:
                 return m
         return 0
@@ -196,10 +197,9 @@ class MujocoRigs:
         """Run the periods in blocks (`block`, `step_block`); after reset, before the first block."""
         m, n = self.block, self.n
         self._commands = np.zeros((n, self.ticks + 1))
-        # two sets of outputs: the loop reads one block's states while the next block is stepped
-        self._buffers = [(np.empty((n, m * self.steps, self._nstate)),
-                          np.empty((n, m * self.steps, self._out_sensor.shape[2]))) for _ in range(2)]
-        self._flip = 0
+        # the outputs of one call: the loop has read the block's states before it steps the next
+        self._buffers = (np.empty((n, m * self.steps, self._nstate)),
+                         np.empty((n, m * self.steps, self._out_sensor.shape[2])))
         self._block_control = np.zeros((n, m * self.steps, self._control.shape[2]))
         self._warned_from = None  # one rig on its own data: the first tick its warning shows at, and the text
 
@@ -207,15 +207,24 @@ class MujocoRigs:
         """The commands (N,) of `tick` (block path): the delay line's push, applied l periods on."""
         self._commands[:, tick] = u_command_N
 
+    def enter_block(self, first: int, u_command_N) -> None:
+        """The commands (N, m) of ticks first … first + m − 1 (block path): `enter` for each."""
+        self._commands[:, first:first + u_command_N.shape[1]] = u_command_N
+
     def forces(self, first: int, count: int) -> np.ndarray:
         """(N, count) pneumatic forces over periods [first, first + count) (block path): DelayLine's
         clipped command of tick p − l, 0 before the first command (the same values as push/upcoming)."""
         lag, delay = self.delay.periods, self.delay
-        out = np.zeros((self.n, count))
         lo = max(first, lag)
-        if lo < first + count:
-            out[:, lo - first:] = self._commands[:, lo - lag:first + count - lag]
-        return out if delay.unbounded else np.clip(out, -delay.limit[:, None], delay.limit[:, None])
+        if lo == first:  # every period's command is in (np.clip's values, in two ufunc calls)
+            out = self._commands[:, first - lag:first + count - lag].copy()
+        else:
+            out = np.zeros((self.n, count))
+            if lo < first + count:
+                out[:, lo - first:] = self._commands[:, lo - lag:first + count - lag]
+        if not delay.unbounded:
+            np.minimum(np.maximum(out, delay.lower, out=out), delay.upper, out=out)
+        return out
 
     def step_block(self, first: int, count: int):
         """Step periods [first, first + count) from this tick's state in one rollout call (block
@@ -232,14 +241,14 @@ class MujocoRigs:
 
             _each_road(fill, self._same_road, self._forces)
         if count == self.block:
-            control, (out_state, out_sensor) = self._block_control, self._buffers[self._flip]
-            self._flip ^= 1
+            control, (out_state, out_sensor) = self._block_control, self._buffers
         else:  # a shorter last block: C-contiguous arrays of its size (rollout without checks needs them)
             control = np.zeros((n, count * steps, self._block_control.shape[2]))
             out_state = np.empty((n, count * steps, self._nstate))
-            out_sensor = np.empty((n, count * steps, self._buffers[0][1].shape[2]))
+            out_sensor = np.empty((n, count * steps, self._buffers[1].shape[2]))
         control[:, :, self._vib] = self._forces[:, offset * steps:(offset + count) * steps]
-        control[:, :, self._pneu] = np.repeat(self.forces(first, count), steps, axis=1)
+        # each period's force held over its steps: a (N, count, steps) view of the column, broadcast
+        control.reshape(n, count, steps, -1)[:, :, :, self._pneu] = self.forces(first, count)[:, :, None]
         start = self.state
         self._roller.rollout(self.models, self.datas, start, control, nstep=count * steps,
                              state=out_state, sensordata=out_sensor, skip_checks=True)
@@ -259,7 +268,7 @@ class MujocoRigs:
         state = start
         for j in range(count):
             out_state = np.empty((1, steps, self._nstate))
-            out_sensor = np.empty((1, steps, self._buffers[0][1].shape[2]))
+            out_sensor = np.empty((1, steps, self._buffers[1].shape[2]))
             self._roller.rollout(self.models, self.datas, state,
                                  np.ascontiguousarray(control[:, j * steps:(j + 1) * steps]), nstep=steps,
                                  state=out_state, sensordata=out_sensor, skip_checks=True)

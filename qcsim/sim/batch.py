@@ -95,6 +95,16 @@ class PipelineControllers:
             return self._zeros
         return self.pipeline.step(measured[:, 1:5], w_true, measured[:, 5])
 
+    def command_block(self, times_s, measured, w_true):
+        """`command` for m ticks in turn (run_loop's quiet blocks): times_s (m,) (unused), measured
+        (N, m, 6), w_true (N, m).
+        Returns the commands (N, m) and the signals (N, m, 8). The pipeline of a rig never reads
+        another's, so ticks after a rig's run has ended in the block change nothing the others see."""
+        if self.open_loop:
+            n, m = w_true.shape
+            return np.zeros((n, m)), np.zeros((n, m, len(SIGNALS)))
+        return self.pipeline.step_block(measured[:, :, 1:5], w_true, measured[:, :, 5])
+
 
 def _loop_controller(configs, params):
     """The loop's controller for runs of one kind: the built-in pipeline for paper methods, or the

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import math
 import numbers
 import threading
@@ -184,28 +183,50 @@ class PerRigControllers:
 
     def command(self, t_s: float, measured, w_true, alive):
         u = np.zeros(len(self.controllers))
-        width = len(self.signal_names)
         for k in np.flatnonzero(alive):
-            if self.errors and k in self.errors:  # its reset() failed: its run ends now
-                u[k] = math.nan
-                continue
-            controller = self.controllers[k]
-            try:
-                value = controller(Measurement(t_s, *measured[k].tolist(), float(w_true[k])))
-                u[k] = value if type(value) is float else _real_command(value)  # float(value), checked
-                row = controller.signals()
-                if type(row) is not tuple or len(row) != width or not all(type(v) is float for v in row):
-                    row = _signal_row(row, width)  # the common case, a tuple of floats, costs no call
-                self.signals[k] = row
-            except KeyboardInterrupt:
-                raise
-            except _Refused as e:
-                self.errors[k] = self._said(k, str(e))
-                u[k] = math.nan
-            except BaseException as e:  # noqa: BLE001 - a user's controller, sys.exit() too: its run fails, reported
-                self.errors[k] = self._said(k, f"raised {describe_exception(e)}")
-                u[k] = math.nan
+            u[k] = self._command_of(k, t_s, measured[k].tolist(), float(w_true[k]))
         return u
+
+    def command_block(self, times_s, measured, w_true):
+        """`command` for m ticks in turn (run_loop's quiet blocks, every rig running at the first):
+        times_s (m,), measured (N, m, 6), w_true (N, m). Returns the commands (N, m) and the signals
+        (N, m, k). A rig's controller is not called after a command that ends its run (one not
+        finite or beyond MAX_FORCE_N, as run_loop checks), as `command` is not once its run has ended."""
+        n, m = w_true.shape
+        u = np.zeros((n, m))
+        signals = np.empty((n, m, len(self.signal_names)))
+        values, roads = measured.tolist(), w_true.tolist()
+        running = list(range(n))
+        for j, t_s in enumerate(times_s):
+            for k in running:
+                u[k, j] = value = self._command_of(k, t_s, values[k][j], roads[k][j])
+                if not abs(value) <= MAX_FORCE_N:
+                    running = [r for r in running if r != k]
+            signals[:, j] = self.signals
+        return u, signals
+
+    def _command_of(self, k: int, t_s: float, values: list, w_true_m: float) -> float:
+        """Rig k's command at t_s from its measured values (a list of 6), its signals into
+        signals[k]; NaN where its controller failed (`errors` says how)."""
+        if self.errors and k in self.errors:  # its reset() failed: its run ends now
+            return math.nan
+        controller = self.controllers[k]
+        width = len(self.signal_names)
+        try:
+            value = controller(Measurement(t_s, *values, w_true_m))
+            value = value if type(value) is float else _real_command(value)  # float(value), checked
+            row = controller.signals()
+            if type(row) is not tuple or len(row) != width or not all(type(v) is float for v in row):
+                row = _signal_row(row, width)  # the common case, a tuple of floats, costs no call
+            self.signals[k] = row
+            return value
+        except KeyboardInterrupt:
+            raise
+        except _Refused as e:
+            self.errors[k] = self._said(k, str(e))
+        except BaseException as e:  # noqa: BLE001 - a user's controller, sys.exit() too: its run fails, reported
+            self.errors[k] = self._said(k, f"raised {describe_exception(e)}")
+        return math.nan
 
     def _said(self, k: int, what: str) -> str:
         return f"the controller {self.names[k]} {what}".replace("  ", " ")
@@ -369,9 +390,12 @@ def _raise_in(thread: threading.Thread, error) -> None:
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
              divergence_limit_m: float = DIVERGENCE_LIMIT_M) -> dict:
     """The closed loop, for one rig or N: sample → controller → plant.advance(Δt), every Δt.
-    Where the plant can step ahead (a delay; MujocoRigs.can_step_ahead) the tick's work (row,
-    checks, commands) runs in a second thread while the plant steps the period (_ControlThread):
-    the same bits, sooner.
+    Where the delay allows (MujocoRigs.block) the plant steps m periods per call and the ticks they
+    give are worked together: their rows and checks as arrays, and where all is well ("quiet": no
+    rig failing or out of bounds, no sensor noise, no running sums) the controller's commands for
+    all m in one call (controller.command_block, ticks in turn). Else, where the plant can step
+    ahead (MujocoRigs.can_step_ahead), the tick's work runs in a second thread while the plant
+    steps the period (_ControlThread). Every path gives the same bits (tests/test_per_tick.py).
 
     plant: MujocoRigs or ScipyPlant; controller: an object with reset(), command(t, measured (N, 6),
     w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
@@ -402,7 +426,6 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
         plant.reset(ticks)
         controller.reset()
         first = 0
-        thread = _ControlThread() if plant.can_step_ahead and ticks > 0 else None
         if getattr(plant, "chunk", 1) > 1:  # open loop: every tick but the last, a chunk at a time
             first = _open_loop(plant, ticks, rows, sums, alive, end, bounds)
             everyone = bool(alive.all())
@@ -439,6 +462,9 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             the plant steps meanwhile). False once every rig's run has ended."""
             engines = plant.block_failures(states, t0)
             samples = plant.block_rows(states, t0)
+            if (sums is None and batched and everyone and not noise.rigs.size and all(e is None for e in engines)
+                    and (np.abs(samples) <= bounds).all()):
+                return quiet_job(t0, samples, accs)
             for j in range(states.shape[1]):
                 t = t0 + j
                 u = tick(t, engines[j], samples[:, j])
@@ -451,22 +477,45 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                     rows[:, t if sums is None else 0, 0] = accs[:, j]
             return True
 
-        block = getattr(plant, "block", 0) if thread is not None and not controller.needs_acceleration else 0
-        if block:  # m periods per rollout call, while the other thread works the ticks of the call before
+        def quiet_job(t0, samples, accs):
+            """job() for a block of ticks where every rig is well and stays in bounds, with no sensor
+            noise and no running sums: the rows and the checks as arrays, the commands in one call
+            (controller.command_block, ticks in turn), the same values as job()."""
+            nonlocal everyone
+            m = samples.shape[1]
+            ticks_of = slice(t0, t0 + m)
+            rows[:, ticks_of] = samples
+            rows[:, t0:t0 + accs.shape[1], 0] = accs  # all but the last tick's (its period is stepped next)
+            u, signals = controller.command_block([(t0 + j) * dt for j in range(m)], samples[:, :, _MEASURED],
+                                                  samples[:, :, _ROAD])
+            u_cmd[:, ticks_of], extra[:, ticks_of] = u, signals
+            entered = m - (t0 + m > ticks)  # every tick's command but the run's last tick's
+            bad = ~(np.abs(u) <= MAX_FORCE_N)  # MuJoCo would discard it
+            if bad.any():  # the rigs' runs end at their first bad command, as job() ends them
+                for j in range(m):
+                    for k in np.flatnonzero(alive & bad[:, j]):
+                        end(k, t0 + j, failure(k, float(u[k, j])))
+                    if not alive.any():
+                        return False
+                    u[:, j] = np.where(alive, u[:, j], 0.0)
+                everyone = False
+            plant.enter_block(t0, u[:, :entered])
+            return True
+
+        batched = hasattr(controller, "command_block")
+        block = getattr(plant, "block", 0) if ticks > 0 and not controller.needs_acceleration else 0
+        if block:  # m periods per rollout call, after the ticks whose states the call before gave
             plant.start_blocks()
             b, t0, states, accs = 0, 0, plant.state[:, None], np.empty((n, 0))
             while True:
                 count = min(block, ticks - b)
-                # the last ticks too (no period after them): every tick in that thread
-                thread.start(functools.partial(job, t0, states, accs))
-                if count:
-                    next_states, next_accs = plant.step_block(b, count)
-                going = thread.result()
-                if not going or not count:
+                if not job(t0, states, accs) or not count:
                     break
+                next_states, next_accs = plant.step_block(b, count)
                 rows[:, b if sums is None else 0, 0] = next_accs[:, 0]  # the job's last tick is b
                 t0, states, accs = b + 1, next_states, next_accs[:, 1:]
                 b += count
+        thread = _ControlThread() if plant.can_step_ahead and ticks > 0 and not block else None
         for i in range(first, ticks + 1 if alive.any() and not block else 0):
             overlap = thread is not None and i < ticks
             # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first;
