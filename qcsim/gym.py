@@ -140,9 +140,34 @@ class _Rigs:
         self.noise = Noise([c.noise for c in self.configs], min(ROAD_BLOCK_PERIODS, self.ticks + 1))  # as run_configs
         self.tick = 0
         self.alive = np.ones(len(self.configs), dtype=bool)
-        self.sample = self.plant.sample(True)
+        self.blocks = self.plant.block > 0
+        if self.blocks:
+            self.plant.start_blocks()
+            self._stepped = 0  # the periods before this one are stepped (MujocoRigs.step_block)
+            self.sample, _ = self._sampled(0)
+        else:
+            self.sample, self.state = self.plant.sample(True), self.plant.state
         self.running = True
         return self.sample
+
+    def _sampled(self, tick: int):
+        """Block path: the row (N, PLANT_COLUMNS) and the failures of `tick`, the periods up to it
+        stepped m at a time where the commands are in (MujocoRigs.block: with the delay l, the
+        forces of the next l periods are known): one rollout call every m steps, the same bits."""
+        plant = self.plant
+        if tick >= self._stepped:
+            self._start = plant.state  # the state at `tick`, where the next call starts
+            count = min(plant.block, self.ticks - tick)
+            self._first, self._stepped = tick, tick + count
+            self._states, self._accs = plant.step_block(tick, count) if count else (None, None)
+        j = tick - self._first
+        state = self._start[:, None] if j == 0 else self._states[:, j - 1:j]
+        row = plant.block_rows(state, tick)[:, 0]
+        # the acceleration: the rollout's sensors at the period's first step; at the last tick (no period
+        # after it) a forward pass, as sample(True) does
+        row[:, COL["acc_z1_m_per_s2"]] = self._accs[:, j] if tick < self.ticks else plant.finish()
+        self.state = state[:, 0]
+        return row, plant.block_failures(state, tick)[0]
 
     def measured(self):
         """(N, 6) what the rigs' controllers would measure now: the true signals with the sensor noise."""
@@ -156,10 +181,17 @@ class _Rigs:
     def step(self, u):
         """Advance one Δt with commands u (N,); returns the new sample and who diverged, with why."""
         self.require_running()
-        self.plant.advance(np.where(self.alive, u, 0.0))
-        self.tick += 1
-        self.sample = self.plant.sample(True)
-        sick = {k: r for k, r in divergence(self.sample, self.plant.failures()).items() if self.alive[k]}
+        u = np.where(self.alive, u, 0.0)
+        if self.blocks:
+            self.plant.enter(self.tick, u)
+            self.tick += 1
+            self.sample, failures = self._sampled(self.tick)
+        else:
+            self.plant.advance(u)
+            self.tick += 1
+            self.sample, failures = self.plant.sample(True), self.plant.failures()
+            self.state = self.plant.state
+        sick = {k: r for k, r in divergence(self.sample, failures).items() if self.alive[k]}
         for k in sick:
             self.alive[k] = False
         if self.tick >= self.ticks or not self.alive.any():
@@ -464,8 +496,8 @@ class QuarterCarEnv(gymnasium.Env):
         """rgb_array: the rig now, (480, 480, 3) uint8; human: the viewer window updated (None)."""
         if self._picture is None:
             return None
-        plant = self._rigs.plant
-        return self._picture.draw(self._rigs.models[0], None if plant is None else plant.state[0])
+        rigs = self._rigs
+        return self._picture.draw(rigs.models[0], None if rigs.plant is None else rigs.state[0])
 
     def close(self) -> None:
         self._rigs.close()

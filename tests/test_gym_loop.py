@@ -90,3 +90,51 @@ def test_vector_env_rig_k_has_noise_seed_plus_k_and_equals_the_single_env():
         single = {**NOISY, "noise": {**NOISY["noise"], "seed": NOISY["noise"]["seed"] + k}}
         assert np.array_equal(rows[:, k], _episode(qcsim.gym.QuarterCarEnv(single, **RAW))[0]), k
     assert not np.array_equal(rows[:, 0], rows[:, 1])  # one road, but each rig's own noise
+
+
+PLAIN = {"run": {"duration_s": 1.0, "transient_s": 0.0}, "road": {"kind": "random", "rms_m": 1e-3, "seed": 7},
+         "noise": {"acc_m_per_s2": 0.05, "vel_m_per_s": 1e-3, "seed": 11}}
+
+
+def test_the_block_path_steps_four_periods_a_call_and_observes_what_qcsim_run_measures():
+    """On a rig with no valve lag or pole friction the environment steps m = l periods per rollout
+    call (MujocoRigs.block): the forces of the next l periods are known, so one call serves four
+    steps. Its episode is still the one `qcsim.run` measures, bit for bit, the last tick included."""
+    env = qcsim.gym.QuarterCarEnv(PLAIN, **RAW)
+    rows, rewards = _episode(env)
+    assert env._rigs.blocks and env._rigs.plant.block == 4
+    replay = qcsim.run({**PLAIN, "controller": {"options": {"u_N": ACTIONS.tolist()}}}, controller=Replay)
+    t = replay.trajectory
+    for j, name in enumerate(qcsim.gym.OBSERVATION):
+        assert np.array_equal(rows[:, j], t[f"seen_{name}"]), name
+    truth = -cost_integrand(t["vel_z1_m_per_s"], t["susp_m"], t["vel_z2_m_per_s"], t["tire_m"], t["u_applied_N"],
+                            replay.config.control.weights)[1:]
+    assert np.array_equal(rewards, truth)
+
+
+def test_vector_env_blocks_equal_one_period_a_call_when_a_rig_diverges_mid_block(monkeypatch):
+    """Three rigs, one pushed out of bounds by huge forces: the terminations, the frozen observation
+    and the rewards on the block path equal one period per call (MujocoRigs.block forced to 0)."""
+    from qcsim.rig.simulators import MujocoRigs
+
+    def episode():
+        env = qcsim.gym.QuarterCarVectorEnv(3, PLAIN, nthread=2, max_force_N=1e7, **RAW)
+        obs, _ = env.reset(options={"road_seed": 7})
+        seen, rewards, ended = [obs], [], []
+        for i, u in enumerate(ACTIONS):
+            obs, reward, terminated, _, _ = env.step(np.array([[u], [u if i < 20 else 5e6], [-u]]))
+            seen.append(obs)
+            rewards.append(reward)
+            ended.append(terminated)
+        return np.array(seen), np.array(rewards), np.array(ended), env._rigs.blocks
+
+    blocked = episode()
+    monkeypatch.setattr(MujocoRigs, "block", property(lambda self: 0))
+    per_period = episode()
+    assert blocked[3] and not per_period[3]
+    for a, b in zip(blocked[:3], per_period[:3], strict=True):
+        assert np.array_equal(a, b)
+    ended = blocked[2]
+    assert ended[:, 1].sum() == 1 and not ended[:, [0, 2]].any()  # rig 1 terminated once, mid-episode
+    step = int(np.flatnonzero(ended[:, 1])[0])
+    assert 20 < step < 99 and step % 4 != 3  # not at a call's boundary

@@ -173,3 +173,25 @@ def test_commands_that_end_runs_within_a_quiet_block_end_them_at_the_tick_of_tic
     assert [r.trajectory.diverged_at_s for r in ended] == [0.06, 0.07]
     assert "1e+11" in ended[0].trajectory.diverged_reason and "tick reached" in ended[1].trajectory.diverged_reason
     assert ended[0].trajectory.columns["n_calls"][-1] == 6.0  # one call a tick up to its last sample
+
+
+def test_the_physics_trace_on_the_block_path_is_the_tick_by_tick_trace():
+    """trace_physics on the block path (the reproduction's figures) keeps the same physics steps,
+    bit for bit, as one period a call, for runs that end mid-block too (a 2.5 mm limit)."""
+    roads = [{"kind": "sine", "amplitude_m": 3e-3}, {"kind": "random", "rms_m": 1e-3, "seed": 4}]
+    configs = [_config("A", 2.0, road=road) for road in roads]
+    plant = simulators.MujocoRigs(None, [c.make_road() for c in configs], models=[build_model(c.rig) for c in configs])
+    assert plant.block == 4
+    plant.trace_physics((0.5, 1.5))
+    blocked = run_configs(configs, plant, divergence_limit_m=2.5e-3)
+    reference = simulators.MujocoRigs(None, [c.make_road() for c in configs],
+                                      models=[build_model(c.rig) for c in configs], step_ahead=False)
+    reference.trace_physics((0.5, 1.5))
+    in_turn = run_configs(configs, reference, divergence_limit_m=2.5e-3)
+    ends = [r.trajectory.diverged_at_s for r in blocked]
+    assert ends[0] < 0.5 < ends[1] < 1.5  # one run ends before the span, the other within it
+    assert blocked[0].trajectory.physics is None and in_turn[0].trajectory.physics is None
+    for result, ref in zip(blocked, in_turn, strict=True):
+        _same(result, ref)
+    for name in ("time_s", "acc_z1_m_per_s2"):
+        np.testing.assert_array_equal(blocked[1].trajectory.physics[name], in_turn[1].trajectory.physics[name])

@@ -126,6 +126,7 @@ class MujocoRigs:
         self._stepped = False  # step_ahead has stepped this tick's period
         self._trace_ticks = None  # trace_physics: the ticks whose physics steps' S1 is kept
         self._commands = None
+        self._block = self._block_size()
 
     def trace_physics(self, span_s: tuple[float, float]) -> None:
         """Keep the body acceleration S1 of every physics step (timestep h, not Δt) in `span_s`, for
@@ -176,16 +177,20 @@ class MujocoRigs:
 
     @property
     def block(self) -> int:
+        """Control periods per rollout call in closed loop (`_block_size`, fixed at construction)."""
+        return self._block
+
+    def _block_size(self) -> int:
         """Control periods per rollout call in closed loop (run_loop's block path), 0 where it does
         not apply. The force of period p is the command of tick p − l, so once the ticks up to b are
         worked (their commands entered), one call may step m ≤ l periods from tick b: the ticks it
         gives, b + 1 … b + m, then have every applied force they read already in (m = l + 1 would
         make the last of them read the first one's command). A divisor of ROAD_BLOCK_PERIODS (a call
-        never straddles a road block); 0 with a valve lag, a physics trace, step_ahead=False or an
-        open-loop chunk (which take the per-period paths), and with pole friction: that constraint's
-        solver starts each call from its warm start anew, so steps within one call and across calls
-        differ in the last bits."""
-        if not (self._may_step_ahead and self.chunk == 1 and not self.lagged and self._trace_ticks is None
+        never straddles a road block); 0 with a valve lag, step_ahead=False or an open-loop chunk
+        (which take the per-period paths), and with pole friction: that constraint's solver starts
+        each call from its warm start anew, so steps within one call and across calls differ in the
+        last bits. Used by run_loop and by the Gymnasium environments (one call every m steps)."""
+        if not (self._may_step_ahead and self.chunk == 1 and not self.lagged
                 and not any(p.has_pole_friction for p in self.params_list)):
             return 0
         for m in range(self.delay.periods, 1, -1):
@@ -254,6 +259,11 @@ class MujocoRigs:
                              state=out_state, sensordata=out_sensor, skip_checks=True)
         if self.n == 1 and self.nthread == 0 and self._warned_from is None and self._warning() is not None:
             self._warned_from = (self._first_warned(first, count, start, control), self._warning())
+        if self._trace_ticks is not None:  # the call's periods that trace_physics keeps
+            lo, hi = max(first, self._trace_ticks[0]), min(first + count, self._trace_ticks[1])
+            if lo < hi:
+                self._trace.append(out_sensor[:, (lo - first) * steps:(hi - first) * steps, self._acc]
+                                   - self._gravity[:, None])
         self.state = out_state[:, -1].copy()
         self.tick = first + count
         return out_state[:, steps - 1::steps], out_sensor[:, ::steps, self._acc] - self._gravity[:, None]
