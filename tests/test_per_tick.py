@@ -161,8 +161,9 @@ def test_commands_that_end_runs_within_a_quiet_block_end_them_at_the_tick_of_tic
 
     settings = {"run": {"duration_s": 0.2, "transient_s": 0.0}, "road": {"kind": "sine", "amplitude_m": 2e-3}}
     configs = [qcsim.config(settings, controller=functools.partial(_Fails, at=at, how=how))
-               for at, how in ((6, "huge"), (7, "raise"), (1000, "huge"))]
-    for group in (configs[:1], configs[1:2], configs):
+               for at, how in ((6, "huge"), (7, "raise"), (1000, "huge"), (5, "raise"), (8, "huge"))]
+    # blocks of ticks 1-4, 5-8, ...: ticks 6 and 7 mid-block, 5 a block's first, 8 its last
+    for group in (configs[:1], configs[1:2], configs[3:4], configs[4:], configs):
         reference = _in_turn(group)
         got = run_batch(group)
         for result, ref in zip(got, reference, strict=True):
