@@ -442,9 +442,11 @@ def test_resume_never_writes_through_a_hard_link(tmp_path, capsys):
 
 @pytest.mark.parametrize("delay_s", [0.05, 0.4])
 def test_an_early_signal_is_ctrl_c_too(tmp_path, delay_s):
-    """A signal while Python is still importing qcsim's modules: exit 130, one line, no traceback."""
-    proc = subprocess.Popen([sys.executable, "-m", "qcsim.cli", "run", "--duration", "5", "--out", "o"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """A signal while Python is still importing qcsim's modules: exit 130, one line, no traceback.
+    The run is long (600 s simulated, several seconds of wall time) so that the signal lands before
+    its end even when a busy machine lets this test's sleep run late (a 5 s run once finished first)."""
+    proc = subprocess.Popen([sys.executable, "-m", "qcsim.cli", "run", "--duration", "600", "--out", "o"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay_s)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
