@@ -520,9 +520,10 @@ class QuarterCarEnv(gymnasium.Env):
 
 class QuarterCarVectorEnv(VectorEnv):
     """N rigs stepped together by the batch engine (`nthread` threads; one `mujoco.rollout` call
-    every m steps, four for the default rig: MujocoRigs.block). All N episodes run in lockstep: every rig is truncated at the run's duration and the
-    next step resets them all (autoreset "next step"); a rig that diverges is terminated there, and
-    until that reset its observation stays frozen and its reward is 0. settings: one for all rigs
+    every m steps, four for the default rig: MujocoRigs.block). All N episodes run in lockstep:
+    every rig is truncated at the run's duration and the next step resets them all (autoreset
+    "next step"); a rig that diverges is terminated there, and until that reset its observation
+    stays frozen and its reward is 0. settings: one for all rigs
     (rig k's sensor noise then from [noise] seed + k; None: DEFAULT_SETTINGS), or a list of
     num_envs (one duration, Δt and delay). Rig k has its own generator: reset(seed=...) seeds rig k's
     with seed + k (a whole number) or with the list's k-th entry (num_envs of them; None leaves that
