@@ -194,30 +194,40 @@ class _ThreadRecorder:
 
 
 def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit():
-    """With the delay, the loop steps each period while a second thread does the tick's work (its
-    row, checks and commands: MujocoRigs.step_ahead). The work does run there (all but the last
-    tick, which has no period after it), and every run equals the same run done in turn, bit for bit:
-    a user's controller (which reads the acceleration, sampled first), Method B through a valve
-    lag, Method A with sensor noise; one rig at a time and as a batch."""
+    """Where the block path cannot serve (a valve lag here), the loop steps each period while a
+    second thread does the tick's work (its row, checks and commands: MujocoRigs.step_ahead); on the
+    default rig a controller that reads the acceleration takes the block path, its periods stepped
+    before their ticks are worked, in the caller's thread. The work runs where it should (all but the
+    last tick, which has no period after it, in the second thread), and every run equals the same run
+    done in turn, bit for bit: a user's controller (which reads the acceleration, sampled first) on
+    both rigs, Method B through a valve lag, Method A with sensor noise; one rig at a time and as a batch."""
+    import threading
+
     import qcsim
     from qcsim.rig import simulators
     from qcsim.rig.model import build_model
     from qcsim.sim.batch import run_configs
 
     settings = {"run": {"duration_s": 1.0, "transient_s": 0.5}, "road": {"kind": "random", "rms_m": 1e-3, "seed": 2}}
+    lagged = {**settings, "rig": {"valve_time_constant_s": 0.005}}
     configs = [qcsim.config(settings, controller=_ThreadRecorder),
-               build_config({**settings, "run": {**settings["run"], "method": "B"},
-                             "rig": {"valve_time_constant_s": 0.005}}),
-               build_config({**settings, "run": {**settings["run"], "method": "A"}, "noise": NOISE})]
+               build_config({**lagged, "run": {**settings["run"], "method": "B"}}),
+               build_config({**settings, "run": {**settings["run"], "method": "A"}, "noise": NOISE}),
+               qcsim.config(lagged, controller=_ThreadRecorder)]
     _ThreadRecorder.threads = []
     in_turn = [run_configs([c], simulators.MujocoRigs(None, [c.make_road()], models=[build_model(c.rig)],
                                                       step_ahead=False))[0] for c in configs]
     assert set(_ThreadRecorder.threads) == {"MainThread"}
-    _ThreadRecorder.threads = []
-    single = [run(c) for c in configs]
-    assert _ThreadRecorder.threads.count("qcsim-control") == 100 and _ThreadRecorder.threads.count("MainThread") == 1
-    batch = run_batch(configs[1:]) + run_batch(configs[:1] * 2)
-    for result, reference in zip(single + batch, in_turn + in_turn[1:] + in_turn[:1] * 2, strict=True):
+    here = threading.current_thread().name
+    single = []
+    for config, threads in zip(configs, ([here] * 101, None, None, ["qcsim-control"] * 100 + [here]), strict=True):
+        _ThreadRecorder.threads = []
+        single.append(run(config))
+        if threads is not None:
+            assert _ThreadRecorder.threads == threads
+    batch = run_batch(configs[1:3]) + run_batch(configs[:1] * 2) + run_batch(configs[3:] * 2)
+    for result, reference in zip(single + batch, in_turn + in_turn[1:3] + in_turn[:1] * 2 + in_turn[3:] * 2,
+                                 strict=True):
         for name, column in reference.trajectory.columns.items():
             np.testing.assert_array_equal(result.trajectory.columns[name] + 0.0, column + 0.0, err_msg=name)
 

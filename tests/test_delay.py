@@ -14,22 +14,26 @@ from qcsim.sim.simulation import simulate
 @pytest.mark.parametrize("timestep_s, delay_s", [(5e-4, 0.04), (1e-3, 0.04), (5e-4, 0.02), (5e-4, 0.0)])
 def test_commanded_step_reaches_the_actuator_exactly_d_later(timestep_s, delay_s):
     """Record the force MuJoCo applies during every physics step (the actuator-force sensor of each
-    step the rollout returns); count steps from the command."""
+    step every rollout call returns, in order: one period a call or several, as the loop's path
+    has it); count steps from the command."""
+    from mujoco import rollout
+
     params = RigParameters.default().replace(timestep_s=timestep_s, delay_s=delay_s)
     plant = MujocoPlant(params, SineRoad(amplitude_m=1e-3))
     sensor = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_SENSOR, "pneumatic_force")
     adr = plant.model.sensor_adr[sensor]
     applied = []
-    real_advance = plant.advance
+    real_rollout = rollout.Rollout.rollout
 
-    def recording_advance(u):
-        acc = real_advance(u)
-        applied.extend(plant._out_sensor[0, :plant.steps, adr])  # the steps of this control period
-        return acc
+    def recording_rollout(self, *args, sensordata, **kwargs):
+        out = real_rollout(self, *args, sensordata=sensordata, **kwargs)
+        applied.extend(sensordata[0, :, adr])  # the steps of this call
+        return out
 
-    plant.advance = recording_advance
     command_tick = 7
-    simulate(plant, StepController(command_tick, 123.0), duration_s=0.2)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(rollout.Rollout, "rollout", recording_rollout)
+        simulate(plant, StepController(command_tick, 123.0), duration_s=0.2)
     applied = np.array(applied)
     per_period = params.steps_per_control
     first = int(np.argmax(applied != 0))

@@ -196,3 +196,51 @@ def test_the_physics_trace_on_the_block_path_is_the_tick_by_tick_trace():
         _same(result, ref)
     for name in ("time_s", "acc_z1_m_per_s2"):
         np.testing.assert_array_equal(blocked[1].trajectory.physics[name], in_turn[1].trajectory.physics[name])
+
+
+class _FailsReadingAcceleration(_Fails):
+    """_Fails, reading the body acceleration (so its periods are stepped before its ticks are worked)."""
+
+    signal_names = ("n_calls", "acc_seen")
+    uses_acceleration = True
+
+    def __call__(self, m):
+        self.acc = m.acc_z1_m_per_s2
+        return super().__call__(m) + 0.01 * m.acc_z1_m_per_s2
+
+    def signals(self):
+        return (float(self.calls), float(self.acc))
+
+
+def test_a_controller_that_reads_the_acceleration_takes_blocks_bit_for_bit():
+    """A user's controller that reads the acceleration: blocks of four periods stepped before their
+    ticks, each tick's acceleration in its sample; the same samples, commands, ends and reasons as
+    one period a call, for a huge command and an exception mid-block, a 2.5 mm displacement limit
+    passed mid-block, and the recording's running sums."""
+    import functools
+
+    import qcsim
+
+    settings = {"run": {"duration_s": 0.6, "transient_s": 0.0}, "road": {"kind": "sine", "amplitude_m": 2e-3}}
+    configs = [qcsim.config(settings, controller=functools.partial(_FailsReadingAcceleration, at=at, how=how))
+               for at, how in ((6, "huge"), (7, "raise"), (1000, "huge"))]
+    plant = simulators.MujocoRigs(None, [c.make_road() for c in configs], models=[build_model(c.rig) for c in configs])
+    assert plant.block == 4
+    for record in (True, False):
+        for limit in (1.0, 2.5e-3):
+            got = run_configs(configs, plant, record=record, divergence_limit_m=limit)
+            reference = _in_turn(configs, record=record, divergence_limit_m=limit)
+            for result, ref in zip(got, reference, strict=True):
+                assert result.metrics == ref.metrics
+                if record:
+                    _same(result, ref)
+    assert [r.trajectory.diverged_at_s for r in run_configs(configs, plant, divergence_limit_m=2.5e-3)] == \
+        [0.06, 0.07, 0.51]  # the last mid-block (ticks 49-52)
+    seen = run(configs[2]).trajectory.columns
+    np.testing.assert_array_equal(seen["acc_seen"], seen["acc_z1_m_per_s2"])  # each tick's own acceleration
+    for k2, at in ((1e8, 0.02), (1e9, 0.01)):  # one rig's MuJoCo warning, placed at its tick
+        config = qcsim.config({**settings, "rig": {"k2_tire_N_per_m": k2}},
+                              controller=functools.partial(_FailsReadingAcceleration, at=1000))
+        result, ref = run(config), _in_turn([config])[0]
+        assert result.trajectory.diverged_at_s == ref.trajectory.diverged_at_s == at
+        assert result.trajectory.diverged_reason == ref.trajectory.diverged_reason

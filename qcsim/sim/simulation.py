@@ -456,12 +456,16 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             extra[:, r] = controller.signals
             return u if everyone or alive.any() else None
 
-        def job(t0, states, accs):
+        def job(t0, states, accs, sampled_accs=None):
             """The block path's work: ticks t0 … t0 + m − 1 from their states (N, m, state), each tick's
             commands entered; accs (N, m − 1): the accelerations of all but the last tick (whose period
-            the plant steps meanwhile). False once every rig's run has ended."""
+            the next call steps), for the rows. sampled_accs (N, m): every tick's acceleration, in
+            its sample before the controller sees it (a controller that reads it: the periods are
+            stepped before their ticks are worked). False once every rig's run has ended."""
             engines = plant.block_failures(states, t0)
             samples = plant.block_rows(states, t0)
+            if sampled_accs is not None:
+                samples[:, :, 0] = sampled_accs
             if (sums is None and batched and everyone and not noise.rigs.size and all(e is None for e in engines)
                     and (np.abs(samples) <= bounds).all()):
                 return quiet_job(t0, samples, accs)
@@ -503,8 +507,21 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             return True
 
         batched = hasattr(controller, "command_block")
-        block = getattr(plant, "block", 0) if ticks > 0 and not controller.needs_acceleration else 0
-        if block:  # m periods per rollout call, after the ticks whose states the call before gave
+        block = getattr(plant, "block", 0) if ticks > 0 else 0
+        if block and controller.needs_acceleration:  # m periods per call, then the m ticks they start
+            plant.start_blocks()  # from: each tick's acceleration is its period's first step's sensor
+            b, none = 0, np.empty((n, 0))
+            while True:
+                start, count = plant.state, min(block, ticks - b)
+                if count:
+                    stepped, accs = plant.step_block(b, count)
+                    states = np.concatenate([start[:, None], stepped[:, :-1]], axis=1)
+                else:  # the last tick: no period after it, its acceleration by a forward pass
+                    states, accs = start[:, None], plant.finish()[:, None]
+                if not job(b, states, none, accs) or not count:
+                    break
+                b += count
+        elif block:  # m periods per rollout call, after the ticks whose states the call before gave
             plant.start_blocks()
             b, t0, states, accs = 0, 0, plant.state[:, None], np.empty((n, 0))
             while True:
