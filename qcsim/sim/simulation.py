@@ -393,9 +393,11 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
     Where the delay allows (MujocoRigs.block) the plant steps m periods per call and the ticks they
     give are worked together: their rows and checks as arrays, and where all is well ("quiet": no
     rig failing or out of bounds, no sensor noise, no running sums) the controller's commands for
-    all m in one call (controller.command_block, ticks in turn). Else, where the plant can step
-    ahead (MujocoRigs.can_step_ahead), the tick's work runs in a second thread while the plant
-    steps the period (_ControlThread). Every path gives the same bits (tests/test_per_tick.py).
+    all m in one call (controller.command_block, ticks in turn); for a controller that reads the
+    acceleration the m periods are stepped first, then the m ticks they start from, each with its
+    period's first-step sensor. Else (valve lag, pole friction), where the plant can step ahead
+    (MujocoRigs.can_step_ahead), the tick's work runs in a second thread while the plant steps the
+    period (_ControlThread). Every path gives the same bits (tests/test_per_tick.py).
 
     plant: MujocoRigs or ScipyPlant; controller: an object with reset(), command(t, measured (N, 6),
     w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
