@@ -244,3 +244,19 @@ def test_a_controller_that_reads_the_acceleration_takes_blocks_bit_for_bit():
         result, ref = run(config), _in_turn([config])[0]
         assert result.trajectory.diverged_at_s == ref.trajectory.diverged_at_s == at
         assert result.trajectory.diverged_reason == ref.trajectory.diverged_reason
+
+
+@pytest.mark.parametrize("delay_s, block", [(0.02, 2), (0.05, 5), (0.09, 8)])
+def test_other_delays_step_their_own_blocks_bit_for_bit(delay_s, block):
+    """l = 2, 5 and 9 step 2, 5 and 8 periods a call (the largest divisors of 1000 up to l): Method A,
+    B with a force limit, and a rig passing a 2.5 mm limit mid-block, as one period a call."""
+    rig = {"delay_s": delay_s}
+    configs = [_config("A", 1.0, rig=rig), _config("B", 1.0, rig={**rig, "force_limit_N": 30.0}),
+               _config("A", 1.0, rig=rig, road={"kind": "sine", "amplitude_m": 3e-3})]
+    plant = simulators.MujocoRigs(None, [c.make_road() for c in configs], models=[build_model(c.rig) for c in configs])
+    assert plant.block == block
+    got = run_configs(configs, plant, divergence_limit_m=2.5e-3)
+    for result, ref in zip(got, _in_turn(configs, divergence_limit_m=2.5e-3), strict=True):
+        _same(result, ref)
+        assert result.trajectory.diverged_at_s == ref.trajectory.diverged_at_s
+    assert any(r.trajectory.diverged for r in got)
