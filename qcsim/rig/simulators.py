@@ -134,6 +134,16 @@ class MujocoRigs:
         self._trace_ticks = (int(np.floor(span_s[0] / self.dt + 1e-9)), int(np.ceil(span_s[1] / self.dt - 1e-9)))
         self._trace = []
 
+    def _keep_traced(self, sensor, first: int, count: int) -> None:
+        """Keep S1 of the physics steps of periods [first, first + count) that trace_physics asked for;
+        sensor (N, steps…, nsensordata): a rollout's sensors from period `first`'s first step."""
+        if self._trace_ticks is None:
+            return
+        lo, hi = max(first, self._trace_ticks[0]), min(first + count, self._trace_ticks[1])
+        if lo < hi:
+            steps = self.steps
+            self._trace.append(sensor[:, (lo - first) * steps:(hi - first) * steps, self._acc] - self._gravity[:, None])
+
     def physics_trace(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s (m,), acc_z1_m_per_s2 (N, m)) of the physics steps kept by trace_physics, else None.
         At the sampling instants it equals the sampled acceleration, bit for bit."""
@@ -259,11 +269,7 @@ class MujocoRigs:
                              state=out_state, sensordata=out_sensor, skip_checks=True)
         if self.n == 1 and self.nthread == 0 and self._warned_from is None and self._warning() is not None:
             self._warned_from = (self._first_warned(first, count, start, control), self._warning())
-        if self._trace_ticks is not None:  # the call's periods that trace_physics keeps
-            lo, hi = max(first, self._trace_ticks[0]), min(first + count, self._trace_ticks[1])
-            if lo < hi:
-                self._trace.append(out_sensor[:, (lo - first) * steps:(hi - first) * steps, self._acc]
-                                   - self._gravity[:, None])
+        self._keep_traced(out_sensor, first, count)
         self.state = out_state[:, -1].copy()
         self.tick = first + count
         return out_state[:, steps - 1::steps], out_sensor[:, ::steps, self._acc] - self._gravity[:, None]
@@ -382,8 +388,7 @@ class MujocoRigs:
         acc = self._out_sensor[:, j * steps, self._acc] - self._gravity
         if self.lagged:
             self.valve = self._valve_next
-        if self._trace_ticks is not None and self._trace_ticks[0] <= i < self._trace_ticks[1]:
-            self._trace.append(self._out_sensor[:, j * steps:(j + 1) * steps, self._acc] - self._gravity[:, None])
+        self._keep_traced(self._out_sensor[:, j * steps:], i, 1)
         self.state = self._out_state[:, (j + 1) * steps - 1].copy()
         self.tick += 1
         return acc
@@ -433,11 +438,7 @@ class MujocoRigs:
         states = np.empty((self.n, m, self._nstate))
         states[:, 0] = self.state
         self._step(self.delay.upcoming())  # the whole chunk's physics in one rollout call (u = 0)
-        if self._trace_ticks is not None:  # the chunk's ticks that trace_physics keeps
-            first, end = max(i, self._trace_ticks[0]), min(i + m, self._trace_ticks[1])
-            if first < end:
-                self._trace.append(self._out_sensor[:, (first - i) * steps:(end - i) * steps, self._acc]
-                                   - self._gravity[:, None])
+        self._keep_traced(self._out_sensor, i, m)
         states[:, 1:] = self._out_state[:, steps - 1:(m - 1) * steps:steps]
         self.state = self._out_state[:, m * steps - 1].copy()
         self.tick = i + m
