@@ -3,6 +3,7 @@ user's own environment variable wins), the design cache (bit-identical, read-onl
 and the new keys of `qcsim bench --json`. No timing is asserted."""
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -35,6 +36,26 @@ def test_limit_inside_a_call_and_restored_after(monkeypatch):
     assert _blas_threads() == before
     qcsim.run({"run": {"method": "A", "duration_s": 0.1}})
     assert _blas_threads() == before  # an API call leaves the user's process as it found it
+
+
+def test_a_blas_library_loaded_after_the_first_call_is_limited_too():
+    """python-control brings a third copy of OpenBLAS: imported after qcsim's first limit (a fresh
+    process, so the order is known), it is held to one thread by the next, and restored after."""
+    env = {k: v for k, v in os.environ.items() if k not in threads.USER_THREAD_VARIABLES}
+    code = ("import json, qcsim.sim.threads as t, threadpoolctl as c\n"
+            "blas = lambda: [i['num_threads'] for i in c.threadpool_info() if i['user_api'] == 'blas']\n"
+            "with t.single_blas_thread():\n"
+            "    pass\n"
+            "before = len(blas())\n"
+            "import control\n"
+            "after = blas()\n"
+            "with t.single_blas_thread():\n"
+            "    inside = blas()\n"
+            "print(json.dumps([before, len(after), sorted(set(inside)), blas() == after]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    before, after, inside, restored = json.loads(out)
+    assert after > before  # the import loaded another BLAS (else this test tests nothing)
+    assert inside == [1] and restored
 
 
 def test_the_users_environment_variable_wins(monkeypatch):

@@ -55,6 +55,10 @@ def test_sigint_during_a_calibration_exits_cleanly_not_by_a_segfault():
     its own handler (exit 0 here), not by a segmentation fault (exit -11, once)."""
     script = textwrap.dedent("""
         import os, signal, threading
+        # Ctrl-C as a terminal's process has it, whatever the test runner's worker process handed
+        # down (a child inherits an ignored or blocked SIGINT: seen once, the signal never landed)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         from qcsim.sim.config import build_config
         from qcsim.studies.calibrate import calibrate_amplitudes
         from qcsim.studies.reproduce.spec import ROADS

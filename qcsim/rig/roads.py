@@ -226,7 +226,8 @@ class RandomRoad(_Multisine):
         k = np.arange(1, n_comp + 1)
         spectrum[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
         period = np.fft.irfft(spectrum, n=m) * (m / 2)  # irfft divides by m; a cosine of amplitude a is a/2 per side
-        return np.resize(period, len(t))
+        # np.resize's values, without its copy of the whole period (3 ms of 400 000 points) when t is shorter
+        return period[:len(t)] if len(t) <= m else np.tile(period, -(-len(t) // m))[:len(t)]
 
     def describe(self) -> dict:
         return {**super().describe(),

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import threading
 
 # A user's own choice of BLAS threads, read by OpenBLAS, OpenMP builds and MKL at load time.
@@ -25,6 +26,7 @@ USER_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THR
 
 _lock = threading.Lock()
 _controller = None
+_modules_at_scan = -1  # len(sys.modules) when _controller scanned: an import since may have loaded a BLAS
 _depth = 0  # calls inside the limit now (nested, or on other threads): the first limits, the last restores
 _limiter = None
 
@@ -43,15 +45,17 @@ def user_chose_blas_threads() -> bool:
 
 
 def _threadpools():
-    """threadpoolctl's view of the BLAS libraries loaded now (numpy's, scipy's), built once: its
-    scan of the loaded libraries takes milliseconds, a limit through it microseconds."""
-    global _controller
-    if _controller is None:
+    """threadpoolctl's view of the BLAS libraries loaded now (numpy's, scipy's, and any a later
+    import brought: python-control loads a third copy of OpenBLAS), scanned again only after an
+    import: its scan of the loaded libraries takes milliseconds, a limit through it microseconds."""
+    global _controller, _modules_at_scan
+    if _controller is None or len(sys.modules) != _modules_at_scan:
         import numpy  # noqa: F401 - their BLAS libraries loaded before the scan
         import scipy.linalg  # noqa: F401
         from threadpoolctl import ThreadpoolController
 
         _controller = ThreadpoolController()
+        _modules_at_scan = len(sys.modules)
     return _controller
 
 

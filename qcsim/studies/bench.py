@@ -181,7 +181,8 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
 
     Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
     the controllers, observer, predictor and bookkeeping cost nothing beside the engine. The single
-    run and its floor are each the best of `repeats`, interleaved; each batch is timed once.
+    run, the small batch and their floors are each the best of `repeats`, interleaved; the large batch
+    is timed once (at 1000 × 10 s, minutes a timing).
     """
     from qcsim.sim.batch import run_batch
     from qcsim.sim.config import build_config
@@ -215,11 +216,12 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     batch_floor = _batch_floor(configs, batch_duration_s, nthread)
     progress.update(1)
     small = _method_a_rigs(small_batch_rigs, SMALL_BATCH_DURATION_S) if small_batch_rigs > 0 else []
-    if small:
+    small_s = small_floor = math.inf
+    for _ in range(repeats if small else 0):  # interleaved, best of each: short enough to repeat
         t0 = time.perf_counter()
         run_batch(small, nthread=nthread)
-        small_s = time.perf_counter() - t0
-        small_floor = _batch_floor(small, SMALL_BATCH_DURATION_S, nthread)
+        small_s = min(small_s, time.perf_counter() - t0)
+        small_floor = min(small_floor, _batch_floor(small, SMALL_BATCH_DURATION_S, nthread))
     progress.update(1)
     return {
         "setup_seconds_per_run": setup_s,
@@ -237,36 +239,40 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     }
 
 
-def run_env_benchmark(*, rigs: int = 32, duration_s: float = 5.0, nthread: int = 2) -> dict:
+def run_env_benchmark(*, rigs: int = 32, duration_s: float = 5.0, nthread: int = 2, repeats: int = 3) -> dict:
     """Steps per second of the Gymnasium vector environment (N rigs through the batch engine, `nthread`
-    threads) against N separate QuarterCarEnv in a gymnasium SyncVectorEnv, zero actions, same roads."""
+    threads) against N separate QuarterCarEnv in a gymnasium SyncVectorEnv, zero actions, same roads,
+    and against raw rollout of the same rigs (its floor): each the best of `repeats`, interleaved."""
     import gymnasium
 
     from qcsim.gym import QuarterCarEnv, QuarterCarVectorEnv
 
     settings = {"run": {"duration_s": duration_s}, "road": {"kind": "random", "rms_m": 1e-3}}
-    timings = {}
-    for name, make in (("vector_env", lambda: QuarterCarVectorEnv(rigs, settings, nthread=nthread)),
-                       ("separate_envs", lambda: gymnasium.vector.SyncVectorEnv(
-                           [lambda: QuarterCarEnv(settings) for _ in range(rigs)]))):
-        env = make()
-        env.reset(seed=0)
-        steps = round(duration_s / RigParameters.default().control_period_s)
-        actions = np.zeros((rigs, 1))
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            env.step(actions)
-        timings[name] = time.perf_counter() - t0
-        if name == "vector_env":
-            configs = list(env.configs)
-        env.close()
+    steps = round(duration_s / RigParameters.default().control_period_s)
+    actions = np.zeros((rigs, 1))
+    makers = {"vector_env": lambda: QuarterCarVectorEnv(rigs, settings, nthread=nthread),
+              "separate_envs": lambda: gymnasium.vector.SyncVectorEnv(
+                  [lambda: QuarterCarEnv(settings) for _ in range(rigs)])}
+    timings, configs, floor = dict.fromkeys(makers, math.inf), None, math.inf
+    for _ in range(repeats):
+        for name, make in makers.items():
+            env = make()
+            env.reset(seed=0)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                env.step(actions)
+            timings[name] = min(timings[name], time.perf_counter() - t0)
+            if name == "vector_env":
+                configs = list(env.configs)
+            env.close()
+        if configs:
+            floor = min(floor, _env_floor(configs, steps, nthread))
     rig_steps = rigs * steps
-    floor = _env_floor(configs, steps, nthread) if configs else None
     return {"env_rigs": rigs, "env_duration_s": duration_s, "env_threads": nthread,
             "env_rig_steps_per_s": {k: rig_steps / v for k, v in timings.items()},
             "vector_env_vs_separate_envs": timings["separate_envs"] / timings["vector_env"],
             **({"vector_env_vs_rollout": floor / timings["vector_env"], "env_rollout_seconds": floor}
-               if floor else {})}
+               if configs else {})}
 
 
 def _env_floor(configs, steps: int, nthread: int) -> float:

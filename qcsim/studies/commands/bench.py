@@ -65,7 +65,7 @@ def run(args) -> int:
             from qcsim.studies.bench import run_env_benchmark
 
             result.update(run_env_benchmark(rigs=args.env_rigs, duration_s=min(5.0, args.duration),
-                                            nthread=args.threads))
+                                            nthread=args.threads, repeats=args.repeats))
     from qcsim.sim.threads import thread_counts
 
     result["threads"] = {**thread_counts(), "rollout": {"single_run": "the calling thread (nthread 0)",

@@ -148,6 +148,8 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
                engine_fit_s=None, metrics=()) -> dict:
     """The runs (steps 1-4 of the module docstring, the tuning beside the rest), then DIR's files;
     returns the summary. Each step is one function below, called in this order."""
+    from qcsim.studies.frequency import MODEL_METHODS
+
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
     with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred
@@ -172,9 +174,14 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
     claims = verdicts(results, phase, extra=labels)
     with output_dir(target, extra={"command_line": command_line}) as tmp:
         _write_settings(tmp, results)
-        tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s)
-        _write_transmissibility(tmp, results, transmissibility)
+        # The transmissibility figure needs no run's samples: drawn in the side process once the tuning
+        # there is done (checked after each of this process's figures), here if it never is.
+        fig8 = _OnceFree(side, tuning, _write_transmissibility, tmp,
+                         [results["sine"][m].config for m in MODEL_METHODS], transmissibility)
+        tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s,
+                                           after_each=fig8.offer)
         _write_recording(tmp, results, labels)
+        fig8.finish()
         tuned = tuning.result()  # done by now, mostly: it ran beside everything since step 2
         seconds = time.perf_counter() - t_start
         summary = _summary(duration_s=duration_s, window=window, seconds=seconds, calibrations=calibrations,
@@ -263,8 +270,10 @@ def _write_settings(tmp, results: dict) -> None:
                 "`qcsim run --config` on this file reruns it exactly."))
 
 
-def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *, duration_s) -> dict:
-    """Each road's table (md, csv, json) and its three figures (Fig. 2-4 and 5-7); returns the tables' rows."""
+def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *, duration_s,
+                              after_each=lambda: None) -> dict:
+    """Each road's table (md, csv, json) and its three figures (Fig. 2-4 and 5-7), after_each() after
+    every figure; returns the tables' rows."""
     tables = {}
     for road_name, spec in ROADS.items():
         rows = table_rows(road_name, results[road_name])
@@ -276,21 +285,43 @@ def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *
         paper_rms = {m: spec["paper"][m]["acc_z1"] for m in spec["paper"]}  # marked on the figure
         figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span,
                               paper_rms=paper_rms)
+        after_each()
         figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
+        after_each()
         figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
                               span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
+        after_each()
     return tables
 
 
-def _write_transmissibility(tmp, results: dict, transmissibility) -> None:
-    """The transmissibility figure: the model's curves, and with --explain the engine's stepped sines."""
+def _write_transmissibility(tmp, sine_configs: list, transmissibility) -> None:
+    """The transmissibility figure: the model's curves of the sine road's runs (their RunConfigs, one a
+    method of frequency.MODEL_METHODS), and with --explain the engine's stepped sines."""
     from qcsim.studies import frequency
 
     if transmissibility is None:  # the model's curves only: no runs
-        frequency.plot(frequency.model_curves([results["sine"][m].config for m in frequency.MODEL_METHODS]),
-                       tmp / TRANSMISSIBILITY_FIGURE)
+        frequency.plot(frequency.model_curves(sine_configs), tmp / TRANSMISSIBILITY_FIGURE)
     else:  # and the engine's stepped sines, with their numbers
         frequency.write_outputs(tmp, transmissibility, figure=TRANSMISSIBILITY_FIGURE)
+
+
+class _OnceFree:
+    """fn(*args), run once: in the side process if `busy` (its future) is done when offer() is called,
+    else here at finish(), which also waits for the side's. The side process has one worker: work
+    given to it while busy would wait there, idle here."""
+
+    def __init__(self, side, busy, fn, *args):
+        self.side, self.busy, self.fn, self.args, self.future = side, busy, fn, args, None
+
+    def offer(self) -> None:
+        if self.future is None and self.busy.done():
+            self.future = self.side.submit(self.fn, *self.args)
+
+    def finish(self) -> None:
+        if self.future is None:
+            self.fn(*self.args)
+        else:
+            self.future.result()
 
 
 def _write_recording(tmp, results: dict, labels) -> None:
