@@ -59,7 +59,7 @@ PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", 
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
 # MuJoCo's full-physics state is [time, z1, z2, w', ż1, ż2, w'̇, ...] (the joints' qpos then qvel).
 _FROM_STATE = [COL[c] for c in ("z1_m", "z2_m", "w_prime_m", "vel_z1_m_per_s", "vel_z2_m_per_s")]
-_STATE_OF = [1, 2, 3, 4, 5]
+_STATE_OF = slice(1, 6)  # a view: a fancy index would copy the states first
 
 
 class MujocoRigs:
@@ -185,6 +185,16 @@ class MujocoRigs:
         self._stepped = False
         self._commands = None  # start_blocks: the commands entered so far, by tick
 
+    def _fill_road_block(self, first: int) -> None:
+        """The vibrator forces of the road block starting at period `first` into _forces: one buffer,
+        the same bits for one rig or many (the per-period, chunk and block paths alike)."""
+        block, steps = min(ROAD_BLOCK_PERIODS, self.ticks - first), self.steps
+
+        def fill(k):
+            self._forces[k, :block * steps] = vibrator_forces(self.roads[k], self.params_list[k], first, block)
+
+        _each_road(fill, self._same_road, self._forces)
+
     @property
     def block(self) -> int:
         """Control periods per rollout call in closed loop (`_block_size`, fixed at construction)."""
@@ -249,12 +259,7 @@ class MujocoRigs:
         steps, n = self.steps, self.n
         offset = first % ROAD_BLOCK_PERIODS
         if offset == 0:  # the next road block, as _step
-            block = min(ROAD_BLOCK_PERIODS, self.ticks - first)
-
-            def fill(k):
-                self._forces[k, :block * steps] = vibrator_forces(self.roads[k], self.params_list[k], first, block)
-
-            _each_road(fill, self._same_road, self._forces)
+            self._fill_road_block(first)
         if count == self.block:
             control, (out_state, out_sensor) = self._block_control, self._buffers
         else:  # a shorter last block: C-contiguous arrays of its size (rollout without checks needs them)
@@ -397,13 +402,8 @@ class MujocoRigs:
         """One rollout call over the chunk of periods from this tick, with the pneumatic force `applied`."""
         i, steps = self.tick, self.steps
         offset = i % ROAD_BLOCK_PERIODS
-        if offset == 0:  # the next road block, the same bits for one rig or many, into one buffer
-            block = min(ROAD_BLOCK_PERIODS, self.ticks - i)
-
-            def fill(k):
-                self._forces[k, :block * steps] = vibrator_forces(self.roads[k], self.params_list[k], i, block)
-
-            _each_road(fill, self._same_road, self._forces)
+        if offset == 0:  # the next road block
+            self._fill_road_block(i)
         span = min(self.chunk, self.ticks - i)
         self._control[:, :span * steps, self._vib] = self._forces[:, offset * steps:(offset + span) * steps]
         if self.lagged:  # chunk 1 (open loop chunks only rigs whose commands are all 0)
