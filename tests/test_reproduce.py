@@ -222,3 +222,33 @@ def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(reproduc
     assert all(v["gain_rel"] < 0.01 and v["phase_deg"] < 2.0 for outs in agreement.values() for v in outs.values())
     report = (reproduction / "report.md").read_text()
     assert "engine's stepped sines for every method" in report and "frequency_response.csv" in report
+
+
+def test_the_side_process_takes_the_last_figure_only_once_it_is_free():
+    """The transmissibility figure goes to the side process only if the tuning there is done when
+    offered (work given to a busy one-worker pool would wait there while this process idles), once;
+    else finish() draws it here. Either way it is drawn exactly once and finish() waits for it."""
+    import concurrent.futures
+
+    from qcsim.studies.reproduce.run import _OnceFree
+
+    class Side:
+        def __init__(self):
+            self.submitted = []
+
+        def submit(self, fn, *args):
+            self.submitted.append(args)
+            done = concurrent.futures.Future()
+            done.set_result(fn(*args))
+            return done
+
+    for tuning_done_at in (None, 0, 2):  # never, before the first offer, at the third
+        side, tuning, drawn = Side(), concurrent.futures.Future(), []
+        job = _OnceFree(side, tuning, lambda *a: drawn.append(a), "fig8", 1)
+        for offer in range(6):
+            if offer == tuning_done_at:
+                tuning.set_result(None)
+            job.offer()
+        job.finish()
+        assert drawn == [("fig8", 1)]
+        assert side.submitted == ([] if tuning_done_at is None else [("fig8", 1)])

@@ -15,7 +15,9 @@ def add_arguments(parser) -> None:
     """`qcsim bench`'s flags."""
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--duration", type=number, default=20.0, metavar="S", help="simulated seconds (default 20)")
-    parser.add_argument("--repeats", type=whole, default=3, metavar="N", help="timings per contender (default 3)")
+    parser.add_argument("--repeats", type=whole, default=3, metavar="N",
+                        help="timings per contender, interleaved, the best kept (default 3; the large "
+                             "batch is timed once)")
     parser.add_argument("--batch-rigs", type=whole, default=1000, metavar="N",
                         help="rigs in the batch benchmark (default 1000; 0 skips it)")
     parser.add_argument("--batch-duration", type=number, default=10.0, metavar="S",
