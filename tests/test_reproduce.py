@@ -244,7 +244,7 @@ def test_the_side_process_takes_the_last_figure_only_once_it_is_free():
 
     for tuning_done_at in (None, 0, 2):  # never, before the first offer, at the third
         side, tuning, drawn = Side(), concurrent.futures.Future(), []
-        job = _OnceFree(side, tuning, lambda *a: drawn.append(a), "fig8", 1)
+        job = _OnceFree(side, tuning, lambda *a, out=drawn: out.append(a), "fig8", 1)
         for offer in range(6):
             if offer == tuning_done_at:
                 tuning.set_result(None)
