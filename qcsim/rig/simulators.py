@@ -125,7 +125,7 @@ class MujocoRigs:
         self._roller = None
         self._stepped = False  # step_ahead has stepped this tick's period
         self._trace_ticks = None  # trace_physics: the ticks whose physics steps' S1 is kept
-        self._commands = None
+        self._applied = None
         self._block = self._block_size()
 
     def trace_physics(self, span_s: tuple[float, float]) -> None:
@@ -183,7 +183,7 @@ class MujocoRigs:
         self.close()
         self._roller = mj_rollout.Rollout(nthread=self.nthread)
         self._stepped = False
-        self._commands = None  # start_blocks: the commands entered so far, by tick
+        self._applied = None  # start_blocks: the forces the commands entered so far apply, by period
 
     def _fill_road_block(self, first: int) -> None:
         """The vibrator forces of the road block starting at period `first` into _forces: one buffer,
@@ -221,7 +221,8 @@ class MujocoRigs:
     def start_blocks(self) -> None:
         """Run the periods in blocks (`block`, `step_block`); after reset, before the first block."""
         m, n = self.block, self.n
-        self._commands = np.zeros((n, self.ticks + 1))
+        # period p's pneumatic force: tick p − l's command, clipped as it is entered (0 before l)
+        self._applied = np.zeros((n, self.ticks + 1 + self.delay.periods))
         # the outputs of one call: the loop has read the block's states before it steps the next
         self._buffers = (np.empty((n, m * self.steps, self._nstate)),
                          np.empty((n, m * self.steps, self._out_sensor.shape[2])))
@@ -230,26 +231,23 @@ class MujocoRigs:
 
     def enter(self, tick: int, u_command_N) -> None:
         """The commands (N,) of `tick` (block path): the delay line's push, applied l periods on."""
-        self._commands[:, tick] = u_command_N
+        self.enter_block(tick, np.asarray(u_command_N)[:, None])
 
     def enter_block(self, first: int, u_command_N) -> None:
-        """The commands (N, m) of ticks first … first + m − 1 (block path): `enter` for each."""
-        self._commands[:, first:first + u_command_N.shape[1]] = u_command_N
+        """The commands (N, m) of ticks first … first + m − 1 (block path): `enter` for each, each
+        clipped to the rig's force limit as DelayLine clips it (np.clip's values, in two ufunc calls)."""
+        lag, delay = self.delay.periods, self.delay
+        out = self._applied[:, first + lag:first + lag + u_command_N.shape[1]]
+        if delay.unbounded:
+            out[...] = u_command_N
+        else:
+            np.minimum(np.maximum(u_command_N, delay.lower, out=out), delay.upper, out=out)
 
     def forces(self, first: int, count: int) -> np.ndarray:
         """(N, count) pneumatic forces over periods [first, first + count) (block path): DelayLine's
-        clipped command of tick p − l, 0 before the first command (the same values as push/upcoming)."""
-        lag, delay = self.delay.periods, self.delay
-        lo = max(first, lag)
-        if lo == first:  # every period's command is in (np.clip's values, in two ufunc calls)
-            out = self._commands[:, first - lag:first + count - lag].copy()
-        else:
-            out = np.zeros((self.n, count))
-            if lo < first + count:
-                out[:, lo - first:] = self._commands[:, lo - lag:first + count - lag]
-        if not delay.unbounded:
-            np.minimum(np.maximum(out, delay.lower, out=out), delay.upper, out=out)
-        return out
+        clipped command of tick p − l, 0 before the first command (the same values as push/upcoming).
+        A view of the applied forces: read it, do not write it."""
+        return self._applied[:, first:first + count]
 
     def step_block(self, first: int, count: int):
         """Step periods [first, first + count) from this tick's state in one rollout call (block
@@ -458,7 +456,7 @@ class MujocoRigs:
     def _forward_acceleration(self) -> np.ndarray:
         """S1 at this tick's state, one forward pass per rig (the same bits as the rollout's first step)."""
         d, out = self.data, np.empty(self.n)
-        upcoming = self.delay.upcoming() if self._commands is None else self.forces(self.tick, 1)[:, 0]
+        upcoming = self.delay.upcoming() if self._applied is None else self.forces(self.tick, 1)[:, 0]
         if self.lagged:  # the force of the first physics step, as the rollout's own S1 at this tick
             upcoming = upcoming + (self.valve - upcoming) * self._lag_mid[:, 0]
         for k, m in enumerate(self.models):
