@@ -56,13 +56,16 @@ def test_sigint_during_a_calibration_exits_cleanly_not_by_a_segfault():
     script = textwrap.dedent("""
         import os, signal, threading
         # Ctrl-C as a terminal's process has it, whatever the test runner's worker process handed
-        # down (a child inherits an ignored or blocked SIGINT: seen once, the signal never landed)
+        # down (a child inherits an ignored or blocked SIGINT)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         from qcsim.sim.config import build_config
         from qcsim.studies.calibrate import calibrate_amplitudes
         from qcsim.studies.reproduce.spec import ROADS
-        jobs = [(build_config({"run": {"method": "C", "duration_s": 25.0, "transient_s": 5.0},
+        # runs of 100 s (the reproduction's are 25 s): the calibration lasts far beyond 3 s on any
+        # machine. (With 25 s runs, once in a full suite, the signal never landed: exit 0, no output,
+        # no error; not seen again in 9 runs alone, under load or with the suite's signal state watched.)
+        jobs = [(build_config({"run": {"method": "C", "duration_s": 100.0, "transient_s": 5.0},
                                "road": dict(road["road"])}), road["paper"]["C"]["acc_z1"]) for road in ROADS.values()]
         threading.Timer(3.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
         try:
