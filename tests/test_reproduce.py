@@ -252,3 +252,41 @@ def test_the_side_process_takes_the_last_figure_only_once_it_is_free():
         job.finish()
         assert drawn == [("fig8", 1)]
         assert side.submitted == ([] if tuning_done_at is None else [("fig8", 1)])
+
+
+def test_a_stop_while_the_side_process_draws_ends_it_before_the_folder_is_cleaned_up():
+    """Ctrl-C (or an error) while the side process draws the last figure: abandon() ends that
+    process and waits for it, so nothing is written into the temporary folder after its clean-up;
+    with the figure done, or never given to it, the side process is left alone."""
+    import concurrent.futures
+
+    from qcsim.studies.reproduce.run import _OnceFree
+
+    class Process:
+        def __init__(self):
+            self.calls = []
+
+        def terminate(self):
+            self.calls.append("terminate")
+
+        def join(self, timeout=None):
+            self.calls.append("join")
+
+    class Side:
+        def __init__(self, finished):
+            self._processes, self.finished = {1: Process()}, finished
+
+        def submit(self, fn, *args):
+            future = concurrent.futures.Future()
+            if self.finished:
+                future.set_result(None)
+            return future
+
+    for finished, offered, ended in ((False, True, True), (True, True, False), (False, False, False)):
+        side, tuning = Side(finished), concurrent.futures.Future()
+        tuning.set_result(None)
+        job = _OnceFree(side, tuning, lambda: None)
+        if offered:
+            job.offer()
+        job.abandon()
+        assert side._processes[1].calls == (["terminate", "join"] if ended else [])

@@ -64,11 +64,19 @@ def _side_process():
     try:
         yield pool
     except BaseException:
-        for process in list(getattr(pool, "_processes", {}).values()):
-            process.terminate()
+        _end_side(pool)
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
+
+
+def _end_side(pool) -> None:
+    """End the side process at once (Ctrl-C, an error) and wait for it to be gone."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=5.0)
 
 
 def _progress(total, desc):
@@ -178,10 +186,14 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
         # there is done (checked after each of this process's figures), here if it never is.
         fig8 = _OnceFree(side, tuning, _write_transmissibility, tmp,
                          [results["sine"][m].config for m in MODEL_METHODS], transmissibility)
-        tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s,
-                                           after_each=fig8.offer)
-        _write_recording(tmp, results, labels)
-        fig8.finish()
+        try:
+            tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s,
+                                               after_each=fig8.offer)
+            _write_recording(tmp, results, labels)
+            fig8.finish()
+        except BaseException:
+            fig8.abandon()  # no file written into the temporary folder once it is cleaned up
+            raise
         tuned = tuning.result()  # done by now, mostly: it ran beside everything since step 2
         seconds = time.perf_counter() - t_start
         summary = _summary(duration_s=duration_s, window=window, seconds=seconds, calibrations=calibrations,
@@ -322,6 +334,11 @@ class _OnceFree:
             self.fn(*self.args)
         else:
             self.future.result()
+
+    def abandon(self) -> None:
+        """This process stops (Ctrl-C, an error): the side process ended first if it is at the work."""
+        if self.future is not None and not self.future.done():
+            _end_side(self.side)
 
 
 def _write_recording(tmp, results: dict, labels) -> None:
