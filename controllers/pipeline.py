@@ -6,12 +6,13 @@ u_E (eq. 12) → the law of each rig's method (controllers.laws) → u; then the
 (eq. 21) with the force actually applied, and u enters the mirrored delay line (eq. 23).
 Every reduction is an elementwise product summed along the last axis, so each rig's result is
 the same floating-point computation whatever N is: a batch of N equals N single runs bit for bit.
-One rig runs the same functions on Python floats (controllers.rowwise), with the same bits and a
-tenth of the cost of numpy calls on arrays of one row.
+One rig runs the same arithmetic as generated code on Python floats (controllers.unrolled), with the
+same bits at a tenth of the cost of numpy calls on arrays of one row.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -22,7 +23,8 @@ from .delay import DelayLine
 from .design_model import PlantDescription, bump_force
 from .lq import LQDesign
 from .predictor import Predictor
-from .rowwise import SEQUENTIAL_TERMS, unrolled_predictor
+from .rowwise import SEQUENTIAL_TERMS
+from .unrolled import one_rig_pipeline
 
 # The pipeline's own signals, recorded beside the plant's (SI units in the names).
 SIGNALS = ("w_hat_m", "s", "u_E_N", "xhat_vel_z1_m_per_s", "xhat_z1_m", "xhat_vel_z2_m_per_s", "xhat_z2_m",
@@ -92,17 +94,12 @@ class Pipeline:
         self.delay = DelayLine(self.n, periods, arrays.limit)
         self.w_star = np.zeros(self.n)
         self.signals = np.zeros((self.n, len(SIGNALS)))
-        # One rig as floats when its sums stay exact (controllers.rowwise): rows of the constants as lists.
-        self._one = self.n == 1 and max(5, periods) <= SEQUENTIAL_TERMS
-        if self._one:
-            c, row = arrays, lambda a: a[0].tolist()
-            self._k = dict(g=row(c.g), h=row(c.h), T=row(c.T), beta=row(c.beta), S=row(c.S), P=row(c.P),
-                           **{name: float(getattr(c, name)[0]) for name in
-                              ("gb", "q_bump", "k_bump", "gap", "decay", "gain", "gamma", "limit")},
-                           method=int(c.method[0]), observer_on=bool(c.observer_on[0]),
-                           law=(float(c.us_star[0]), float(c.epsilon[0]), float(c.switch_gain[0]),
-                                float(c.boundary[0])))
-            self._predict = unrolled_predictor(c.S[0], c.P[0])
+        # One rig as generated float code when its sums stay exact (controllers.unrolled, rowwise):
+        # its constants must be finite numbers to be written into that code.
+        self._block_one = None
+        if self.n == 1 and max(5, periods) <= SEQUENTIAL_TERMS:
+            with contextlib.suppress(ValueError):
+                self._block_one = one_rig_pipeline(arrays, periods)
 
     def reset(self) -> None:
         self.delay.reset()
@@ -117,9 +114,10 @@ class Pipeline:
 
         A rig whose run has diverged may feed non-finite values: its rows compute on them without
         warnings (the caller never uses them), and every other row is unaffected."""
-        if self._one:
-            u, self.signals[0] = self._step_one(x1[0].tolist(), float(w_true[0]), float(u_applied[0]))
-            return np.array((u,))
+        if self._block_one is not None:
+            u, signals = self._run_one([x1[0].tolist()], [float(w_true[0])], [float(u_applied[0])])
+            self.signals[0] = signals[0]
+            return np.array(u)
         with np.errstate(all="ignore"):
             return self._step(x1, w_true, u_applied)
 
@@ -127,11 +125,9 @@ class Pipeline:
         """`step` for m ticks in turn: x1 (N, m, 4), w_true and u_applied (N, m). Returns the
         commands (N, m) and the signals (N, m, 8) of each tick; `signals` is the last tick's."""
         n, m = w_true.shape
-        if self._one:
-            rows, roads, applied = x1[0].tolist(), w_true[0].tolist(), u_applied[0].tolist()
-            out = [self._step_one(rows[j], roads[j], applied[j]) for j in range(m)]
-            u = np.array([[o[0] for o in out]])
-            signals = np.array([[o[1] for o in out]])
+        if self._block_one is not None:
+            u, signals = self._run_one(x1[0].tolist(), w_true[0].tolist(), u_applied[0].tolist())
+            u, signals = np.array([u]), np.array([signals])
         else:
             u, signals = np.empty((n, m)), np.empty((n, m, len(SIGNALS)))
             with np.errstate(all="ignore"):
@@ -141,31 +137,12 @@ class Pipeline:
         self.signals = signals[:, -1].copy()
         return u, signals
 
-    def _step_one(self, x1, w_true, u_applied):
-        """`_step` for one rig, on Python floats: the same functions and the same bits, the dot
-        products written out (rowwise.dot's order) on the hot path. Returns u and the signals' tuple."""
-        k = self._k
-        limit = k["limit"]
-        v1, z1, v2, z2 = x1
-        if k["observer_on"]:  # observer.estimate: ŵ* + dot(T, x1) (eq. 22)
-            T0, T1, T2, T3 = k["T"]
-            w_hat = self._w_star_one + (0.0 + T0 * v1 + T1 * z1 + T2 * v2 + T3 * z2)
-        else:
-            w_hat = w_true
-        x_hat = self._predict((v1, z1, v2, z2, w_hat), self._pending)  # eq. 26/27
-        e0, e1, e2, e3, e4 = x_hat
-        g0, g1, g2, g3, g4 = k["g"]
-        s = 0.0 + g0 * e0 + g1 * e1 + g2 * e2 + g3 * e3 + g4 * e4  # laws.sliding_variable (eq. 11)
-        h0, h1, h2, h3, h4 = k["h"]
-        linear = 0.0 + h0 * e0 + h1 * e1 + h2 * e2 + h3 * e3 + h4 * e4
-        u_E = laws.equivalent_control(linear, k["q_bump"], bump_force(e1 - e3, k["k_bump"], k["gap"]), k["gb"])
-        u = laws.command_of_one(k["method"], u_E, s, linear, k["gb"], k["law"])
-        if self._pending:
-            self._pending = self._pending[1:] + [min(max(u, -limit), limit)]  # np.clip's value
-        b0, b1, b2, b3 = k["beta"]  # observer.advance (eq. 21)
-        self._w_star_one = (k["decay"] * self._w_star_one
-                            - k["gain"] * ((0.0 + b0 * v1 + b1 * z1 + b2 * v2 + b3 * z2) + k["gamma"] * u_applied))
-        return u, (w_hat, s, u_E, *x_hat)
+    def _run_one(self, x1_rows, roads, applied):
+        """Ticks in turn for the one rig (controllers.unrolled: `_step`'s arithmetic on Python floats,
+        the same bits). Returns the commands and the signals' tuples, lists of one per tick."""
+        u, signals, self._pending, self._w_star_one = self._block_one(x1_rows, roads, applied, self._pending,
+                                                                      self._w_star_one)
+        return u, signals
 
     def _step(self, x1, w_true, u_applied):
         c = self.c

@@ -110,20 +110,47 @@ def test_a_users_controller_runs_on_the_block_path_in_the_callers_thread():
     _same(result, _in_turn([config])[0])
 
 
-def test_the_unrolled_predictor_is_the_loops_of_dot_bit_for_bit():
-    """controllers.rowwise.unrolled_predictor against its definition (dot(S_i, x) + dot(P_i, p), term
-    by term from 0.0) and against numpy's S @ x + P @ p (rounding only: 1e-14 relative)."""
-    from controllers.rowwise import dot, unrolled_predictor
+def _bits(a):
+    """An array's floats as integers (−0.0 is not 0.0), every NaN as one value."""
+    a = np.asarray(a, dtype=float)
+    return np.where(np.isnan(a), -1, a.view(np.int64))
 
-    rng = np.random.default_rng(7)
-    for periods in (0, 1, 4, 9):
-        S, P = rng.normal(size=(5, 5)), rng.normal(size=(5, periods))
-        predict = unrolled_predictor(S, P)
-        for _ in range(20):
-            x, p = rng.normal(size=5).tolist(), rng.normal(size=periods).tolist()
-            got = predict(x, p)
-            assert got == [dot(S[i].tolist(), x) + dot(P[i].tolist(), p) for i in range(5)]
-            np.testing.assert_allclose(got, S @ x + P @ np.array(p, dtype=float), rtol=1e-14, atol=1e-14)
+
+@pytest.mark.parametrize("method, rig, controller", [
+    ("A", {}, {}), ("B", {"force_limit_N": 30.0}, {}), ("D", {}, {}), ("D", {}, {"boundary_layer": 0.05}),
+    ("A", {"delay_s": 0.0}, {"observer": "true"}), ("A", {"delay_s": 0.01}, {"predictor": "rectangle"}),
+    ("B", {"delay_s": 0.07}, {}), ("C", {}, {})])
+def test_the_one_rig_pipeline_is_the_array_pipeline_bit_for_bit(method, rig, controller):
+    """controllers.unrolled (one rig, generated float code) against the array pipeline of N = 2
+    (numpy: the batch's path) on the same inputs, tick after tick: every command and signal the
+    same bits, on inputs that cross the bump gap both ways, make s exactly 0 (all zero), reach
+    the force limit, and carry NaN and infinities."""
+    from qcsim.controllers.pipeline import Pipeline, PipelineArrays
+    from qcsim.sim.batch import _arrays
+
+    config = build_config({"run": {"method": method}, "rig": rig, "controller": controller})
+    arrays, _ = _arrays(config, config.rig)
+    periods = config.rig.delay_periods
+    one, two = Pipeline(arrays, periods), Pipeline(PipelineArrays.stack([arrays, arrays]), periods)
+    assert one._block_one is not None and two._block_one is None
+    one.reset()
+    two.reset()
+    rng = np.random.default_rng(5)
+    x1 = rng.normal(size=(1, 60, 4)) * [0.3, 0.02, 0.5, 0.01]  # z1 − z2 beyond ±a = 15 mm at times
+    x1[0, :3] = 0.0  # s = 0 exactly at the first tick
+    w, applied = rng.normal(size=(1, 60)) * 2e-3, rng.normal(size=(1, 60)) * 50.0
+    x1[0, 50, 1], x1[0, 53, 2], w[0, 55], applied[0, 57] = np.nan, np.inf, -np.inf, np.nan
+    for first in range(0, 60, 4):  # blocks of four ticks, as the block path calls it, then one tick
+        ticks = slice(first, first + 4)
+        u1, s1 = one.step_block(x1[:, ticks], w[:, ticks], applied[:, ticks])
+        u2, s2 = two.step_block(np.repeat(x1[:, ticks], 2, 0), np.repeat(w[:, ticks], 2, 0),
+                                np.repeat(applied[:, ticks], 2, 0))
+        np.testing.assert_array_equal(_bits(u1), _bits(u2[:1]))
+        np.testing.assert_array_equal(_bits(s1), _bits(s2[:1]))
+    u1 = one.step(x1[:, 0], w[:, 0], applied[:, 0])
+    u2 = two.step(np.repeat(x1[:, 0], 2, 0), np.repeat(w[:, 0], 2), np.repeat(applied[:, 0], 2))
+    np.testing.assert_array_equal(_bits(u1), _bits(u2[:1]))
+    np.testing.assert_array_equal(_bits(one.signals), _bits(two.signals[:1]))
 
 
 class _Fails:

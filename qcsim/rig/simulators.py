@@ -60,6 +60,8 @@ COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
 # MuJoCo's full-physics state is [time, z1, z2, w', ż1, ż2, w'̇, ...] (the joints' qpos then qvel).
 _FROM_STATE = [COL[c] for c in ("z1_m", "z2_m", "w_prime_m", "vel_z1_m_per_s", "vel_z2_m_per_s")]
 _STATE_OF = slice(1, 6)  # a view: a fancy index would copy the states first
+_Z1, _Z2, _WP = COL["z1_m"], COL["z2_m"], COL["w_prime_m"]
+_FLOAT_MAX = np.finfo(float).max
 
 
 class MujocoRigs:
@@ -218,9 +220,17 @@ class MujocoRigs:
                 return m
         return 0
 
-    def start_blocks(self) -> None:
-        """Run the periods in blocks (`block`, `step_block`); after reset, before the first block."""
+    def start_blocks(self, divergence_limit_m: float = np.inf) -> None:
+        """Run the periods in blocks (`block`, `step_block`); after reset, before the first block.
+        divergence_limit_m: the loop's displacement limit (`quiet_block`)."""
         m, n = self.block, self.n
+        # quiet_block: the states' z1, z2, w' within the limit and ż1, ż2 finite; the rows' z1 − z2
+        # and (k2'/k2)(z2 − w') then finite too where 2·limit·max(1, |k2'/k2|) is; the road finite
+        limit = float(divergence_limit_m)
+        self._state_bounds = np.array([limit, limit, limit, _FLOAT_MAX, _FLOAT_MAX])
+        self._derived_safe = 2.0 * limit * max(1.0, float(np.max(np.abs(self._ratio)))) <= _FLOAT_MAX
+        finite = (np.abs(self.w_ticks) <= _FLOAT_MAX).all(axis=0)
+        self._road_finite_until = self.ticks + 1 if finite.all() else int(np.argmin(finite))
         # period p's pneumatic force: tick p − l's command, clipped as it is entered (0 before l)
         self._applied = np.zeros((n, self.ticks + 1 + self.delay.periods))
         # the outputs of one call: the loop has read the block's states before it steps the next
@@ -333,11 +343,47 @@ class MujocoRigs:
         on the 3-DOF rig is (k2'/k2)(z2 − w') (section 2)."""
         rows = np.empty((self.n, states.shape[1], len(PLANT_COLUMNS)))
         rows[:, :, _FROM_STATE] = states[:, :, _STATE_OF]
-        rows[:, :, COL["road_w_m"]] = w
-        rows[:, :, COL["susp_m"]] = states[:, :, 1] - states[:, :, 2]
-        rows[:, :, COL["tire_m"]] = self._ratio[:, None] * (states[:, :, 2] - states[:, :, 3])
-        rows[:, :, COL["u_applied_N"]] = applied
+        self._derive(rows, w, applied)
         return rows
+
+    def _derive(self, rows, w, applied) -> None:
+        """The rows' columns that are not the state's, from the state's columns already in `rows`
+        (N, m, PLANT_COLUMNS): the road w, z1 − z2, the tyre deflection (k2'/k2)(z2 − w') and the
+        applied force (N, m)."""
+        rows[:, :, COL["road_w_m"]] = w
+        rows[:, :, COL["susp_m"]] = rows[:, :, _Z1] - rows[:, :, _Z2]
+        rows[:, :, COL["tire_m"]] = self._ratio[:, None] * (rows[:, :, _Z2] - rows[:, :, _WP])
+        rows[:, :, COL["u_applied_N"]] = applied
+
+    def derive_block_rows(self, rows, first: int) -> None:
+        """Complete rows (N, m, PLANT_COLUMNS) of ticks first … first + m − 1 whose state columns
+        `quiet_block`'s caller copied from their states (`block_state_rows`): block_rows's values."""
+        m = rows.shape[1]
+        self._derive(rows, self.w_ticks[:, first:first + m], self.forces(first, m))
+
+    @staticmethod
+    def block_state_rows(rows, states) -> None:
+        """The state's columns of rows (N, m, PLANT_COLUMNS) from the states (N, m, state) at their ticks."""
+        rows[:, :, _FROM_STATE] = states[:, :, _STATE_OF]
+
+    def quiet_block(self, states, first: int, sampled_accs=None) -> bool:
+        """Whether ticks first … first + m − 1 (block path), from their states (N, m, state) alone,
+        have no MuJoCo failure (block_failures all None) and rows (with sampled_accs (N, m), if
+        given, as their accelerations) within `divergence`'s bounds for start_blocks's limit: so
+        that the loop need not build the rows to check them. A False only sends the loop to its
+        tick-by-tick checks (the same bits): where a row's derived columns could overflow (a huge
+        limit or tyre ratio), it is always False."""
+        m = states.shape[1]
+        if not self._derived_safe or first + m > self._road_finite_until:
+            return False
+        if self.n == 1 and self.nthread == 0:
+            if self._warned_from is not None and first + m > self._warned_from[0]:
+                return False
+        elif self._reset(states[:, :, 0], np.arange(first, first + m)).any():
+            return False
+        if sampled_accs is not None and not (np.abs(sampled_accs) <= _FLOAT_MAX).all():
+            return False
+        return bool((np.abs(states[:, :, _STATE_OF]) <= self._state_bounds).all())
 
     def failures(self) -> list | None:
         """None if every rig is well at this tick, else per rig why its state ends its run (a reset

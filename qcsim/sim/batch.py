@@ -95,15 +95,15 @@ class PipelineControllers:
             return self._zeros
         return self.pipeline.step(measured[:, 1:5], w_true, measured[:, 5])
 
-    def command_block(self, times_s, measured, w_true):
-        """`command` for m ticks in turn (run_loop's quiet blocks): times_s (m,) (unused), measured
-        (N, m, 6), w_true (N, m).
+    def command_block(self, times_s, x1, w_true, u_applied, acc=None):
+        """`command` for m ticks in turn (run_loop's quiet blocks): times_s (m,) and acc (unused),
+        x1 (N, m, 4) = [ż1, z1, ż2, z2], w_true and u_applied (N, m).
         Returns the commands (N, m) and the signals (N, m, 8). The pipeline of a rig never reads
         another's, so ticks after a rig's run has ended in the block change nothing the others see."""
         if self.open_loop:
             n, m = w_true.shape
             return np.zeros((n, m)), np.zeros((n, m, len(SIGNALS)))
-        return self.pipeline.step_block(measured[:, :, 1:5], w_true, measured[:, :, 5])
+        return self.pipeline.step_block(x1, w_true, u_applied)
 
 
 def _loop_controller(configs, params):

@@ -187,19 +187,22 @@ class PerRigControllers:
             u[k] = self._command_of(k, t_s, measured[k].tolist(), float(w_true[k]))
         return u
 
-    def command_block(self, times_s, measured, w_true):
+    def command_block(self, times_s, x1, w_true, u_applied, acc=None):
         """`command` for m ticks in turn (run_loop's quiet blocks, every rig running at the first):
-        times_s (m,), measured (N, m, 6), w_true (N, m). Returns the commands (N, m) and the signals
-        (N, m, k). A rig's controller is not called after a command that ends its run (one not
-        finite or beyond MAX_FORCE_N, as run_loop checks), as `command` is not once its run has ended."""
+        times_s (m,), x1 (N, m, 4) = [ż1, z1, ż2, z2], w_true and u_applied (N, m), acc (N, m) the
+        sampled body acceleration (None: 0, for controllers that do not read it). Returns the
+        commands (N, m) and the signals (N, m, k). A rig's controller is not called after a command
+        that ends its run (one not finite or beyond MAX_FORCE_N, as run_loop checks), as `command`
+        is not once its run has ended."""
         n, m = w_true.shape
         u = np.zeros((n, m))
         signals = np.empty((n, m, len(self.signal_names)))
-        values, roads = measured.tolist(), w_true.tolist()
+        states, roads, forces = x1.tolist(), w_true.tolist(), u_applied.tolist()
+        accs = acc.tolist() if acc is not None else [[0.0] * m] * n
         running = list(range(n))
         for j, t_s in enumerate(times_s):
             for k in running:
-                u[k, j] = value = self._command_of(k, t_s, values[k][j], roads[k][j])
+                u[k, j] = value = self._command_of(k, t_s, [accs[k][j], *states[k][j], forces[k][j]], roads[k][j])
                 if not abs(value) <= MAX_FORCE_N:
                     running = [r for r in running if r != k]
             signals[:, j] = self.signals
@@ -464,13 +467,13 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             the next call steps), for the rows. sampled_accs (N, m): every tick's acceleration, in
             its sample before the controller sees it (a controller that reads it: the periods are
             stepped before their ticks are worked). False once every rig's run has ended."""
+            if quiet_possible and everyone and plant.quiet_block(states, t0, sampled_accs):
+                return quiet_job(t0, states, accs, sampled_accs)
+            complete_rows()
             engines = plant.block_failures(states, t0)
             samples = plant.block_rows(states, t0)
             if sampled_accs is not None:
                 samples[:, :, 0] = sampled_accs
-            if (sums is None and batched and everyone and not noise.rigs.size and all(e is None for e in engines)
-                    and (np.abs(samples) <= bounds).all()):
-                return quiet_job(t0, samples, accs)
             for j in range(states.shape[1]):
                 t = t0 + j
                 u = tick(t, engines[j], samples[:, j])
@@ -483,18 +486,24 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                     rows[:, t if sums is None else 0, 0] = accs[:, j]
             return True
 
-        def quiet_job(t0, samples, accs):
-            """job() for a block of ticks where every rig is well and stays in bounds, with no sensor
-            noise and no running sums: the rows and the checks as arrays, the commands in one call
+        def quiet_job(t0, states, accs, sampled_accs):
+            """job() for a block of ticks where every rig is well and stays in bounds (plant.quiet_block),
+            with no sensor noise and no running sums: the rows' state columns copied (the others are
+            derived later, for many blocks at once: complete_rows), the commands in one call
             (controller.command_block, ticks in turn), the same values as job()."""
             nonlocal everyone
-            m = samples.shape[1]
+            m = states.shape[1]
             ticks_of = slice(t0, t0 + m)
-            rows[:, ticks_of] = samples
-            rows[:, t0:t0 + accs.shape[1], 0] = accs  # all but the last tick's (its period is stepped next)
-            u, signals = controller.command_block([(t0 + j) * dt for j in range(m)], samples[:, :, _MEASURED],
-                                                  samples[:, :, _ROAD])
+            block = rows[:, ticks_of]
+            plant.block_state_rows(block, states)
+            if sampled_accs is not None:
+                block[:, :, 0] = sampled_accs
+            else:
+                rows[:, t0:t0 + accs.shape[1], 0] = accs  # all but the last tick's (its period is stepped next)
+            u, signals = controller.command_block(times_s[ticks_of], block[:, :, 1:5], plant.w_ticks[:, ticks_of],
+                                                  plant.forces(t0, m), sampled_accs)
             u_cmd[:, ticks_of], extra[:, ticks_of] = u, signals
+            deferred[:] = [deferred[0] if deferred else t0, t0 + m]  # consecutive: the ticks complete_rows completes
             entered = m - (t0 + m > ticks)  # every tick's command but the run's last tick's
             bad = ~(np.abs(u) <= MAX_FORCE_N)  # MuJoCo would discard it
             if bad.any():  # the rigs' runs end at their first bad command, as job() ends them
@@ -508,10 +517,20 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             plant.enter_block(t0, u[:, :entered])
             return True
 
-        batched = hasattr(controller, "command_block")
+        def complete_rows():
+            """The derived columns of the rows quiet_job left (MujocoRigs.derive_block_rows), at once."""
+            if deferred:
+                first, stop = deferred
+                plant.derive_block_rows(rows[:, first:stop], first)
+                deferred.clear()
+
         block = getattr(plant, "block", 0) if ticks > 0 else 0
+        # quiet blocks: no running sums, the controller's commands of a block in one call, no sensor noise
+        quiet_possible = sums is None and hasattr(controller, "command_block") and not noise.rigs.size
+        deferred: list[int] = []  # [first, end) of the ticks whose rows quiet_job left to complete_rows
+        times_s = [i * dt for i in range(ticks + 1)] if block and quiet_possible else None
         if block and controller.needs_acceleration:  # m periods per call, then the m ticks they start
-            plant.start_blocks()  # from: each tick's acceleration is its period's first step's sensor
+            plant.start_blocks(divergence_limit_m)  # from: each tick's acceleration is its period's first step's sensor
             b, none = 0, np.empty((n, 0))
             while True:
                 start, count = plant.state, min(block, ticks - b)
@@ -524,7 +543,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                     break
                 b += count
         elif block:  # m periods per rollout call, after the ticks whose states the call before gave
-            plant.start_blocks()
+            plant.start_blocks(divergence_limit_m)
             b, t0, states, accs = 0, 0, plant.state[:, None], np.empty((n, 0))
             while True:
                 count = min(block, ticks - b)
@@ -534,6 +553,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                 rows[:, b if sums is None else 0, 0] = next_accs[:, 0]  # the job's last tick is b
                 t0, states, accs = b + 1, next_states, next_accs[:, 1:]
                 b += count
+        complete_rows()
         thread = _ControlThread() if plant.can_step_ahead and ticks > 0 and not block else None
         for i in range(first, ticks + 1 if alive.any() and not block else 0):
             overlap = thread is not None and i < ticks
