@@ -50,6 +50,17 @@ class Measurement:
     w_true_m: float
 
 
+_FIELDS = tuple(f.name for f in dataclasses.fields(Measurement))
+
+
+def measurement_of(values) -> Measurement:
+    """Measurement(*values), values in the fields' order, without the frozen dataclass's __init__
+    (one object.__setattr__ a field): an equal object at half the cost, made once a control tick."""
+    measurement = object.__new__(Measurement)
+    object.__setattr__(measurement, "__dict__", dict(zip(_FIELDS, values, strict=True)))
+    return measurement
+
+
 class Controller(Protocol):
     """What qcsim calls once per control period Δt (module docstring): reset(), __call__(Measurement)
     -> commanded force u in N, signal_names and signals(); optionally uses_acceleration = False."""

@@ -237,6 +237,7 @@ class MujocoRigs:
         self._buffers = (np.empty((n, m * self.steps, self._nstate)),
                          np.empty((n, m * self.steps, self._out_sensor.shape[2])))
         self._block_control = np.zeros((n, m * self.steps, self._control.shape[2]))
+        self._block_views = self._views(self._block_control, *self._buffers, m)
         self._warned_from = None  # one rig on its own data: the first tick its warning shows at, and the text
 
     def enter(self, tick: int, u_command_N) -> None:
@@ -270,22 +271,31 @@ class MujocoRigs:
             self._fill_road_block(first)
         if count == self.block:
             control, (out_state, out_sensor) = self._block_control, self._buffers
+            vibrator, pneumatic, states, sensor = self._block_views
         else:  # a shorter last block: C-contiguous arrays of its size (rollout without checks needs them)
             control = np.zeros((n, count * steps, self._block_control.shape[2]))
             out_state = np.empty((n, count * steps, self._nstate))
             out_sensor = np.empty((n, count * steps, self._buffers[1].shape[2]))
-        control[:, :, self._vib] = self._forces[:, offset * steps:(offset + count) * steps]
-        # each period's force held over its steps: a (N, count, steps) view of the column, broadcast
-        control.reshape(n, count, steps, -1)[:, :, :, self._pneu] = self.forces(first, count)[:, :, None]
+            vibrator, pneumatic, states, sensor = self._views(control, out_state, out_sensor, count)
+        vibrator[...] = self._forces[:, offset * steps:(offset + count) * steps]
+        pneumatic[...] = self.forces(first, count)[:, :, None]  # each period's force held over its steps
         start = self.state
         self._roller.rollout(self.models, self.datas, start, control, nstep=count * steps,
                              state=out_state, sensordata=out_sensor, skip_checks=True)
         if self.n == 1 and self.nthread == 0 and self._warned_from is None and self._warning() is not None:
             self._warned_from = (self._first_warned(first, count, start, control), self._warning())
-        self._keep_traced(out_sensor, first, count)
+        if self._trace_ticks is not None:
+            self._keep_traced(out_sensor, first, count)
         self.state = out_state[:, -1].copy()
         self.tick = first + count
-        return out_state[:, steps - 1::steps], out_sensor[:, ::steps, self._acc] - self._gravity[:, None]
+        return states, sensor - self._gravity[:, None]
+
+    def _views(self, control, out_state, out_sensor, count: int):
+        """step_block's views of a call's arrays for `count` periods: the vibrator's control column,
+        the pneumatic one as (N, count, steps), the states at the periods' ends, S1 at their starts."""
+        n, steps = self.n, self.steps
+        return (control[:, :, self._vib], control.reshape(n, count, steps, -1)[:, :, :, self._pneu],
+                out_state[:, steps - 1::steps], out_sensor[:, ::steps, self._acc])
 
     def _first_warned(self, first: int, count: int, start, control) -> int:
         """The tick a warning of this block shows at, as one call per period would have it (the

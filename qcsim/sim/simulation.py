@@ -19,7 +19,7 @@ import threading
 
 import numpy as np
 
-from qcsim.controllers.base import Measurement
+from qcsim.controllers.base import measurement_of
 from qcsim.errors import QcsimInputError, require_finite, require_seed
 from qcsim.sim.plugins import check_interface, describe_exception, one_line
 from qcsim.rig.simulators import COL, PLANT_COLUMNS, ROAD_BLOCK_PERIODS
@@ -184,7 +184,7 @@ class PerRigControllers:
     def command(self, t_s: float, measured, w_true, alive):
         u = np.zeros(len(self.controllers))
         for k in np.flatnonzero(alive):
-            u[k] = self._command_of(k, t_s, measured[k].tolist(), float(w_true[k]))
+            u[k] = self._command_of(k, [t_s, *measured[k].tolist(), float(w_true[k])])
         return u
 
     def command_block(self, times_s, x1, w_true, u_applied, acc=None):
@@ -202,26 +202,28 @@ class PerRigControllers:
         running = list(range(n))
         for j, t_s in enumerate(times_s):
             for k in running:
-                u[k, j] = value = self._command_of(k, t_s, [accs[k][j], *states[k][j], forces[k][j]], roads[k][j])
+                u[k, j] = value = self._command_of(k, [t_s, accs[k][j], *states[k][j], forces[k][j], roads[k][j]])
                 if not abs(value) <= MAX_FORCE_N:
                     running = [r for r in running if r != k]
-            signals[:, j] = self.signals
+            if self.signals.shape[1]:
+                signals[:, j] = self.signals
         return u, signals
 
-    def _command_of(self, k: int, t_s: float, values: list, w_true_m: float) -> float:
-        """Rig k's command at t_s from its measured values (a list of 6), its signals into
-        signals[k]; NaN where its controller failed (`errors` says how)."""
+    def _command_of(self, k: int, values: list) -> float:
+        """Rig k's command from its Measurement's values (a list, in the fields' order), its signals
+        into signals[k]; NaN where its controller failed (`errors` says how)."""
         if self.errors and k in self.errors:  # its reset() failed: its run ends now
             return math.nan
         controller = self.controllers[k]
         width = len(self.signal_names)
         try:
-            value = controller(Measurement(t_s, *values, w_true_m))
+            value = controller(measurement_of(values))
             value = value if type(value) is float else _real_command(value)  # float(value), checked
             row = controller.signals()
-            if type(row) is not tuple or len(row) != width or not all(type(v) is float for v in row):
+            if type(row) is not tuple or len(row) != width or (width and not all(type(v) is float for v in row)):
                 row = _signal_row(row, width)  # the common case, a tuple of floats, costs no call
-            self.signals[k] = row
+            if width:
+                self.signals[k] = row
             return value
         except KeyboardInterrupt:
             raise
@@ -496,17 +498,15 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             ticks_of = slice(t0, t0 + m)
             block = rows[:, ticks_of]
             plant.block_state_rows(block, states)
-            if sampled_accs is not None:
+            if sampled_accs is not None:  # else the loop wrote the accelerations of all but the last tick
                 block[:, :, 0] = sampled_accs
-            else:
-                rows[:, t0:t0 + accs.shape[1], 0] = accs  # all but the last tick's (its period is stepped next)
             u, signals = controller.command_block(times_s[ticks_of], block[:, :, 1:5], plant.w_ticks[:, ticks_of],
                                                   plant.forces(t0, m), sampled_accs)
             u_cmd[:, ticks_of], extra[:, ticks_of] = u, signals
             deferred[:] = [deferred[0] if deferred else t0, t0 + m]  # consecutive: the ticks complete_rows completes
             entered = m - (t0 + m > ticks)  # every tick's command but the run's last tick's
-            bad = ~(np.abs(u) <= MAX_FORCE_N)  # MuJoCo would discard it
-            if bad.any():  # the rigs' runs end at their first bad command, as job() ends them
+            if not (np.abs(u) <= MAX_FORCE_N).all():  # MuJoCo would discard it: the rigs' runs end at
+                bad = ~(np.abs(u) <= MAX_FORCE_N)  # their first bad command, as job() ends them
                 for j in range(m):
                     for k in np.flatnonzero(alive & bad[:, j]):
                         end(k, t0 + j, failure(k, float(u[k, j])))
@@ -550,7 +550,12 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                 if not job(t0, states, accs) or not count:
                     break
                 next_states, next_accs = plant.step_block(b, count)
-                rows[:, b if sums is None else 0, 0] = next_accs[:, 0]  # the job's last tick is b
+                # the job's last tick is b; a job that works ticks b + 1 … itself writes their rows
+                # whole, then these accelerations again (job), or leaves them there (quiet_job)
+                if sums is None:
+                    rows[:, b:b + count, 0] = next_accs
+                else:
+                    rows[:, 0, 0] = next_accs[:, 0]
                 t0, states, accs = b + 1, next_states, next_accs[:, 1:]
                 b += count
         complete_rows()
