@@ -50,14 +50,13 @@ class Measurement:
     w_true_m: float
 
 
-_FIELDS = tuple(f.name for f in dataclasses.fields(Measurement))
-
-
-def measurement_of(values) -> Measurement:
-    """Measurement(*values), values in the fields' order, without the frozen dataclass's __init__
-    (one object.__setattr__ a field): an equal object at half the cost, made once a control tick."""
+def measurement_of(t_s, acc_z1_m_per_s2, vel_z1_m_per_s, z1_m, vel_z2_m_per_s, z2_m, u_applied_N, w_true_m):
+    """Measurement(...) without the frozen dataclass's __init__ (one object.__setattr__ a field): an
+    equal object at a third of the cost, made once a control tick for each user's controller."""
     measurement = object.__new__(Measurement)
-    object.__setattr__(measurement, "__dict__", dict(zip(_FIELDS, values, strict=True)))
+    object.__setattr__(measurement, "__dict__", {
+        "t_s": t_s, "acc_z1_m_per_s2": acc_z1_m_per_s2, "vel_z1_m_per_s": vel_z1_m_per_s, "z1_m": z1_m,
+        "vel_z2_m_per_s": vel_z2_m_per_s, "z2_m": z2_m, "u_applied_N": u_applied_N, "w_true_m": w_true_m})
     return measurement
 
 

@@ -253,3 +253,20 @@ def test_default_design_is_the_printed_r_with_the_sampled_data_design():
     assert report["discrete"]["3dof"]["stable"] and report["discrete"]["reduced"]["stable"]
     for model in ("reduced", "3dof"):
         assert report["continuous"][model]["spectral_radius"] > 1.5, model
+
+
+def test_the_loops_measurement_is_the_dataclass_built_the_usual_way():
+    """qcsim.controllers.base.measurement_of (what the loop hands each user's controller, made without the
+    frozen dataclass's __init__) is equal to Measurement(...), field for field, frozen, and
+    replaceable like any Measurement."""
+    import dataclasses
+
+    from qcsim.controllers.base import measurement_of
+
+    values = (0.25, -1.5, 0.01, 2e-3, -0.02, 1e-3, 12.5, 4e-4)
+    made = measurement_of(*values)
+    assert made == Measurement(*values) and hash(made) == hash(Measurement(*values))
+    assert vars(made) == {f.name: v for f, v in zip(dataclasses.fields(Measurement), values, strict=True)}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        made.z1_m = 0.0
+    assert dataclasses.replace(made, z1_m=0.0).z1_m == 0.0

@@ -58,7 +58,8 @@ PLANT_COLUMNS = ("acc_z1_m_per_s2", "vel_z1_m_per_s", "z1_m", "vel_z2_m_per_s", 
                  "susp_m", "tire_m", "u_applied_N", "w_prime_m")
 COL = {name: i for i, name in enumerate(PLANT_COLUMNS)}
 # MuJoCo's full-physics state is [time, z1, z2, w', ż1, ż2, w'̇, ...] (the joints' qpos then qvel).
-_FROM_STATE = [COL[c] for c in ("z1_m", "z2_m", "w_prime_m", "vel_z1_m_per_s", "vel_z2_m_per_s")]
+# (an index array: numpy converts a list on every use)
+_FROM_STATE = np.array([COL[c] for c in ("z1_m", "z2_m", "w_prime_m", "vel_z1_m_per_s", "vel_z2_m_per_s")])
 _STATE_OF = slice(1, 6)  # a view: a fancy index would copy the states first
 _Z1, _Z2, _WP = COL["z1_m"], COL["z2_m"], COL["w_prime_m"]
 _FLOAT_MAX = np.finfo(float).max

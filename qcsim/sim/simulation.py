@@ -184,7 +184,7 @@ class PerRigControllers:
     def command(self, t_s: float, measured, w_true, alive):
         u = np.zeros(len(self.controllers))
         for k in np.flatnonzero(alive):
-            u[k] = self._command_of(k, [t_s, *measured[k].tolist(), float(w_true[k])])
+            u[k] = self._command_of(k, (t_s, *measured[k].tolist(), float(w_true[k])))
         return u
 
     def command_block(self, times_s, x1, w_true, u_applied, acc=None):
@@ -195,29 +195,31 @@ class PerRigControllers:
         that ends its run (one not finite or beyond MAX_FORCE_N, as run_loop checks), as `command`
         is not once its run has ended."""
         n, m = w_true.shape
-        u = np.zeros((n, m))
-        signals = np.empty((n, m, len(self.signal_names)))
+        u = [[0.0] * m for _ in range(n)]
+        width = len(self.signal_names)
+        signals = np.empty((n, m, width))
         states, roads, forces = x1.tolist(), w_true.tolist(), u_applied.tolist()
         accs = acc.tolist() if acc is not None else [[0.0] * m] * n
         running = list(range(n))
         for j, t_s in enumerate(times_s):
             for k in running:
-                u[k, j] = value = self._command_of(k, [t_s, accs[k][j], *states[k][j], forces[k][j], roads[k][j]])
+                v1, z1, v2, z2 = states[k][j]
+                u[k][j] = value = self._command_of(k, (t_s, accs[k][j], v1, z1, v2, z2, forces[k][j], roads[k][j]))
                 if not abs(value) <= MAX_FORCE_N:
                     running = [r for r in running if r != k]
-            if self.signals.shape[1]:
+            if width:
                 signals[:, j] = self.signals
-        return u, signals
+        return np.array(u), signals
 
     def _command_of(self, k: int, values: list) -> float:
-        """Rig k's command from its Measurement's values (a list, in the fields' order), its signals
+        """Rig k's command from its Measurement's values (in the fields' order), its signals
         into signals[k]; NaN where its controller failed (`errors` says how)."""
         if self.errors and k in self.errors:  # its reset() failed: its run ends now
             return math.nan
         controller = self.controllers[k]
         width = len(self.signal_names)
         try:
-            value = controller(measurement_of(values))
+            value = controller(measurement_of(*values))
             value = value if type(value) is float else _real_command(value)  # float(value), checked
             row = controller.signals()
             if type(row) is not tuple or len(row) != width or (width and not all(type(v) is float for v in row)):
@@ -505,8 +507,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             u_cmd[:, ticks_of], extra[:, ticks_of] = u, signals
             deferred[:] = [deferred[0] if deferred else t0, t0 + m]  # consecutive: the ticks complete_rows completes
             entered = m - (t0 + m > ticks)  # every tick's command but the run's last tick's
-            if not (np.abs(u) <= MAX_FORCE_N).all():  # MuJoCo would discard it: the rigs' runs end at
-                bad = ~(np.abs(u) <= MAX_FORCE_N)  # their first bad command, as job() ends them
+            if not np.maximum.reduce(np.abs(u), axis=None) <= MAX_FORCE_N:  # MuJoCo would discard one (NaN too):
+                bad = ~(np.abs(u) <= MAX_FORCE_N)  # the rigs' runs end at their first, as job() ends them
                 for j in range(m):
                     for k in np.flatnonzero(alive & bad[:, j]):
                         end(k, t0 + j, failure(k, float(u[k, j])))
