@@ -287,3 +287,47 @@ def test_other_delays_step_their_own_blocks_bit_for_bit(delay_s, block):
         _same(result, ref)
         assert result.trajectory.diverged_at_s == ref.trajectory.diverged_at_s
     assert any(r.trajectory.diverged for r in got)
+
+
+class _RoadThatBreaks:
+    """A user's road (no qcsim road class): a 3 mm, 4 Hz sine that is NaN at the control ticks
+    (t = kΔt) from `at_s` on; the vibrator, driven at the physics steps' midpoints, never sees it."""
+
+    def __init__(self, at_s):
+        self.at_s = at_s
+
+    def __call__(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        on_tick = np.abs(t / 0.01 - np.round(t / 0.01)) < 1e-6
+        return np.where((t >= self.at_s) & on_tick, np.nan, 3e-3 * np.sin(2 * np.pi * 4.0 * t))
+
+
+def _plant(configs, roads=None, **kw):
+    return simulators.MujocoRigs(None, roads or [c.make_road() for c in configs],
+                                 models=[build_model(c.rig) for c in configs], **kw)
+
+
+def test_blocks_the_quick_check_refuses_give_the_bits_of_the_quiet_path():
+    """MujocoRigs.quiet_block decides from the states alone; where it cannot vouch for a row (a
+    displacement limit so large that z1 − z2 could overflow, a road that stops being finite) the
+    loop takes its tick-by-tick checks: the same samples, ends and reasons as the loop done tick by
+    tick, and without a divergence the same bits as the quiet path's."""
+    configs = [_config("A", 1.0, road={"kind": "sine", "amplitude_m": 2e-3}), _config("B", 1.0)]
+    quiet = [run(c) for c in configs]
+    huge = run_configs(configs, _plant(configs), divergence_limit_m=1e308)
+    plant = _plant(configs)
+    plant.reset(10)
+    plant.start_blocks(1e308)
+    assert not plant.quiet_block(plant.state[:, None], 0)  # the limit itself sends the loop tick by tick
+    for result, ref in zip(huge, quiet, strict=True):
+        _same(result, ref)
+    for at_s, tick in ((0.3, 30), (0.33, 33)):  # NaN from within a block (ticks 29-32), from a block's first
+        broken = [_config("A", 1.0, road={"kind": "sine", "amplitude_m": 3e-3})] * 2
+        roads = [_RoadThatBreaks(at_s), _RoadThatBreaks(10.0)]
+        got = run_configs(broken, _plant(broken, roads))
+        reference = run_configs(broken, _plant(broken, roads, step_ahead=False))
+        assert got[0].trajectory.diverged_at_s == reference[0].trajectory.diverged_at_s == tick * 0.01
+        assert got[0].trajectory.diverged_reason == reference[0].trajectory.diverged_reason
+        assert "NaN" in got[0].trajectory.diverged_reason and not got[1].trajectory.diverged
+        for result, ref in zip(got, reference, strict=True):
+            _same(result, ref)
