@@ -14,6 +14,7 @@ same float) and names of this module: no user text.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -95,6 +96,13 @@ def one_rig_pipeline(c, periods: int):
               "        commands.append(u)",
               f"        signals.append((w_hat, s, u_E, {', '.join(x_hat)}))",
               f"    return commands, signals, [{', '.join(ps)}], w_star"]
+    return _compiled("\n".join(lines))
+
+
+@functools.lru_cache(maxsize=256)
+def _compiled(source: str):
+    """The function `block` of `source`, compiled once per text (a millisecond each time: a
+    batch's runs, a sweep's or a reproduction's methods on one rig share their constants' text)."""
     namespace: dict = {}
-    exec("\n".join(lines), namespace)  # noqa: S102 - source of numbers formatted above, no user text
+    exec(source, namespace)  # noqa: S102 - source of numbers formatted by one_rig_pipeline, no user text
     return namespace["block"]
