@@ -78,16 +78,3 @@ def command(method, u_A, s, u_D):
     """Each rig's law by its law code (passive rigs get 0); every law is evaluated."""
     return np.where(method == SLIDING_MODE, u_A, np.where(method == LQ, lq(s),
                     np.where(method == CONVENTIONAL_SLIDING_MODE, u_D, 0.0)))
-
-
-def command_of_one(method: int, u_E, s, linear, gb, settings_row):
-    """One rig's law (Python floats), evaluating only that law: `command` for N = 1.
-    settings_row: (us_star, epsilon_N, switch_gain_N, boundary_layer)."""
-    us_star, epsilon, switch_gain, boundary = settings_row
-    if method == SLIDING_MODE:
-        return sliding_mode(u_E, s, us_star, epsilon)
-    if method == LQ:
-        return lq(s)
-    if method == CONVENTIONAL_SLIDING_MODE:
-        return conventional_sliding_mode(linear, gb, s, switch_gain, boundary)
-    return 0.0

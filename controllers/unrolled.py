@@ -41,7 +41,8 @@ def _sign(v: str) -> str:
 
 
 def _law(method: int, law_row, gb: str) -> str:
-    """controllers.laws.command_of_one's expression for `method` on u_E, s and linear (gb: gᵀb's literal)."""
+    """The law of `method` (controllers.laws: sliding_mode, lq, conventional_sliding_mode, or 0 for
+    a passive rig, as laws.command chooses) as an expression of u_E, s and linear (gb: gᵀb's literal)."""
     us_star, epsilon, switch_gain, boundary = law_row
     if method == laws.SLIDING_MODE:  # −u_s*(|u_E| + ε)·sign(s) (eq. 14, 24)
         return f"{_literal(-us_star)} * (abs(u_E) + {_literal(epsilon)}) * {_sign('s')}"
