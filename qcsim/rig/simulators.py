@@ -353,7 +353,7 @@ class MujocoRigs:
         applied force (N, m); the acceleration column is left for the caller. Eq. 5's tyre deflection
         on the 3-DOF rig is (k2'/k2)(z2 − w') (section 2)."""
         rows = np.empty((self.n, states.shape[1], len(PLANT_COLUMNS)))
-        rows[:, :, _FROM_STATE] = states[:, :, _STATE_OF]
+        self.block_state_rows(rows, states)
         self._derive(rows, w, applied)
         return rows
 

@@ -211,7 +211,7 @@ class PerRigControllers:
                 signals[:, j] = self.signals
         return np.array(u), signals
 
-    def _command_of(self, k: int, values: list) -> float:
+    def _command_of(self, k: int, values: tuple) -> float:
         """Rig k's command from its Measurement's values (in the fields' order), its signals
         into signals[k]; NaN where its controller failed (`errors` says how)."""
         if self.errors and k in self.errors:  # its reset() failed: its run ends now
@@ -472,7 +472,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             its sample before the controller sees it (a controller that reads it: the periods are
             stepped before their ticks are worked). False once every rig's run has ended."""
             if quiet_possible and everyone and plant.quiet_block(states, t0, sampled_accs):
-                return quiet_job(t0, states, accs, sampled_accs)
+                return quiet_job(t0, states, sampled_accs)
             complete_rows()
             engines = plant.block_failures(states, t0)
             samples = plant.block_rows(states, t0)
@@ -490,7 +490,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                     rows[:, t if sums is None else 0, 0] = accs[:, j]
             return True
 
-        def quiet_job(t0, states, accs, sampled_accs):
+        def quiet_job(t0, states, sampled_accs):
             """job() for a block of ticks where every rig is well and stays in bounds (plant.quiet_block),
             with no sensor noise and no running sums: the rows' state columns copied (the others are
             derived later, for many blocks at once: complete_rows), the commands in one call
