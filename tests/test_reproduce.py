@@ -224,69 +224,29 @@ def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(reproduc
     assert "engine's stepped sines for every method" in report and "frequency_response.csv" in report
 
 
-def test_the_side_process_takes_the_last_figure_only_once_it_is_free():
-    """The transmissibility figure goes to the side process only if the tuning there is done when
-    offered (work given to a busy one-worker pool would wait there while this process idles), once;
-    else finish() draws it here. Either way it is drawn exactly once and finish() waits for it."""
-    import concurrent.futures
+def test_the_model_transmissibility_needs_no_calibrated_amplitude(tmp_path):
+    """Without --explain the transmissibility figure is drawn from the sine road's uncalibrated
+    settings in the side process while the roads calibrate: the model's curves (a gain per metre of
+    road) are the same bits at any amplitude, and the bytes `rendered` gives are those `save` writes."""
+    import numpy as np
 
-    from qcsim.studies.reproduce.run import _OnceFree
+    from qcsim.outputs import figures
+    from qcsim.studies import frequency
+    from qcsim.studies.reproduce.spec import ROADS
 
-    class Side:
-        def __init__(self):
-            self.submitted = []
+    def curves(amplitude_m):
+        road = {**ROADS["sine"]["road"], "amplitude_m": amplitude_m}
+        return frequency.model_curves([build_config({"run": {"method": m, "duration_s": 2.0, "transient_s": 0.5},
+                                                     "road": road}) for m in "ABCD"])["curves"]
 
-        def submit(self, fn, *args):
-            self.submitted.append(args)
-            done = concurrent.futures.Future()
-            done.set_result(fn(*args))
-            return done
-
-    for tuning_done_at in (None, 0, 2):  # never, before the first offer, at the third
-        side, tuning, drawn = Side(), concurrent.futures.Future(), []
-        job = _OnceFree(side, tuning, lambda *a, out=drawn: out.append(a), "fig8", 1)
-        for offer in range(6):
-            if offer == tuning_done_at:
-                tuning.set_result(None)
-            job.offer()
-        job.finish()
-        assert drawn == [("fig8", 1)]
-        assert side.submitted == ([] if tuning_done_at is None else [("fig8", 1)])
-
-
-def test_a_stop_while_the_side_process_draws_ends_it_before_the_folder_is_cleaned_up():
-    """Ctrl-C (or an error) while the side process draws the last figure: abandon() ends that
-    process and waits for it, so nothing is written into the temporary folder after its clean-up;
-    with the figure done, or never given to it, the side process is left alone."""
-    import concurrent.futures
-
-    from qcsim.studies.reproduce.run import _OnceFree
-
-    class Process:
-        def __init__(self):
-            self.calls = []
-
-        def terminate(self):
-            self.calls.append("terminate")
-
-        def join(self, timeout=None):
-            self.calls.append("join")
-
-    class Side:
-        def __init__(self, finished):
-            self._processes, self.finished = {1: Process()}, finished
-
-        def submit(self, fn, *args):
-            future = concurrent.futures.Future()
-            if self.finished:
-                future.set_result(None)
-            return future
-
-    for finished, offered, ended in ((False, True, True), (True, True, False), (False, False, False)):
-        side, tuning = Side(finished), concurrent.futures.Future()
-        tuning.set_result(None)
-        job = _OnceFree(side, tuning, lambda: None)
-        if offered:
-            job.offer()
-        job.abandon()
-        assert side._processes[1].calls == (["terminate", "join"] if ended else [])
+    calibrated, printed = curves(0.002164284640000481), curves(ROADS["sine"]["road"].get("amplitude_m", 1e-3))
+    assert set(calibrated) == set(frequency.MODEL_METHODS) == set(printed)
+    for method, outputs in calibrated.items():
+        for name, gain in outputs.items():
+            assert np.array_equal(gain, printed[method][name]) and np.isfinite(gain).all()
+    fig = figures.new_figure(figsize=(3, 2))
+    fig.subplots().plot([0, 1, 2], [1, 0, 2], label="x")
+    figures.save(fig, tmp_path / "f.png")
+    files = figures.rendered(fig, "f.png")
+    assert set(files) == {"f.png", "f.svg"} and files["f.png"] == (tmp_path / "f.png").read_bytes()
+    assert files["f.svg"].startswith(b"<?xml") and (tmp_path / "f.svg").read_bytes().startswith(b"<?xml")

@@ -22,7 +22,8 @@ def test_skyhook_beside_the_paper_methods(tmp_path, capsys):
     from test_reproduce import EXPLAIN_FILES
 
     assert not EXPLAIN_FILES & {p.name for p in (tmp_path / "reproduction").iterdir()}
-    assert (tmp_path / "reproduction" / "fig2_sine_acceleration.png").stat().st_size > 0
+    for name in ("fig2_sine_acceleration.png", "fig8_transmissibility.png", "fig8_transmissibility.svg"):
+        assert (tmp_path / "reproduction" / name).stat().st_size > 0  # Fig. 8 drawn in the side process
     import json
 
     summary = json.loads((tmp_path / "reproduction" / "summary.json").read_text())

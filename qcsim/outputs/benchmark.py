@@ -10,7 +10,7 @@ import csv
 import math
 import pathlib
 
-from qcsim.outputs.figures import new_figure, style
+from qcsim.outputs.figures import new_figure, save, style
 from qcsim.outputs.folders import write_json
 
 
@@ -116,6 +116,5 @@ def pareto_figure(panels: dict, path=None, *, x_label: str, y_label: str, title:
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
     if path is not None:
-        fig.savefig(path, dpi=110)
-        fig.savefig(pathlib.Path(path).with_suffix(".svg"))
+        save(fig, path)
     return fig

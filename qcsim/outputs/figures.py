@@ -80,9 +80,30 @@ def _finish(fig, ax, title, xlabel, ylabel, path):
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
-        fig.savefig(pathlib.Path(path).with_suffix(".svg"))
+        save(fig, path)
     return fig
+
+
+# Each figure's files: PATH (a PNG at this resolution, or what its suffix names) and an SVG beside it.
+DPI = 110
+
+
+def save(fig, path) -> None:
+    """fig as PATH (DPI) and as PATH with the suffix .svg."""
+    fig.savefig(path, dpi=DPI)
+    fig.savefig(pathlib.Path(path).with_suffix(".svg"))
+
+
+def rendered(fig, name: str) -> dict:
+    """{file name: bytes} of the files `save(fig, name)` writes (a .png name), written by the caller."""
+    import io
+
+    files = {}
+    for path, options in ((pathlib.PurePath(name), {"dpi": DPI}), (pathlib.PurePath(name).with_suffix(".svg"), {})):
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format=path.suffix[1:], **options)
+        files[path.name] = buffer.getvalue()
+    return files
 
 
 def time_response(results: dict, path=None, *, figure: str = "Fig. 2", road: str | None = None,

@@ -328,9 +328,7 @@ def plot(doc: dict, path=None):
     """Gain per metre of road (top row) and phase against the road (bottom row) against frequency,
     one column per output; model lines, engine markers. The engine's phases are unwrapped onto the
     model's branch where there is one (the same angle, shifted by whole turns)."""
-    import pathlib
-
-    from qcsim.outputs.figures import _styles, new_figure
+    from qcsim.outputs.figures import _styles, new_figure, save
 
     f = np.array(doc["frequencies_hz"])
     styles = _styles(list(dict.fromkeys([*doc["engine"], *doc["curves"]])))
@@ -367,8 +365,7 @@ def plot(doc: dict, path=None):
     fig.suptitle(f"Transmissibility: the sampled, delayed linear loop (model){engine}")
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
-        fig.savefig(pathlib.Path(path).with_suffix(".svg"))
+        save(fig, path)
     return fig
 
 

@@ -156,10 +156,11 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
                engine_fit_s=None, metrics=()) -> dict:
     """The runs (steps 1-4 of the module docstring, the tuning beside the rest), then DIR's files;
     returns the summary. Each step is one function below, called in this order."""
-    from qcsim.studies.frequency import MODEL_METHODS
+    from qcsim.studies import frequency
 
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
+    model_figure = None if explain else _start_model_figure(side, run_cfg)
     with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred
         calibrations, road_settings = _calibrate_roads(run_cfg)
         bar.update(2)
@@ -182,18 +183,13 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
     claims = verdicts(results, phase, extra=labels)
     with output_dir(target, extra={"command_line": command_line}) as tmp:
         _write_settings(tmp, results)
-        # The transmissibility figure needs no run's samples: drawn in the side process once the tuning
-        # there is done (checked after each of this process's figures), here if it never is.
-        fig8 = _OnceFree(side, tuning, _write_transmissibility, tmp,
-                         [results["sine"][m].config for m in MODEL_METHODS], transmissibility)
-        try:
-            tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s,
-                                               after_each=fig8.offer)
-            _write_recording(tmp, results, labels)
-            fig8.finish()
-        except BaseException:
-            fig8.abandon()  # no file written into the temporary folder once it is cleaned up
-            raise
+        tables = _write_tables_and_figures(tmp, results, road_settings, labels, duration_s=duration_s)
+        _write_recording(tmp, results, labels)
+        if model_figure is not None:
+            for name, data in model_figure.result().items():
+                (tmp / name).write_bytes(data)
+        else:  # --explain: the model's curves and the engine's stepped sines
+            frequency.write_outputs(tmp, transmissibility, figure=TRANSMISSIBILITY_FIGURE)
         tuned = tuning.result()  # done by now, mostly: it ran beside everything since step 2
         seconds = time.perf_counter() - t_start
         summary = _summary(duration_s=duration_s, window=window, seconds=seconds, calibrations=calibrations,
@@ -214,6 +210,26 @@ def _calibrate_roads(run_cfg: dict):
     return calibrations, road_settings
 
 
+def _start_model_figure(side, run_cfg: dict):
+    """The transmissibility figure without --explain, started first: the model's curves of B and C, a
+    gain per metre of road (qcsim.studies.frequency), need no run and no road amplitude, so they are
+    drawn from the sine road's uncalibrated settings (the same pixels) in the side process while this
+    one calibrates. Returns the future of its files {name: bytes}, written with the others."""
+    from qcsim.studies.frequency import MODEL_METHODS
+
+    configs = [build_config({"run": {**run_cfg, "method": m}, "road": dict(ROADS["sine"]["road"])})
+               for m in MODEL_METHODS]
+    with signals_held():  # the side process is forked here
+        return side.submit(_render_model_figure, configs)
+
+
+def _render_model_figure(configs) -> dict:
+    """(In the side process.) The transmissibility figure of the model's curves, as its files' bytes."""
+    from qcsim.studies import frequency
+
+    return figures.rendered(frequency.plot(frequency.model_curves(configs)), TRANSMISSIBILITY_FIGURE)
+
+
 def _start_tuning(side, road_settings: dict, *, duration_s, transient_s, tune_evals):
     """Step 4 started: the paper's experimental tuning, in simulation, on the sine road, in the side
     process, on the other core, while this one runs step 2 (the same bits on any thread count).
@@ -222,7 +238,7 @@ def _start_tuning(side, road_settings: dict, *, duration_s, transient_s, tune_ev
     tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
     tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
                               "road": road_settings["sine"]})
-    with signals_held():  # the side process is forked here
+    with signals_held():  # the side process is forked at its first task
         tuning = side.submit(_tune_both, tune_base, tune_evals)
     return tuning, tune_window
 
@@ -282,10 +298,9 @@ def _write_settings(tmp, results: dict) -> None:
                 "`qcsim run --config` on this file reruns it exactly."))
 
 
-def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *, duration_s,
-                              after_each=lambda: None) -> dict:
-    """Each road's table (md, csv, json) and its three figures (Fig. 2-4 and 5-7), after_each() after
-    every figure; returns the tables' rows."""
+def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *, duration_s) -> dict:
+    """Each road's table (md, csv, json) and its three figures (Fig. 2-4 and 5-7); returns the tables'
+    rows."""
     tables = {}
     for road_name, spec in ROADS.items():
         rows = table_rows(road_name, results[road_name])
@@ -297,48 +312,10 @@ def _write_tables_and_figures(tmp, results: dict, road_settings: dict, labels, *
         paper_rms = {m: spec["paper"][m]["acc_z1"] for m in spec["paper"]}  # marked on the figure
         figures.time_response(runs, tmp / f_time, figure=spec["figs"][0], road=road_name, span_s=span,
                               paper_rms=paper_rms)
-        after_each()
         figures.spectral_density(runs, tmp / f_psd, figure=spec["figs"][1], road=road_name)
-        after_each()
         figures.road_estimate(results[road_name]["A"], tmp / f_road, figure=spec["figs"][2], road=road_name,
                               span_s=(duration_s - 1.0, duration_s) if road_name == "sine" else span)
-        after_each()
     return tables
-
-
-def _write_transmissibility(tmp, sine_configs: list, transmissibility) -> None:
-    """The transmissibility figure: the model's curves of the sine road's runs (their RunConfigs, one a
-    method of frequency.MODEL_METHODS), and with --explain the engine's stepped sines."""
-    from qcsim.studies import frequency
-
-    if transmissibility is None:  # the model's curves only: no runs
-        frequency.plot(frequency.model_curves(sine_configs), tmp / TRANSMISSIBILITY_FIGURE)
-    else:  # and the engine's stepped sines, with their numbers
-        frequency.write_outputs(tmp, transmissibility, figure=TRANSMISSIBILITY_FIGURE)
-
-
-class _OnceFree:
-    """fn(*args), run once: in the side process if `busy` (its future) is done when offer() is called,
-    else here at finish(), which also waits for the side's. The side process has one worker: work
-    given to it while busy would wait there, idle here."""
-
-    def __init__(self, side, busy, fn, *args):
-        self.side, self.busy, self.fn, self.args, self.future = side, busy, fn, args, None
-
-    def offer(self) -> None:
-        if self.future is None and self.busy.done():
-            self.future = self.side.submit(self.fn, *self.args)
-
-    def finish(self) -> None:
-        if self.future is None:
-            self.fn(*self.args)
-        else:
-            self.future.result()
-
-    def abandon(self) -> None:
-        """This process stops (Ctrl-C, an error): the side process ended first if it is at the work."""
-        if self.future is not None and not self.future.done():
-            _end_side(self.side)
 
 
 def _write_recording(tmp, results: dict, labels) -> None:
