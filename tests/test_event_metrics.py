@@ -41,8 +41,9 @@ def test_a_bump_run_reports_its_event_in_every_path(tmp_path):
 
 def test_a_rough_iso8608_road_warns_about_the_gap():
     # 500 components (of the default 2000): the same spectrum level, a quarter of the direct sum's cost
-    rough = qcsim.run({"run": {"duration_s": 4.0}, "road": {"kind": "iso8608", "road_class": "B", "speed_m_per_s": 15.0,
-                                                             "n_components": 500}})
+    with pytest.warns(qcsim.QcsimWarning, match="times the bump-spring gap"):  # the API says it as it runs
+        rough = qcsim.run({"run": {"duration_s": 4.0}, "road": {"kind": "iso8608", "road_class": "B",
+                                                                 "speed_m_per_s": 15.0, "n_components": 500}})
     warnings = rough.metrics["warnings"]
     assert any("times the bump-spring gap" in w for w in warnings)
     smooth = qcsim.run({"run": {"duration_s": 4.0}, "road": {"kind": "iso8608", "road_class": "A", "speed_m_per_s": 2.0,

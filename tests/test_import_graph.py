@@ -244,3 +244,14 @@ def test_the_engine_sets_its_warning_handler_when_it_builds_rigs():
         assert mujoco.get_mju_user_warning() is simulators._keep_warning
     finally:
         mujoco.set_mju_user_warning(previous)
+
+
+def test_a_run_that_records_nothing_loads_no_rerun(tmp_path):
+    """`qcsim run` without --rrd, --spawn, --connect or --serve-web never imports Rerun (0.4 s of a
+    command's start): checked in a fresh interpreter, where nothing else has loaded it."""
+    probe = ("import sys; from qcsim.cli import main; code = main(sys.argv[1:]); "
+             "print(code, 'rerun' in sys.modules, 'matplotlib' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", probe, "run", "--duration", "0.2", "--transient", "0.1",
+                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[-3:] == ["0", "False", "False"], proc.stdout

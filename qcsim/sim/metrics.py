@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.signal import welch
 
 from qcsim.rig.equations import CostWeights, cost_integrand
 from qcsim.sim.comfort import iso2631
@@ -281,6 +280,8 @@ def acceleration_psd(trajectory, window_s, *, segment_s: float = 5.12):
     x = trajectory.columns["acc_z1_m_per_s2"][mask]
     fs = 1.0 / (t[1] - t[0])
     nperseg = min(len(x), int(round(segment_s * fs)))
+    from scipy.signal import welch  # here: half a second to import, and metrics-only runs (sweeps) need none
+
     return welch(x, fs=fs, nperseg=nperseg, detrend="constant", scaling="density")
 
 

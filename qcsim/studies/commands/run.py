@@ -299,8 +299,9 @@ def _record(args, results, path, urls) -> None:
 def _check_viewer_flags(args) -> None:
     """--spawn needs a display; --connect needs a viewer listening at a well-formed address."""
     from qcsim.errors import MissingViewer
-    from qcsim.outputs.recording import check_viewer_url, has_display
 
+    if args.spawn or args.connect:  # only then Rerun is loaded (0.4 s of a command's start)
+        from qcsim.outputs.recording import check_viewer_url, has_display
     if args.spawn and not has_display():
         raise MissingViewer("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
                             "use --serve-web for a browser, or save with --rrd FILE and open it with `qcsim view FILE`")
