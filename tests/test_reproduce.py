@@ -224,28 +224,14 @@ def test_explain_adds_the_engines_stepped_sines_to_the_transmissibility(reproduc
     assert "engine's stepped sines for every method" in report and "frequency_response.csv" in report
 
 
-def test_the_model_transmissibility_needs_no_calibrated_amplitude(tmp_path):
-    """Without --explain the transmissibility figure is drawn from the sine road's uncalibrated
-    settings in the side process while the roads calibrate: the model's curves (a gain per metre of
-    road) are the same bits at any amplitude, and the bytes `rendered` gives are those `save` writes."""
-    import numpy as np
-
+def test_a_figure_rendered_as_bytes_is_the_file_save_writes(tmp_path):
+    """The reproduction's side process hands its transmissibility figure back as bytes
+    (figures.rendered), written with the other files: the PNG the same bytes `save` writes, and
+    its SVG beside it."""
     from qcsim.outputs import figures
-    from qcsim.studies import frequency
-    from qcsim.studies.reproduce.spec import ROADS
 
-    def curves(amplitude_m):
-        road = {**ROADS["sine"]["road"], "amplitude_m": amplitude_m}
-        return frequency.model_curves([build_config({"run": {"method": m, "duration_s": 2.0, "transient_s": 0.5},
-                                                     "road": road}) for m in "ABCD"])["curves"]
-
-    calibrated, printed = curves(0.002164284640000481), curves(ROADS["sine"]["road"].get("amplitude_m", 1e-3))
-    assert set(calibrated) == set(frequency.MODEL_METHODS) == set(printed)
-    for method, outputs in calibrated.items():
-        for name, gain in outputs.items():
-            assert np.array_equal(gain, printed[method][name]) and np.isfinite(gain).all()
     fig = figures.new_figure(figsize=(3, 2))
-    fig.subplots().plot([0, 1, 2], [1, 0, 2], label="x")
+    fig.subplots().semilogy([1, 2, 3], [1e-3, 1e-1, 2.0], label="x")
     figures.save(fig, tmp_path / "f.png")
     files = figures.rendered(fig, "f.png")
     assert set(files) == {"f.png", "f.svg"} and files["f.png"] == (tmp_path / "f.png").read_bytes()

@@ -160,12 +160,12 @@ def _reproduce(target, specs, side, *, duration_s, transient_s, tune_evals, comm
 
     t_start = time.perf_counter()
     run_cfg = {"duration_s": duration_s, "transient_s": transient_s}
-    model_figure = None if explain else _start_model_figure(side, run_cfg)
     with _progress(4 + 3 * explain, "reproduce") as bar:  # the tuning runs beside, unbarred
         calibrations, road_settings = _calibrate_roads(run_cfg)
         bar.update(2)
         tuning, tune_window = _start_tuning(side, road_settings, duration_s=duration_s, transient_s=transient_s,
                                             tune_evals=tune_evals)
+        model_figure = None if explain else _start_model_figure(side, road_settings, run_cfg)  # after the tuning
         results, printed, labels = _run_methods(specs, road_settings, run_cfg, duration_s=duration_s,
                                                 metrics=metrics)
         bar.update(2)
@@ -210,17 +210,16 @@ def _calibrate_roads(run_cfg: dict):
     return calibrations, road_settings
 
 
-def _start_model_figure(side, run_cfg: dict):
-    """The transmissibility figure without --explain, started first: the model's curves of B and C, a
-    gain per metre of road (qcsim.studies.frequency), need no run and no road amplitude, so they are
-    drawn from the sine road's uncalibrated settings (the same pixels) in the side process while this
-    one calibrates. Returns the future of its files {name: bytes}, written with the others."""
+def _start_model_figure(side, road_settings: dict, run_cfg: dict):
+    """The transmissibility figure without --explain (the model's curves of B and C on the sine
+    road's rig and settings: no run's samples), queued in the side process behind the tuning: drawn
+    there while this process draws Figures 2-7, not during the calibration (whose two rigs a round
+    wait for each other: a third task on two cores delays every round). Returns the future of its
+    files {name: bytes}, written with the others."""
     from qcsim.studies.frequency import MODEL_METHODS
 
-    configs = [build_config({"run": {**run_cfg, "method": m}, "road": dict(ROADS["sine"]["road"])})
-               for m in MODEL_METHODS]
-    with signals_held():  # the side process is forked here
-        return side.submit(_render_model_figure, configs)
+    configs = [build_config({"run": {**run_cfg, "method": m}, "road": road_settings["sine"]}) for m in MODEL_METHODS]
+    return side.submit(_render_model_figure, configs)
 
 
 def _render_model_figure(configs) -> dict:
@@ -238,7 +237,7 @@ def _start_tuning(side, road_settings: dict, *, duration_s, transient_s, tune_ev
     tune_window = (min(TUNE_TRANSIENT_S, transient_s), min(TUNE_DURATION_S, duration_s))
     tune_base = build_config({"run": {"method": "A", "duration_s": tune_window[1], "transient_s": tune_window[0]},
                               "road": road_settings["sine"]})
-    with signals_held():  # the side process is forked at its first task
+    with signals_held():  # the side process is forked here
         tuning = side.submit(_tune_both, tune_base, tune_evals)
     return tuning, tune_window
 
