@@ -62,9 +62,17 @@ def test_damping_and_delay_recovered_from_noisy_measurements(tmp_path):
     assert result.relative_residual["z1_m"] < 0.01  # what is left is the 10 µm noise
 
 
-def test_pole_friction_recovered(tmp_path):
+def test_pole_friction_recovered(tmp_path, monkeypatch):
+    """Friction 8 N recovered within 2 %, its interval holding it, in under 80 simulated rigs: the
+    refinement's Jacobian takes the scan's differences (with mujoco.minimize's own 1.5e-8 steps,
+    below the friction's solver noise, every step was refused and it spent 147 rigs)."""
     data = ident.read_data(_measure(tmp_path / "run.csv", {"pole_friction_z1_N": 8.0}))
+    rigs = []
+    simulate = ident.simulate_candidates
+    monkeypatch.setattr(ident, "simulate_candidates", lambda base, data, cands, **kw: rigs.append(len(cands))
+                        or simulate(base, data, cands, **kw))
     result = ident.identify(data, ["pole_friction_z1_N"])
+    assert sum(rigs) < 80, rigs
     low, high = result.intervals["pole_friction_z1_N"]
     assert result.identifiable["pole_friction_z1_N"] and low < 8.0 < high
     assert result.estimates["pole_friction_z1_N"] == pytest.approx(8.0, rel=0.02)

@@ -62,6 +62,11 @@ START_SEED = 0
 # first SCAN_WINDOW_S of the data (all in one batch per step); the best then refined on all of it.
 SCAN_WINDOW_S = 4.0
 SCAN_ITERATIONS = 10
+# Forward differences of every Jacobian (the scan's, the refinement's, the intervals'): this times
+# max(|x|, its start). The refinement once took mujoco.minimize's own 1.5e-8, below the solver's noise
+# on a pole friction: its Jacobian was noise there, every step was refused, and it spent 140 rigs
+# raising its regulariser to the limit before it stopped where it began.
+FD_STEP = 1e-6
 TIME_JITTER = 1e-6  # of Δt: the replay puts row i at i·Δt, so a time base off by more is not these data
 # A body acceleration beyond this (100 000 g) is no measurement of a rig; with DIVERGENCE_LIMIT_M
 # and MAX_FORCE_N it keeps the fit's squares finite.
@@ -410,7 +415,7 @@ def _scan(base, data, continuous, delays, x_starts, scale, ticks, iterations, nt
         which = np.flatnonzero(active)
         if not len(which):
             break
-        steps = 1e-6 * np.maximum(np.abs(x[which]), typical)
+        steps = FD_STEP * np.maximum(np.abs(x[which]), typical)
         probes = np.concatenate([x[which] + np.eye(n)[j] * steps[:, j:j + 1] for j in range(n)])
         rp = evaluate(probes, np.tile(which, n))[0].reshape(n, len(which), -1)
         trial = np.empty((len(which), n))
@@ -461,14 +466,19 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
             progress()
         return out
 
+    def jacobian(x, r):  # mujoco.minimize's (n, 1) and (m, 1): the scan's forward differences, inward at a bound
+        x = x[:, 0]
+        steps = FD_STEP * np.maximum(np.abs(x), typical) * np.where(x > 0.5 * (low + high), -1.0, 1.0)
+        return forward_jacobian(residual, x, steps, r=r[:, 0])[1]
+
     if continuous:
-        x, trace = minimize.least_squares(xs[li, si], residual, bounds=(low, high), max_iter=max_iter, verbose=0,
-                                          x_scale=typical)
+        x, trace = minimize.least_squares(xs[li, si], residual, bounds=(low, high), jacobian=jacobian,
+                                          max_iter=max_iter, verbose=0, x_scale=typical)
         iterations = len(trace)
         lost = ~np.isfinite(_fitted(base, data, continuous, x, best_l, nthread)).all()
         if lost:  # a diverging rig's capped residual can look small: keep the search's rig, which follows the data
             x = xs[li, si]
-        r, jac = forward_jacobian(residual, x, 1e-6 * np.maximum(np.abs(x), typical))
+        r, jac = forward_jacobian(residual, x, FD_STEP * np.maximum(np.abs(x), typical))
     else:
         x, iterations = np.zeros(0), 0
         r = residual(np.zeros((0, 1)))[:, 0]
@@ -514,12 +524,15 @@ def at_bounds(names, x, low, high) -> dict:
             for n, v, lo, hi, s in zip(names, x, low, high, span, strict=True)}
 
 
-def forward_jacobian(residual, x, steps):
-    """The residual at x and its forward-difference Jacobian, from one batch of n + 1 points
-    (`residual` vectorised as mujoco.minimize's: (n, k) points → (m, k))."""
-    probes = np.column_stack([x] + [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))])
-    rs = residual(probes)
-    return rs[:, 0], (rs[:, 1:] - rs[:, :1]) / np.asarray(steps)[None, :]
+def forward_jacobian(residual, x, steps, *, r=None):
+    """The residual at x and its forward-difference Jacobian, from one batch of n + 1 points, or of
+    the n probes when the residual r at x is given (`residual` vectorised as mujoco.minimize's:
+    (n, k) points → (m, k))."""
+    probes = [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))]
+    rs = residual(np.column_stack(probes if r is not None else [x, *probes]))
+    if r is None:
+        r, rs = rs[:, 0], rs[:, 1:]
+    return r, (rs - r[:, None]) / np.asarray(steps)[None, :]
 
 
 def confidence_intervals(names, x, r, jac, typical, *, extra_parameters: int = 0):
