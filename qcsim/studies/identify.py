@@ -64,7 +64,7 @@ SCAN_WINDOW_S = 4.0
 SCAN_ITERATIONS = 10
 # Forward differences of every Jacobian (the scan's, the refinement's, the intervals'): this times
 # max(|x|, its start). The refinement once took mujoco.minimize's own 1.5e-8, below the solver's noise
-# on a pole friction: its Jacobian was noise there, every step was refused, and it spent 140 rigs
+# on a pole friction: its Jacobian was noise there, every step was refused, and it spent 110 rigs
 # raising its regulariser to the limit before it stopped where it began.
 FD_STEP = 1e-6
 TIME_JITTER = 1e-6  # of Δt: the replay puts row i at i·Δt, so a time base off by more is not these data
