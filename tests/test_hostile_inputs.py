@@ -192,6 +192,7 @@ CASES = [
     ("view-corrupt", ["view", "corrupt.rrd"], 2, ["FILE", "not one"]),
     ("bench-threads", ["bench", "--threads", "-1"], 2, ["--threads"]),
     ("bench-repeats", ["bench", "--repeats", "0"], 2, ["--repeats"]),
+    ("bench-batch-repeats", ["bench", "--batch-repeats", "0"], 2, ["--batch-repeats"]),
     ("bench-duration", ["bench", "--duration", "0"], 2, ["--duration"]),
     ("bench-rigs", ["bench", "--batch-rigs", "-1"], 2, ["--batch-rigs"]),
     ("tune-evals", ["tune", "--max-evals", "0"], 2, ["--max-evals"]),

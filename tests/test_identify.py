@@ -65,7 +65,8 @@ def test_damping_and_delay_recovered_from_noisy_measurements(tmp_path):
 def test_pole_friction_recovered(tmp_path, monkeypatch):
     """Friction 8 N recovered within 2 %, its interval holding it, in under 80 simulated rigs: the
     refinement's Jacobian takes the scan's differences (with mujoco.minimize's own 1.5e-8 steps,
-    below the friction's solver noise, every step was refused and it spent 147 rigs)."""
+    below the friction's solver noise, every step was refused and it spent 147 rigs; with the regulariser
+    growing 10^0.1 a refused step, one Armijo search at the optimum spent 57)."""
     data = ident.read_data(_measure(tmp_path / "run.csv", {"pole_friction_z1_N": 8.0}))
     rigs = []
     simulate = ident.simulate_candidates

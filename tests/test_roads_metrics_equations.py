@@ -107,8 +107,22 @@ def test_A_is_the_jacobian_of_F_inside_the_gap_and_dF_is_the_bump_force():
     assert p.k2_N_per_m == pytest.approx(120e3 * 100e3 / 220e3)
 
 
+def test_harmonic_sum_equals_the_direct_sum():
+    """Bluestein's chirp z-transform against Σ c_k e^{2πi kj/m} summed directly (complex128): to
+    1e-13 of Σ|c_k|, for fewer points than components, more, a whole period and components past
+    the grid's Nyquist (the sum is exact for any k, aliasing included)."""
+    from qcsim.rig.roads import harmonic_sum
+
+    rng = np.random.default_rng(1)
+    for m, n_coeffs, count in ((4000, 1001, 300), (4000, 11, 2500), (999, 400, 999), (500, 900, 200)):
+        c = rng.normal(size=n_coeffs) + 1j * rng.normal(size=n_coeffs)
+        j, k = np.arange(count)[:, None], np.arange(n_coeffs)[None, :]
+        direct = (np.exp(2j * np.pi * ((j * k) % m) / m) @ c).real
+        np.testing.assert_allclose(harmonic_sum(c, m, count), direct, rtol=0, atol=1e-13 * np.abs(c).sum())
+
+
 def test_random_road_fft_path_equals_the_direct_sum():
-    """On a uniform grid the random road is one inverse FFT; it must equal Σ a_k cos(...) to rounding."""
+    """On a uniform grid the random road is one chirp z-transform; it must equal Σ a_k cos(...) to rounding."""
     from qcsim.rig.roads import _fade
 
     road = RandomRoad(rms_m=1e-3, seed=5)

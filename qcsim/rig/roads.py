@@ -20,10 +20,12 @@ by a step at t = 0; the metrics window starts after it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import pathlib
 
 import numpy as np
+import scipy.fft
 
 from qcsim.errors import QcsimInputError, require_finite as _finite, require_seed
 from qcsim.rig.csv_input import read_csv
@@ -38,8 +40,9 @@ def _mm(metres: float) -> str:
 
 
 def _fade(t, fade_in_s):
-    if fade_in_s <= 0:
-        return np.ones_like(t)
+    """The raised-cosine fade-in factor at t: 0 at t <= 0, 1 from fade_in_s on."""
+    if fade_in_s <= 0 or (t.size and t.min() >= fade_in_s):
+        return np.ones_like(t)  # past the fade: the formula below gives 1.0 exactly there too
     x = np.clip(t / fade_in_s, 0.0, 1.0)
     return 0.5 - 0.5 * np.cos(np.pi * x)
 
@@ -161,6 +164,37 @@ class SineRoad(_Faded):
         return self.amplitude_m * np.sin(2 * np.pi * self.frequency_hz * t) * _fade(t, self.fade_in_s)
 
 
+def harmonic_sum(coeffs, m: int, count: int) -> np.ndarray:
+    """x_j = Re Σ_{k=0}^{K} c_k e^{2πi kj/m} for j = 0 … count − 1, by Bluestein's chirp z-transform.
+
+    kj = (k² + j² − (j − k)²)/2 turns the sum into a convolution of c_k e^{iπk²/m} with e^{−iπd²/m},
+    done by FFTs of length ≥ K + count: a road block of 20 000 points from 1000 components is two
+    transforms of 21 000 points instead of the 400 000-point inverse FFT of the whole period (20×
+    less work, the same sum to ~1e-15 of its RMS). scipy.signal.CZT does this too, but raises w to
+    k²/2 in floating point, which loses ~1e-12 of the phase at these lengths; here the chirp's phase
+    πn²/m is reduced exactly, in integers, before the exponential.
+    """
+    chirp_in, chirp_out, kernel_fft = _chirp_plan(m, len(coeffs), count)
+    convolved = scipy.fft.ifft(scipy.fft.fft(coeffs * chirp_in, len(kernel_fft)) * kernel_fft)
+    return (convolved[:count] * chirp_out).real
+
+
+@functools.lru_cache(maxsize=8)
+def _chirp_plan(m: int, n_coeffs: int, count: int):
+    """The chirps and the kernel's FFT of harmonic_sum: the same for every road block of one length
+    and period, so a batch of rigs with different seeds computes them once."""
+    n = np.arange(max(n_coeffs, count), dtype=np.int64)
+    chirp = np.exp(1j * np.pi * ((n * n) % (2 * m)) / m)  # e^{iπn²/m}, n² reduced mod 2m exactly
+    size = scipy.fft.next_fast_len(n_coeffs + count - 1)
+    kernel = np.zeros(size, dtype=complex)  # e^{−iπd²/m} for d = j − k, from −(K) to count − 1, wrapped
+    kernel[:count] = chirp[:count].conj()
+    kernel[size - n_coeffs + 1:] = chirp[n_coeffs - 1:0:-1].conj()
+    plan = chirp[:n_coeffs], chirp[:count], scipy.fft.fft(kernel)
+    for array in plan:
+        array.flags.writeable = False  # shared by every caller and thread
+    return plan
+
+
 @dataclasses.dataclass(frozen=True)
 class RandomRoad(_Multisine):
     """Band-limited random road: flat PSD up to `bandwidth_hz`, RMS `rms_m` (paper: 5 Hz)."""
@@ -206,11 +240,11 @@ class RandomRoad(_Multisine):
         return (fast if fast is not None else self._multisine(t)) * _fade(t, self.fade_in_s)
 
     def _on_fft_grid(self, t):
-        """The same sum by one inverse FFT when t is a uniform grid whose step divides the period.
+        """The same sum by one chirp z-transform when t is a uniform grid whose step divides the period.
 
         The components are the harmonics k/P of the period P, so on t_j = t0 + jΔt with P = MΔt
         w_j = Re Σ_k c_k e^{2πi kj/M}, c_k = a_k e^{i(2π k t0/P + φ_k)}: exact to rounding
-        (~1e-16 relative), and O(M log M) instead of O(n·N).
+        (~1e-15 of the RMS), and O((n + N) log(n + N)) for n points and N components instead of O(n·N).
         """
         if t.ndim != 1 or len(t) < 64:
             return None
@@ -219,15 +253,11 @@ class RandomRoad(_Multisine):
         if step <= 0 or abs(m - round(m)) > 1e-6 or not np.allclose(np.diff(t), step, rtol=1e-9, atol=1e-12):
             return None
         m = int(round(m))
-        n_comp = len(self._freqs)
-        if n_comp >= m // 2:
-            return None
-        spectrum = np.zeros(m // 2 + 1, dtype=complex)
-        k = np.arange(1, n_comp + 1)
-        spectrum[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
-        period = np.fft.irfft(spectrum, n=m) * (m / 2)  # irfft divides by m; a cosine of amplitude a is a/2 per side
-        # np.resize's values, without its copy of the whole period (3 ms of 400 000 points) when t is shorter
-        return period[:len(t)] if len(t) <= m else np.tile(period, -(-len(t) // m))[:len(t)]
+        k = np.arange(1, len(self._freqs) + 1)
+        coeffs = np.zeros(len(k) + 1, dtype=complex)  # c_0 = 0: the road has no mean
+        coeffs[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
+        period = harmonic_sum(coeffs, m, min(len(t), m))
+        return period if len(t) <= m else np.tile(period, -(-len(t) // m))[:len(t)]
 
     def describe(self) -> dict:
         return {**super().describe(),

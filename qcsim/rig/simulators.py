@@ -538,7 +538,7 @@ def _same_road(roads, params_list) -> list[list[int]]:
 def _each_road(fill, groups, out) -> None:
     """fill(k) for the first rig k of each group of `_same_road`, its row of `out` copied to the
     group's other rigs: a sweep of controllers on one road builds that road once (a random road's
-    block is an inverse FFT of 400 000 points; an ISO 8608 road's a sum of its components)."""
+    block is a chirp z-transform of its components; an ISO 8608 road's a sum of them)."""
 
     def fill_group(g):
         first, *others = groups[g]
@@ -550,8 +550,8 @@ def _each_road(fill, groups, out) -> None:
 
 
 def _each_rig(fill, n: int) -> None:
-    """fill(k) for k = 0 … n − 1, on two threads for many rigs: a random road's values come from one
-    inverse FFT of its period each (numpy's FFT releases Python's lock), the same bits on any thread."""
+    """fill(k) for k = 0 … n − 1, on two threads for many rigs: a random road's values come from FFTs
+    (scipy's release Python's lock), the same bits on any thread."""
     if n < 8:
         for k in range(n):
             fill(k)

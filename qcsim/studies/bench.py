@@ -176,13 +176,15 @@ def _raw_rollout_seconds(models, forces, steps, nthread) -> float:
 
 def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: int = 1000,
                               batch_duration_s: float = 10.0, nthread: int = 2, progress=None,
-                              small_batch_rigs: int = 200, repeats: int = 3) -> dict:
+                              small_batch_rigs: int = 200, repeats: int = 3, batch_repeats: int = 2) -> dict:
     """single_vs_rollout and batch_vs_rollout for Method A, and the batch's scaling 1 → nthread threads.
 
     Ratios are throughputs (raw rollout time / closed-loop time, same steps, same threads): 1 means
     the controllers, observer, predictor and bookkeeping cost nothing beside the engine. The single
     run, the small batch and their floors are each the best of `repeats`, interleaved; the large batch
-    is timed once (at 1000 × 10 s, minutes a timing).
+    and its floor the best of `batch_repeats`, interleaved (at 1000 × 10 s, about 85 s a timing on 2
+    cores; timed once, the floor alone swung 78–89 s on a quiet machine, more than the Python the
+    ratio measures), its one-thread run (for the scaling) once.
     """
     from qcsim.sim.batch import run_batch
     from qcsim.sim.config import build_config
@@ -207,14 +209,16 @@ def run_closed_loop_benchmark(*, single_duration_s: float = 20.0, batch_rigs: in
     python_us = (single_s - single_floor - setup_s) / round(single_duration_s / p.control_period_s) * 1e6
 
     configs = _method_a_rigs(batch_rigs, batch_duration_s)
-    timings = {}
-    for threads in sorted({1, nthread}):
-        t0 = time.perf_counter()
-        run_batch(configs, nthread=threads)
-        timings[threads] = time.perf_counter() - t0
+    timings = {threads: math.inf for threads in {1, nthread}}
+    batch_floor = math.inf
+    for repeat in range(batch_repeats):  # interleaved; the one-thread run, for the scaling, once
+        for threads in sorted(timings) if repeat == 0 else [nthread]:
+            t0 = time.perf_counter()
+            run_batch(configs, nthread=threads)
+            timings[threads] = min(timings[threads], time.perf_counter() - t0)
+            progress.update(1)
+        batch_floor = min(batch_floor, _batch_floor(configs, batch_duration_s, nthread))
         progress.update(1)
-    batch_floor = _batch_floor(configs, batch_duration_s, nthread)
-    progress.update(1)
     small = _method_a_rigs(small_batch_rigs, SMALL_BATCH_DURATION_S) if small_batch_rigs > 0 else []
     small_s = small_floor = math.inf
     for _ in range(repeats if small else 0):  # interleaved, best of each: short enough to repeat

@@ -67,6 +67,11 @@ SCAN_ITERATIONS = 10
 # on a pole friction: its Jacobian was noise there, every step was refused, and it spent 110 rigs
 # raising its regulariser to the limit before it stopped where it began.
 FD_STEP = 1e-6
+# The refinement's regulariser grows by this factor per refused step (mujoco.minimize's default is
+# 10^0.1). Started at an optimum the scan already found, the friction's solver noise refuses step
+# after step until the step is ~1e-9: at 10^0.1 that took 57 rigs of one Armijo search on a pole
+# friction after a change of the road's rounding alone (13 before it); at 10, 9.
+MU_FACTOR = 10.0
 TIME_JITTER = 1e-6  # of Δt: the replay puts row i at i·Δt, so a time base off by more is not these data
 # A body acceleration beyond this (100 000 g) is no measurement of a rig; with DIVERGENCE_LIMIT_M
 # and MAX_FORCE_N it keeps the fit's squares finite.
@@ -473,7 +478,8 @@ def _fit(data: Measured, names, base: RigParameters, max_iter: int, nthread: int
 
     if continuous:
         x, trace = minimize.least_squares(xs[li, si], residual, bounds=(low, high), jacobian=jacobian,
-                                          max_iter=max_iter, verbose=0, x_scale=typical)
+                                          max_iter=max_iter, verbose=0, x_scale=typical,
+                                          mu_factor=MU_FACTOR)
         iterations = len(trace)
         lost = ~np.isfinite(_fitted(base, data, continuous, x, best_l, nthread)).all()
         if lost:  # a diverging rig's capped residual can look small: keep the search's rig, which follows the data

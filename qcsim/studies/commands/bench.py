@@ -16,8 +16,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--duration", type=number, default=20.0, metavar="S", help="simulated seconds (default 20)")
     parser.add_argument("--repeats", type=whole, default=3, metavar="N",
-                        help="timings per contender, interleaved, the best kept (default 3; the large "
-                             "batch is timed once)")
+                        help="timings per contender, interleaved, the best kept (default 3)")
+    parser.add_argument("--batch-repeats", type=whole, default=2, metavar="N",
+                        help="timings of the large batch and its floor, interleaved, the best kept (default 2)")
     parser.add_argument("--batch-rigs", type=whole, default=1000, metavar="N",
                         help="rigs in the batch benchmark (default 1000; 0 skips it)")
     parser.add_argument("--batch-duration", type=number, default=10.0, metavar="S",
@@ -40,7 +41,8 @@ def run(args) -> int:
     require_finite("--duration", args.duration, "a finite number of seconds > 0 and <= 3600", lambda v: 0 < v <= 3600)
     require_finite("--batch-duration", args.batch_duration, "a finite number of seconds > 0 and <= 3600",
                    lambda v: 0 < v <= 3600)
-    for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-rigs", args.batch_rigs, 0),
+    for flag, value, low in (("--repeats", args.repeats, 1), ("--batch-repeats", args.batch_repeats, 1),
+                             ("--batch-rigs", args.batch_rigs, 0),
                              ("--threads", args.threads, 1), ("--small-batch-rigs", args.small_batch_rigs, 0),
                              ("--env-rigs", args.env_rigs, 0)):
         require_count(flag, value, low)
@@ -48,7 +50,8 @@ def run(args) -> int:
 
     from qcsim.outputs.terminal import report, show_progress
 
-    steps = 3 * args.repeats + 1 + (len({1, args.threads}) + 3 if args.batch_rigs > 0 else 0)
+    batch_timings = len({1, args.threads}) + 2 * args.batch_repeats - 1  # the runs and their floors
+    steps = 3 * args.repeats + 1 + (batch_timings + 2 if args.batch_rigs > 0 else 0)
     with tqdm(total=steps, desc="bench", disable=not show_progress(), leave=False) as bar:
         result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
         if args.batch_rigs > 0:
@@ -57,7 +60,7 @@ def run(args) -> int:
             result.update(run_closed_loop_benchmark(single_duration_s=args.duration, batch_rigs=args.batch_rigs,
                                                     batch_duration_s=args.batch_duration, nthread=args.threads,
                                                     progress=bar, small_batch_rigs=args.small_batch_rigs,
-                                                    repeats=args.repeats))
+                                                    repeats=args.repeats, batch_repeats=args.batch_repeats))
         if args.env_rigs > 0:
             import importlib.util
 
