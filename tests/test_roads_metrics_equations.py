@@ -121,6 +121,21 @@ def test_harmonic_sum_equals_the_direct_sum():
         np.testing.assert_allclose(harmonic_sum(c, m, count), direct, rtol=0, atol=1e-13 * np.abs(c).sum())
 
 
+def test_harmonic_sum_keeps_small_plans_only(monkeypatch):
+    """A plan is kept for the next rig of a batch, one beyond PLAN_CACHE_POINTS is not (a road of
+    10⁷ components would hold half a gigabyte a plan); both give the same bits."""
+    from qcsim.rig import roads
+
+    c = np.random.default_rng(2).normal(size=301) + 0j
+    roads._chirp_plan.cache_clear()
+    kept = roads.harmonic_sum(c, 4000, 700)
+    assert roads._chirp_plan.cache_info().currsize == 1
+    monkeypatch.setattr(roads, "PLAN_CACHE_POINTS", 1000)
+    np.testing.assert_array_equal(roads.harmonic_sum(c, 4000, 700), kept)
+    np.testing.assert_array_equal(roads.harmonic_sum(c, 4001, 700), roads.harmonic_sum(c, 4001, 700))
+    assert roads._chirp_plan.cache_info().currsize == 1
+
+
 def test_random_road_fft_path_equals_the_direct_sum():
     """On a uniform grid the random road is one chirp z-transform; it must equal Σ a_k cos(...) to rounding."""
     from qcsim.rig.roads import _fade

@@ -164,6 +164,11 @@ class SineRoad(_Faded):
         return self.amplitude_m * np.sin(2 * np.pi * self.frequency_hz * t) * _fade(t, self.fade_in_s)
 
 
+# harmonic_sum's plans are kept for up to this many points (components + points): a road block of
+# 20 000 points from 1000 components is 21 000, about 1 MB a plan.
+PLAN_CACHE_POINTS = 1 << 20
+
+
 def harmonic_sum(coeffs, m: int, count: int) -> np.ndarray:
     """x_j = Re Σ_{k=0}^{K} c_k e^{2πi kj/m} for j = 0 … count − 1, by Bluestein's chirp z-transform.
 
@@ -174,7 +179,8 @@ def harmonic_sum(coeffs, m: int, count: int) -> np.ndarray:
     k²/2 in floating point: on that block it was off by 7e-10 of the RMS. Here the chirp's phase
     πn²/m is reduced exactly, in integers, before the exponential (3e-15).
     """
-    chirp_in, chirp_out, kernel_fft = _chirp_plan(m, len(coeffs), count)
+    plan = _chirp_plan if len(coeffs) + count <= PLAN_CACHE_POINTS else _chirp_plan.__wrapped__
+    chirp_in, chirp_out, kernel_fft = plan(m, len(coeffs), count)
     convolved = scipy.fft.ifft(scipy.fft.fft(coeffs * chirp_in, len(kernel_fft)) * kernel_fft)
     return (convolved[:count] * chirp_out).real
 
@@ -182,7 +188,8 @@ def harmonic_sum(coeffs, m: int, count: int) -> np.ndarray:
 @functools.lru_cache(maxsize=8)
 def _chirp_plan(m: int, n_coeffs: int, count: int):
     """The chirps and the kernel's FFT of harmonic_sum: the same for every road block of one length
-    and period, so a batch of rigs with different seeds computes them once."""
+    and period, so a batch of rigs with different seeds computes them once (kept for up to
+    PLAN_CACHE_POINTS points: a road of 10⁷ components would hold half a gigabyte a plan)."""
     n = np.arange(max(n_coeffs, count), dtype=np.int64)
     chirp = np.exp(1j * np.pi * ((n * n) % (2 * m)) / m)  # e^{iπn²/m}, n² reduced mod 2m exactly
     size = scipy.fft.next_fast_len(n_coeffs + count - 1)
