@@ -175,9 +175,9 @@ def harmonic_sum(coeffs, m: int, count: int) -> np.ndarray:
     kj = (k² + j² − (j − k)²)/2 turns the sum into a convolution of c_k e^{iπk²/m} with e^{−iπd²/m},
     done by FFTs of length ≥ K + count: a road block of 20 000 points from 1000 components is two
     transforms of 21 000 points instead of the 400 000-point inverse FFT of the whole period (1.0
-    against 11 ms a block, the same sum to 5e-15 of its RMS). scipy.signal.CZT does this too, but raises w to
-    k²/2 in floating point: on that block it was off by 7e-10 of the RMS. Here the chirp's phase
-    πn²/m is reduced exactly, in integers, before the exponential (3e-15).
+    against 11 ms a block, the same sum to 5e-15 of its RMS). scipy.signal.CZT does this too, but
+    raises w to k²/2 in floating point: on that block it was off by 7e-10 of the RMS. Here the
+    chirp's phase πn²/m is reduced exactly, in integers, before the exponential (3e-15).
     """
     plan = _chirp_plan if len(coeffs) + count <= PLAN_CACHE_POINTS else _chirp_plan.__wrapped__
     chirp_in, chirp_out, kernel_fft = plan(m, len(coeffs), count)
@@ -193,7 +193,7 @@ def _chirp_plan(m: int, n_coeffs: int, count: int):
     n = np.arange(max(n_coeffs, count), dtype=np.int64)
     chirp = np.exp(1j * np.pi * ((n * n) % (2 * m)) / m)  # e^{iπn²/m}, n² reduced mod 2m exactly
     size = scipy.fft.next_fast_len(n_coeffs + count - 1)
-    kernel = np.zeros(size, dtype=complex)  # e^{−iπd²/m} for d = j − k, from −(K) to count − 1, wrapped
+    kernel = np.zeros(size, dtype=complex)  # e^{−iπd²/m} for d = j − k, from −K to count − 1, wrapped
     kernel[:count] = chirp[:count].conj()
     kernel[size - n_coeffs + 1:] = chirp[n_coeffs - 1:0:-1].conj()
     plan = chirp[:n_coeffs], chirp[:count], scipy.fft.fft(kernel)
