@@ -107,32 +107,47 @@ def test_A_is_the_jacobian_of_F_inside_the_gap_and_dF_is_the_bump_force():
     assert p.k2_N_per_m == pytest.approx(120e3 * 100e3 / 220e3)
 
 
-def test_harmonic_sum_equals_the_direct_sum():
-    """Bluestein's chirp z-transform against Σ c_k e^{2πi kj/m} summed directly (complex128): to
-    1e-13 of Σ|c_k|, for fewer points than components, more, a whole period and components past
-    the grid's Nyquist (the sum is exact for any k, aliasing included)."""
-    from qcsim.rig.roads import harmonic_sum
+@pytest.mark.parametrize("chunk", [20_000, 1000])
+def test_harmonic_sum_equals_the_direct_sum(monkeypatch, chunk):
+    """Both of harmonic_sum's paths (one inverse FFT of a short period, tiled; Bluestein's chirp
+    z-transform chunk by chunk) against Σ c_k e^{2πi kj/m} summed directly (complex128, phases
+    reduced in integers): to 1e-13 of Σ|c_k|, for fewer points than components, more, several
+    periods, several chunks and components past the grid's Nyquist (aliasing included)."""
+    from qcsim.rig import roads
 
+    monkeypatch.setattr(roads, "CHUNK_POINTS", chunk)
     rng = np.random.default_rng(1)
-    for m, n_coeffs, count in ((4000, 1001, 300), (4000, 11, 2500), (999, 400, 999), (500, 900, 200)):
+    for m, n_coeffs, count in ((4000, 1001, 300), (4000, 11, 9000), (500, 900, 200), (999, 700, 2500),
+                               (10 ** 6, 1001, 2300), (10 ** 6, 11, 25)):
         c = rng.normal(size=n_coeffs) + 1j * rng.normal(size=n_coeffs)
         j, k = np.arange(count)[:, None], np.arange(n_coeffs)[None, :]
         direct = (np.exp(2j * np.pi * ((j * k) % m) / m) @ c).real
-        np.testing.assert_allclose(harmonic_sum(c, m, count), direct, rtol=0, atol=1e-13 * np.abs(c).sum())
+        np.testing.assert_allclose(roads.harmonic_sum(c, m, count), direct, rtol=0, atol=1e-13 * np.abs(c).sum())
+
+
+def test_a_random_roads_values_do_not_depend_on_the_grids_length():
+    """A shorter run's road is a longer one's first points, bit for bit: on the control ticks (one
+    inverse FFT of the period) and at the physics step (chunks of the chirp z-transform, the last
+    padded)."""
+    road = RandomRoad(rms_m=1e-3, seed=5)
+    for t in (np.arange(4501) * 0.01, (np.arange(45_000) + 0.5) * 5e-4):
+        for short in (1501, 20_000, 25_000):
+            if short < len(t):
+                np.testing.assert_array_equal(road(t[:short]), road(t)[:short])
 
 
 def test_harmonic_sum_keeps_small_plans_only(monkeypatch):
-    """A plan is kept for the next rig of a batch, one beyond PLAN_CACHE_POINTS is not (a road of
-    10⁷ components would hold half a gigabyte a plan); both give the same bits."""
+    """A chunk plan is kept for the next rig of a batch, one beyond PLAN_CACHE_POINTS is not (a road
+    of 10⁷ components would hold half a gigabyte a plan); both give the same bits."""
     from qcsim.rig import roads
 
     c = np.random.default_rng(2).normal(size=301) + 0j
     roads._chirp_plan.cache_clear()
-    kept = roads.harmonic_sum(c, 4000, 700)
+    kept = roads.harmonic_sum(c, 10 ** 6, 700)
     assert roads._chirp_plan.cache_info().currsize == 1
     monkeypatch.setattr(roads, "PLAN_CACHE_POINTS", 1000)
-    np.testing.assert_array_equal(roads.harmonic_sum(c, 4000, 700), kept)
-    np.testing.assert_array_equal(roads.harmonic_sum(c, 4001, 700), roads.harmonic_sum(c, 4001, 700))
+    np.testing.assert_array_equal(roads.harmonic_sum(c, 10 ** 6, 700), kept)
+    np.testing.assert_array_equal(roads.harmonic_sum(c, 10 ** 6 + 1, 700), roads.harmonic_sum(c, 10 ** 6 + 1, 700))
     assert roads._chirp_plan.cache_info().currsize == 1
 
 

@@ -164,31 +164,58 @@ class SineRoad(_Faded):
         return self.amplitude_m * np.sin(2 * np.pi * self.frequency_hz * t) * _fade(t, self.fade_in_s)
 
 
-# harmonic_sum's plans are kept for up to this many points (components + points): a road block of
-# 20 000 points from 1000 components is 21 000, about 1 MB a plan.
-PLAN_CACHE_POINTS = 1 << 20
+# harmonic_sum evaluates a long period's grid in chunks of this many points, each padded to it, so
+# a point's value never depends on how many points follow it (a 15 s run's road is a 25 s run's,
+# bit for bit); a default road block (1000 periods of 20 steps) is one chunk.
+CHUNK_POINTS = 20_000
+# Its chunk plans are kept for up to this many points (components + chunk): at the default 21 000,
+# about 1 MB a plan; eight plans at the limit, 34 MB.
+PLAN_CACHE_POINTS = 1 << 17
 
 
 def harmonic_sum(coeffs, m: int, count: int) -> np.ndarray:
-    """x_j = Re Σ_{k=0}^{K} c_k e^{2πi kj/m} for j = 0 … count − 1, by Bluestein's chirp z-transform.
+    """x_j = Re Σ_{k=0}^{K} c_k e^{2πi kj/m} for j = 0 … count − 1 (any K, aliasing included).
 
-    kj = (k² + j² − (j − k)²)/2 turns the sum into a convolution of c_k e^{iπk²/m} with e^{−iπd²/m},
-    done by FFTs of length ≥ K + count: a road block of 20 000 points from 1000 components is two
-    transforms of 21 000 points instead of the 400 000-point inverse FFT of the whole period (1.0
-    against 11 ms a block, the same sum to 5e-15 of its RMS). scipy.signal.CZT does this too, but
-    raises w to k²/2 in floating point: on that block it was off by 7e-10 of the RMS. Here the
-    chirp's phase πn²/m is reduced exactly, in integers, before the exponential (3e-15).
+    A period short beside the chunks (m <= 4·(CHUNK_POINTS + K), K < m/2, as the control ticks' grid
+    of a road) is one inverse FFT of the whole period, tiled. A long one (a road block at the physics
+    step: 20 000 points of a 400 000-point period) goes by Bluestein's chirp z-transform, chunk by
+    chunk: kj = (k² + j² − (j − k)²)/2 turns the sum into a convolution of c_k e^{iπk²/m} with
+    e^{−iπd²/m}, two FFTs of CHUNK_POINTS + K points a chunk, the chunk at j0 from the coefficients
+    c_k e^{2πi k·j0/m} (1.0 against 11 ms for that block, the same sum to 5e-15 of its RMS).
+    scipy.signal.CZT does this too, but raises w to k²/2 in floating point: on that block it was off
+    by 7e-10 of the RMS. Here every phase (πn²/m, 2πk·j0/m) is reduced exactly, in integers, before
+    the exponential (3e-15).
     """
-    plan = _chirp_plan if len(coeffs) + count <= PLAN_CACHE_POINTS else _chirp_plan.__wrapped__
-    chirp_in, chirp_out, kernel_fft = plan(m, len(coeffs), count)
-    convolved = scipy.fft.ifft(scipy.fft.fft(coeffs * chirp_in, len(kernel_fft)) * kernel_fft)
-    return (convolved[:count] * chirp_out).real
+    coeffs = np.asarray(coeffs, dtype=complex)
+    n_coeffs = len(coeffs)
+    if n_coeffs <= m // 2 and m <= 4 * (CHUNK_POINTS + n_coeffs):
+        spectrum = np.zeros(m // 2 + 1, dtype=complex)
+        spectrum[:n_coeffs] = coeffs
+        spectrum[0] = 2 * coeffs[0].real  # irfft halves the mean and drops its imaginary part
+        period = np.fft.irfft(spectrum, n=m) * (m / 2)  # irfft divides by m; Re(c e^{iθ}) is c/2 per side
+    else:
+        period = _chirp_z(coeffs, m, min(count, m))
+    return period[:count] if count <= m else np.tile(period, -(-count // m))[:count]  # x_j = x_{j mod m}
+
+
+def _chirp_z(coeffs, m: int, points: int) -> np.ndarray:
+    """harmonic_sum's first `points` (<= m) values by the chirp z-transform, CHUNK_POINTS at a time."""
+    n_coeffs = len(coeffs)
+    plan = _chirp_plan if n_coeffs + CHUNK_POINTS <= PLAN_CACHE_POINTS else _chirp_plan.__wrapped__
+    chirp_in, chirp_out, kernel_fft = plan(m, n_coeffs, CHUNK_POINTS)
+    k = np.arange(n_coeffs, dtype=np.int64)
+    out = np.empty(points)
+    for j0 in range(0, points, CHUNK_POINTS):
+        shifted = coeffs * np.exp(2j * np.pi * ((k * j0) % m) / m) if j0 else coeffs
+        convolved = scipy.fft.ifft(scipy.fft.fft(shifted * chirp_in, len(kernel_fft)) * kernel_fft)
+        out[j0:j0 + CHUNK_POINTS] = (convolved[:CHUNK_POINTS] * chirp_out).real[:points - j0]
+    return out
 
 
 @functools.lru_cache(maxsize=8)
 def _chirp_plan(m: int, n_coeffs: int, count: int):
-    """The chirps and the kernel's FFT of harmonic_sum: the same for every road block of one length
-    and period, so a batch of rigs with different seeds computes them once (kept for up to
+    """The chirps and the kernel's FFT of harmonic_sum's chunks: the same for every road block of
+    one period and step, so a batch of rigs with different seeds computes them once (kept for up to
     PLAN_CACHE_POINTS points: a road of 10⁷ components would hold half a gigabyte a plan)."""
     n = np.arange(max(n_coeffs, count), dtype=np.int64)
     chirp = np.exp(1j * np.pi * ((n * n) % (2 * m)) / m)  # e^{iπn²/m}, n² reduced mod 2m exactly
@@ -260,11 +287,12 @@ class RandomRoad(_Multisine):
         if step <= 0 or abs(m - round(m)) > 1e-6 or not np.allclose(np.diff(t), step, rtol=1e-9, atol=1e-12):
             return None
         m = int(round(m))
+        if m >= 2 ** 53:  # a step of femtoseconds: no exact integer phases, the direct sum
+            return None
         k = np.arange(1, len(self._freqs) + 1)
         coeffs = np.zeros(len(k) + 1, dtype=complex)  # c_0 = 0: the road has no mean
         coeffs[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
-        period = harmonic_sum(coeffs, m, min(len(t), m))
-        return period if len(t) <= m else np.tile(period, -(-len(t) // m))[:len(t)]
+        return harmonic_sum(coeffs, m, len(t))
 
     def describe(self) -> dict:
         return {**super().describe(),
