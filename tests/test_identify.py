@@ -66,7 +66,7 @@ def test_pole_friction_recovered(tmp_path, monkeypatch):
     """Friction 8 N recovered within 2 %, its interval holding it, in under 80 simulated rigs: the
     refinement's Jacobian takes the scan's differences (with mujoco.minimize's own 1.5e-8 steps,
     below the friction's solver noise, every step was refused and it spent 147 rigs; with the regulariser
-    growing 10^0.1 a refused step, one Armijo search at the optimum spent 57)."""
+    growing 10^0.1 a refused step, a change of the road's last bits once took it to 105)."""
     data = ident.read_data(_measure(tmp_path / "run.csv", {"pole_friction_z1_N": 8.0}))
     rigs = []
     simulate = ident.simulate_candidates
@@ -77,6 +77,21 @@ def test_pole_friction_recovered(tmp_path, monkeypatch):
     low, high = result.intervals["pole_friction_z1_N"]
     assert result.identifiable["pole_friction_z1_N"] and low < 8.0 < high
     assert result.estimates["pole_friction_z1_N"] == pytest.approx(8.0, rel=0.02)
+
+
+def test_friction_with_damping_refined_without_a_long_armijo_search(tmp_path, monkeypatch):
+    """Friction 8 N and damping 150 N s/m, in under 120 rigs: started at the optimum the search found,
+    the refinement's regulariser growing 10^0.1 a refused step (mujoco.minimize's default) tried 72
+    steps in one Armijo search, 148 rigs in all; growing 10× (identify.MU_FACTOR), 13 and 89."""
+    data = ident.read_data(_measure(tmp_path / "run.csv", {"pole_friction_z1_N": 8.0, "c_Ns_per_m": 150.0}))
+    rigs = []
+    simulate = ident.simulate_candidates
+    monkeypatch.setattr(ident, "simulate_candidates", lambda base, data, cands, **kw: rigs.append(len(cands))
+                        or simulate(base, data, cands, **kw))
+    result = ident.identify(data, ["pole_friction_z1_N", "c_Ns_per_m"])
+    assert sum(rigs) < 120, rigs
+    assert result.estimates["pole_friction_z1_N"] == pytest.approx(8.0, rel=0.02)
+    assert result.estimates["c_Ns_per_m"] == pytest.approx(150.0, rel=0.01)
 
 
 class Still(Commands):

@@ -69,8 +69,8 @@ SCAN_ITERATIONS = 10
 FD_STEP = 1e-6
 # The refinement's regulariser grows by this factor per refused step (mujoco.minimize's default is
 # 10^0.1). Started at an optimum the scan already found, the friction's solver noise refuses step
-# after step until the step is ~1e-9: at 10^0.1 one Armijo search on a pole friction tried 57 (about
-# 13 before a change of the road's rounding alone); at 10, 9.
+# after step until the step is ~1e-9: fitting a pole friction with the damping, one Armijo search
+# tried 72 steps at 10^0.1 (148 rigs in all), 13 at 10 (89 rigs), the same estimates to 5 digits.
 MU_FACTOR = 10.0
 TIME_JITTER = 1e-6  # of Δt: the replay puts row i at i·Δt, so a time base off by more is not these data
 # A body acceleration beyond this (100 000 g) is no measurement of a rig; with DIVERGENCE_LIMIT_M
