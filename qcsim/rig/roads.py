@@ -274,7 +274,7 @@ class RandomRoad(_Multisine):
         return (fast if fast is not None else self._multisine(t)) * _fade(t, self.fade_in_s)
 
     def _on_fft_grid(self, t):
-        """The same sum by one chirp z-transform when t is a uniform grid whose step divides the period.
+        """The same sum by harmonic_sum when t is a uniform grid whose step divides the period.
 
         The components are the harmonics k/P of the period P, so on t_j = t0 + jΔt with P = MΔt
         w_j = Re Σ_k c_k e^{2πi kj/M}, c_k = a_k e^{i(2π k t0/P + φ_k)}: exact to rounding
@@ -287,7 +287,7 @@ class RandomRoad(_Multisine):
         if step <= 0 or abs(m - round(m)) > 1e-6 or not np.allclose(np.diff(t), step, rtol=1e-9, atol=1e-12):
             return None
         m = int(round(m))
-        if m >= 2 ** 53:  # a step of femtoseconds: no exact integer phases, the direct sum
+        if m >= 2 ** 53:  # a step of 1e-14 s at the default period: beyond exact integer phases
             return None
         k = np.arange(1, len(self._freqs) + 1)
         coeffs = np.zeros(len(k) + 1, dtype=complex)  # c_0 = 0: the road has no mean
