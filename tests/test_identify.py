@@ -48,6 +48,15 @@ def _measure(path, rig, *, road=None, controller=Commands, noise_m=1e-5, duratio
     return path
 
 
+def _counting_rigs(monkeypatch) -> list:
+    """The number of rigs of each batch identify simulates, appended as it goes."""
+    rigs = []
+    simulate = ident.simulate_candidates
+    monkeypatch.setattr(ident, "simulate_candidates", lambda base, data, cands, **kw: rigs.append(len(cands))
+                        or simulate(base, data, cands, **kw))
+    return rigs
+
+
 def test_damping_and_delay_recovered_from_noisy_measurements(tmp_path):
     """True c = 150 N s/m, d = 30 ms, started from the MJCF's 100 N s/m and 40 ms. Measured: c within
     0.01 %, its 95 % interval ±0.12 %, holding the true value; d exact, alone in its interval."""
@@ -68,10 +77,7 @@ def test_pole_friction_recovered(tmp_path, monkeypatch):
     below the friction's solver noise, every step was refused and it spent 147 rigs; with the regulariser
     growing 10^0.1 a refused step, a change of the road's last bits once took it to 105)."""
     data = ident.read_data(_measure(tmp_path / "run.csv", {"pole_friction_z1_N": 8.0}))
-    rigs = []
-    simulate = ident.simulate_candidates
-    monkeypatch.setattr(ident, "simulate_candidates", lambda base, data, cands, **kw: rigs.append(len(cands))
-                        or simulate(base, data, cands, **kw))
+    rigs = _counting_rigs(monkeypatch)
     result = ident.identify(data, ["pole_friction_z1_N"])
     assert sum(rigs) < 80, rigs
     low, high = result.intervals["pole_friction_z1_N"]
@@ -84,10 +90,7 @@ def test_friction_with_damping_refined_without_a_long_armijo_search(tmp_path, mo
     the refinement's regulariser growing 10^0.1 a refused step (mujoco.minimize's default) tried 72
     steps in one Armijo search, 148 rigs in all; growing 10× (identify.MU_FACTOR), 13 and 89."""
     data = ident.read_data(_measure(tmp_path / "run.csv", {"pole_friction_z1_N": 8.0, "c_Ns_per_m": 150.0}))
-    rigs = []
-    simulate = ident.simulate_candidates
-    monkeypatch.setattr(ident, "simulate_candidates", lambda base, data, cands, **kw: rigs.append(len(cands))
-                        or simulate(base, data, cands, **kw))
+    rigs = _counting_rigs(monkeypatch)
     result = ident.identify(data, ["pole_friction_z1_N", "c_Ns_per_m"])
     assert sum(rigs) < 120, rigs
     assert result.estimates["pole_friction_z1_N"] == pytest.approx(8.0, rel=0.02)

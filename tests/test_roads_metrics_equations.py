@@ -152,7 +152,7 @@ def test_harmonic_sum_keeps_small_plans_only(monkeypatch):
 
 
 def test_random_road_fft_path_equals_the_direct_sum():
-    """On a uniform grid the random road is one chirp z-transform; it must equal Σ a_k cos(...) to rounding."""
+    """On a uniform grid the random road is harmonic_sum's; it must equal Σ a_k cos(...) to rounding."""
     from qcsim.rig.roads import _fade
 
     road = RandomRoad(rms_m=1e-3, seed=5)
