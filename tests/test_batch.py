@@ -193,15 +193,22 @@ class _ThreadRecorder:
         return ()
 
 
-def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit():
+def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(monkeypatch):
     """Where the block path cannot serve (a valve lag here), the loop steps each period while a
     second thread does the tick's work (its row, checks and commands: MujocoRigs.step_ahead); on the
-    default rig a controller that reads the acceleration takes the block path, its periods stepped
-    before their ticks are worked, in the caller's thread. The work runs where it should (all but the
-    last tick, which has no period after it, in the second thread), and every run equals the same run
-    done in turn, bit for bit: a user's controller (which reads the acceleration, sampled first) on
-    both rigs, Method B through a valve lag, Method A with sensor noise; one rig at a time and as a batch."""
+    default rig a controller that reads the acceleration takes the overlapped block path (with a
+    core to spare, as here: qcsim.sim.overlap), the ticks of each call of two periods worked in the
+    second thread while the next call steps. The work runs where it should (with a valve lag all
+    but the last tick, which has no period after it, in the second thread; overlapped, all but the
+    last call's two ticks and the last tick), and every run equals the same run done in turn, bit
+    for bit: a user's controller (which reads the acceleration, sampled first) on both rigs, Method B
+    through a valve lag, Method A with sensor noise; one rig at a time and as a batch."""
     import threading
+
+    from qcsim.sim import overlap
+
+    monkeypatch.setattr(overlap, "second_thread_wanted", lambda: True)
+    monkeypatch.setattr(overlap.CoreWatch, "keeps_core", lambda self: True)
 
     import qcsim
     from qcsim.rig import simulators
@@ -220,7 +227,8 @@ def test_the_loop_computes_each_tick_while_the_physics_steps_and_changes_no_bit(
     assert set(_ThreadRecorder.threads) == {"MainThread"}
     here = threading.current_thread().name
     single = []
-    for config, threads in zip(configs, ([here] * 101, None, None, ["qcsim-control"] * 100 + [here]), strict=True):
+    for config, threads in zip(configs, (["qcsim-control"] * 98 + [here] * 3, None, None,
+                                         ["qcsim-control"] * 100 + [here]), strict=True):
         _ThreadRecorder.threads = []
         single.append(run(config))
         if threads is not None:

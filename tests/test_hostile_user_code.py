@@ -310,9 +310,9 @@ def test_a_keyboard_interrupt_from_a_controller_is_ctrl_c(work):
 
 
 def test_the_control_thread_hands_back_every_exception():
-    from qcsim.sim.simulation import _ControlThread
+    from qcsim.sim.control_thread import ControlThread
 
-    thread = _ControlThread()
+    thread = ControlThread()
     for error in (SystemExit(5), GeneratorExit(), ValueError("x")):
         def job(error=error):
             raise error
@@ -327,13 +327,13 @@ def test_the_control_thread_hands_back_every_exception():
 
 
 def test_close_stops_a_job_that_never_returns_and_does_not_wait_for_it():
-    from qcsim.sim.simulation import _ControlThread
+    from qcsim.sim.control_thread import ControlThread
 
     def endless():
         while True:
             pass
 
-    thread = _ControlThread()
+    thread = ControlThread()
     thread.start(endless)
     closer = threading.Thread(target=thread.close)  # as the loop's cleanup does after Ctrl-C
     closer.start()

@@ -1,6 +1,11 @@
 """The loop's block path (MujocoRigs.block, run_loop): m control periods per rollout call after the
-ticks whose states the call before gave, bit for bit the loop done tick by tick."""
+ticks whose states the call before gave, bit for bit the loop done tick by tick. Every test here
+runs on each of its paths (the `path` fixture): serial; overlapped (qcsim.sim.overlap: the ticks
+worked in the control thread while the next call steps); and overlapped until the watch finds the
+cores busy after three calls of two periods (the serial path then takes over mid-way through one of
+its own calls of four: two periods first)."""
 
+import math
 import threading
 
 import numpy as np
@@ -10,6 +15,23 @@ from qcsim.rig import simulators
 from qcsim.rig.model import build_model
 from qcsim.sim.batch import run, run_batch, run_configs
 from qcsim.sim.config import build_config
+
+PATHS = ("serial", "overlapped", "switched after 3 calls")
+
+
+@pytest.fixture(autouse=True, params=PATHS)
+def path(request, monkeypatch):
+    from qcsim.sim import overlap
+
+    monkeypatch.setattr(overlap, "_serial_until", [0.0])
+    monkeypatch.setattr(overlap, "second_thread_wanted", lambda: request.param != "serial")
+    if request.param == "overlapped":
+        monkeypatch.setattr(overlap.CoreWatch, "keeps_core", lambda self: True)
+    elif request.param != "serial":  # every window found busy: the loop leaves the overlap at its first
+        monkeypatch.setattr(overlap, "WINDOW_CALLS", int(request.param.split()[2]))
+        monkeypatch.setattr(overlap, "MIN_CORE_SHARE", math.inf)
+    return request.param
+
 
 NOISE = {"acc_m_per_s2": 0.05, "vel_m_per_s": 1e-3, "pos_m": 1e-4, "force_N": 0.5, "seed": 3}
 
@@ -100,13 +122,17 @@ class _Noting:
         return ()
 
 
-def test_a_users_controller_runs_on_the_block_path_in_the_callers_thread():
+def test_a_users_controller_runs_where_its_path_puts_it(path):
+    """Serial: every tick in the caller's thread. Overlapped (calls of two periods): beside call k
+    the control thread works the ticks call k − 1 gave, so all but the last call's two ticks and
+    the last tick there; switched after w calls: the ticks of the first w calls there, the rest here."""
     import qcsim
 
     config = qcsim.config({"run": {"duration_s": 1.0, "transient_s": 0.5}}, controller=_Noting)
     _Noting.threads = []
     result = run(config)
-    assert _Noting.threads == [threading.current_thread().name] * 101  # every tick, the last too
+    there = {"serial": 0, "overlapped": 99}[path] if "switched" not in path else 2 * int(path.split()[2]) - 1
+    assert _Noting.threads == ["qcsim-control"] * there + [threading.current_thread().name] * (101 - there)
     _same(result, _in_turn([config])[0])
 
 

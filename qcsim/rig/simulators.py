@@ -221,10 +221,30 @@ class MujocoRigs:
                 return m
         return 0
 
-    def start_blocks(self, divergence_limit_m: float = np.inf) -> None:
-        """Run the periods in blocks (`block`, `step_block`); after reset, before the first block.
-        divergence_limit_m: the loop's displacement limit (`quiet_block`)."""
-        m, n = self.block, self.n
+    def overlap_block(self, needs_acceleration: bool) -> int:
+        """Control periods per rollout call when the ticks' work runs in a second thread while the
+        physics steps (run_loop's overlapped block path), 0 where it does not apply: where `block`
+        is 0, and where MuJoCo's own rollout threads use the cores (nthread > 0).
+
+        A call stepping periods b … b + m − 1 needs the commands of ticks up to b + m − 1 − l. While
+        it runs, the other thread works the m ticks the call before gave: b − m + 1 … b, or, for a
+        controller that reads the acceleration (each tick's is its period's first step's sensor),
+        b − m … b − 1. Neither may be a tick the call needs: 2m ≤ l + 1, or 2m ≤ l. A divisor of
+        ROAD_BLOCK_PERIODS, as `block`; 2 for the default rig (l = 4)."""
+        if not self._block or self.nthread != 0:
+            return 0
+        lag = self.delay.periods
+        for m in range(lag // 2 if needs_acceleration else (lag + 1) // 2, 0, -1):
+            if ROAD_BLOCK_PERIODS % m == 0:
+                return m
+        return 0
+
+    def start_blocks(self, divergence_limit_m: float = np.inf, overlap: int = 0) -> None:
+        """Run the periods in blocks (`step_block`); after reset, before the first block.
+        divergence_limit_m: the loop's displacement limit (`quiet_block`). overlap: 0 for `block`
+        periods a call, else `overlap_block`'s: then two sets of a call's arrays take turns, so that
+        the other thread reads the states a call gave and prepares the next call while one runs."""
+        m, n = overlap or self.block, self.n
         # quiet_block: the states' z1, z2, w' within the limit and ż1, ż2 finite; the rows' z1 − z2
         # and (k2'/k2)(z2 − w') then finite too where 2·limit·max(1, |k2'/k2|) is; the road finite
         limit = float(divergence_limit_m)
@@ -234,12 +254,23 @@ class MujocoRigs:
         self._road_finite_until = self.ticks + 1 if finite.all() else int(np.argmin(finite))
         # period p's pneumatic force: tick p − l's command, clipped as it is entered (0 before l)
         self._applied = np.zeros((n, self.ticks + 1 + self.delay.periods))
-        # the outputs of one call: the loop has read the block's states before it steps the next
-        self._buffers = (np.empty((n, m * self.steps, self._nstate)),
-                         np.empty((n, m * self.steps, self._out_sensor.shape[2])))
-        self._block_control = np.zeros((n, m * self.steps, self._control.shape[2]))
-        self._block_views = self._views(self._block_control, *self._buffers, m)
+        self._call_arrays(m, 2 if overlap else 1)
         self._warned_from = None  # one rig on its own data: the first tick its warning shows at, and the text
+
+    def end_overlap(self) -> None:
+        """From here on `block` periods a call, in turn (the loop leaves the overlapped path)."""
+        self._call_arrays(self.block, 1)
+
+    def _call_arrays(self, m: int, sets: int) -> None:
+        """`sets` sets of a call's arrays for m periods, taking turns: its controls, its outputs, and
+        step_block's views of them."""
+        n, steps = self.n, self.steps
+        self._call_periods, self._calls, self._turn = m, [], 0
+        for _ in range(sets):
+            control = np.zeros((n, m * steps, self._control.shape[2]))
+            out_state = np.empty((n, m * steps, self._nstate))
+            out_sensor = np.empty((n, m * steps, self._out_sensor.shape[2]))
+            self._calls.append((control, out_state, out_sensor, self._views(control, out_state, out_sensor, m)))
 
     def enter(self, tick: int, u_command_N) -> None:
         """The commands (N,) of `tick` (block path): the delay line's push, applied l periods on."""
@@ -265,23 +296,41 @@ class MujocoRigs:
         """Step periods [first, first + count) from this tick's state in one rollout call (block
         path; the forces of `forces`). Returns the states (N, count, state) at ticks first + 1 …
         first + count and the body acceleration (N, count) at ticks first … first + count − 1 (the
-        rollout's sensors at each period's first step): advance()'s values, bit for bit."""
+        rollout's sensors at each period's first step): advance()'s values, bit for bit.
+        `prepare_block`, `run_block` and `accelerations` in turn."""
+        states, sensor = self.run_block(self.prepare_block(first, count))
+        return states, self.accelerations(sensor)
+
+    def prepare_block(self, first: int, count: int) -> tuple:
+        """The call that steps periods [first, first + count), for `run_block`: its controls set
+        (the road's vibrator force at every step, each period's pneumatic force held over its
+        steps). It reads the forces of those periods only: with the overlapped block path, the other
+        thread prepares a call while this one runs the call before."""
         steps, n = self.steps, self.n
         offset = first % ROAD_BLOCK_PERIODS
         if offset == 0:  # the next road block, as _step
             self._fill_road_block(first)
-        if count == self.block:
-            control, (out_state, out_sensor) = self._block_control, self._buffers
-            vibrator, pneumatic, states, sensor = self._block_views
+        if count == self._call_periods:
+            call = self._calls[self._turn]
+            self._turn = (self._turn + 1) % len(self._calls)
         else:  # a shorter last block: C-contiguous arrays of its size (rollout without checks needs them)
-            control = np.zeros((n, count * steps, self._block_control.shape[2]))
+            control = np.zeros((n, count * steps, self._control.shape[2]))
             out_state = np.empty((n, count * steps, self._nstate))
-            out_sensor = np.empty((n, count * steps, self._buffers[1].shape[2]))
-            vibrator, pneumatic, states, sensor = self._views(control, out_state, out_sensor, count)
+            out_sensor = np.empty((n, count * steps, self._out_sensor.shape[2]))
+            call = (control, out_state, out_sensor, self._views(control, out_state, out_sensor, count))
+        vibrator, pneumatic = call[3][:2]
         vibrator[...] = self._forces[:, offset * steps:(offset + count) * steps]
         pneumatic[...] = self.forces(first, count)[:, :, None]  # each period's force held over its steps
+        return first, count, call
+
+    def run_block(self, call: tuple):
+        """Step a call `prepare_block` gave, from this tick's state. Returns the states (N, count,
+        state) at ticks first + 1 … first + count and the raw sensors (N, count) of S1 at ticks first
+        … first + count − 1 (`accelerations` makes them the body's): views of the call's arrays,
+        which stay as they are until a call after the next (overlapped) or the next call."""
+        first, count, (control, out_state, out_sensor, (_, _, states, sensor)) = call
         start = self.state
-        self._roller.rollout(self.models, self.datas, start, control, nstep=count * steps,
+        self._roller.rollout(self.models, self.datas, start, control, nstep=count * self.steps,
                              state=out_state, sensordata=out_sensor, skip_checks=True)
         if self.n == 1 and self.nthread == 0 and self._warned_from is None and self._warning() is not None:
             self._warned_from = (self._first_warned(first, count, start, control), self._warning())
@@ -289,7 +338,11 @@ class MujocoRigs:
             self._keep_traced(out_sensor, first, count)
         self.state = out_state[:, -1].copy()
         self.tick = first + count
-        return states, sensor - self._gravity[:, None]
+        return states, sensor
+
+    def accelerations(self, sensor) -> np.ndarray:
+        """The body acceleration z̈1 (N, m) from the accelerometer S1's readings (gravity removed)."""
+        return sensor - self._gravity[:, None]
 
     def _views(self, control, out_state, out_sensor, count: int):
         """step_block's views of a call's arrays for `count` periods: the vibrator's control column,
@@ -308,7 +361,7 @@ class MujocoRigs:
         state = start
         for j in range(count):
             out_state = np.empty((1, steps, self._nstate))
-            out_sensor = np.empty((1, steps, self._buffers[1].shape[2]))
+            out_sensor = np.empty((1, steps, self._out_sensor.shape[2]))
             self._roller.rollout(self.models, self.datas, state,
                                  np.ascontiguousarray(control[:, j * steps:(j + 1) * steps]), nstep=steps,
                                  state=out_state, sensordata=out_sensor, skip_checks=True)

@@ -11,17 +11,17 @@ time it happened and why; the others go on.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import numbers
-import threading
 
 import numpy as np
 
 from qcsim.controllers.base import measurement_of
 from qcsim.errors import QcsimInputError, require_finite, require_seed
 from qcsim.sim.plugins import check_interface, describe_exception, one_line
+from qcsim.sim import overlap as overlap_mod
+from qcsim.sim.control_thread import ControlThread
 from qcsim.rig.simulators import COL, PLANT_COLUMNS, ROAD_BLOCK_PERIODS
 
 # A displacement beyond this (m) or a non-finite signal means the run has diverged: the rig's
@@ -308,92 +308,6 @@ def divergence(sample, engine, bounds: np.ndarray = _BOUNDS) -> dict[int, str]:
             for k in np.flatnonzero(~(healthy & np.array([e is None for e in engine])))}
 
 
-class _ControlThread:
-    """A second thread that does a tick's work (its row, checks and commands) while this one steps
-    the period's physics.
-
-    MuJoCo's rollout releases Python's lock, so with the pneumatic delay (the period's force was
-    commanded l ticks ago: MujocoRigs.can_step_ahead) physics and control overlap on two cores.
-    The hand-off is two locks used as binary semaphores; the worker wakes while the physics runs,
-    so its wake-up costs the loop little. result() re-raises the job's exception, whatever it is
-    (SystemExit and GeneratorExit too). Waiting for a result is no poll: a signal interrupts the
-    lock's wait (Ctrl-C, SIGTERM as qcsim.cli turns it into KeyboardInterrupt), and close() then
-    does not wait for a job that never returns (a user's controller in an endless loop).
-    """
-
-    def __init__(self):
-        self._go, self._done = threading.Lock(), threading.Lock()
-        self._go.acquire()
-        self._done.acquire()
-        self._job = self._result = self._error = None
-        self._busy = False  # a job started and its result not yet taken
-        self._thread = threading.Thread(target=self._serve, name="qcsim-control", daemon=True)
-        self._thread.start()
-
-    def _serve(self) -> None:
-        try:
-            while True:
-                self._go.acquire()
-                job = self._job  # read once: close() may clear it meanwhile
-                if job is None:
-                    # close() sent any _Abandoned before releasing _go: one not yet raised is
-                    # dropped here, so none can go off after this function, in threading's code.
-                    _raise_in(threading.current_thread(), None)
-                    return
-                try:
-                    self._result = job()
-                except BaseException as e:  # noqa: BLE001 - handed to the loop's thread by result()
-                    self._error = e
-                self._done.release()
-        except _Abandoned:  # close() stopped it between jobs: nobody waits for it
-            return
-
-    def start(self, job) -> None:
-        self._job = job
-        self._busy = True
-        self._go.release()
-
-    def result(self):
-        self._done.acquire()
-        self._busy = False
-        if self._error is not None:
-            error, self._error = self._error, None
-            raise error
-        return self._result
-
-    def close(self) -> None:
-        """End the worker: at once if it is idle (joined). If the loop was interrupted while a job
-        ran, nobody waits for it: an _Abandoned raised in the worker stops the job where Python can
-        (a pure-Python endless loop ends, and no longer competes for Python's lock while the
-        process exits or a session goes on); a job that ignores it finishes, or not, on its own. The
-        worker then ends without a word."""
-        self._job = None
-        if not self._busy:
-            self._go.release()
-            self._thread.join()
-            return
-        _raise_in(self._thread, _Abandoned)  # before the worker can take _go and end (see _serve)
-        # A RuntimeError: not yet taken for the job, it is there already.
-        with contextlib.suppress(RuntimeError):
-            self._go.release()  # the worker takes it after its job, sees no job and ends
-
-
-class _Abandoned(BaseException):
-    """Raised in a control thread nobody waits for any more (_ControlThread.close)."""
-
-
-def _raise_in(thread: threading.Thread, error) -> None:
-    """Have `thread` raise `error` at its next Python instruction, or drop one pending (None):
-    CPython's asynchronous exceptions; elsewhere nothing."""
-    try:
-        import ctypes
-
-        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident),
-                                                   None if error is None else ctypes.py_object(error))
-    except (ImportError, AttributeError):
-        pass
-
-
 def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
              divergence_limit_m: float = DIVERGENCE_LIMIT_M) -> dict:
     """The closed loop, for one rig or N: sample → controller → plant.advance(Δt), every Δt.
@@ -531,11 +445,30 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
         quiet_possible = sums is None and hasattr(controller, "command_block") and not noise.rigs.size
         deferred: list[int] = []  # [first, end) of the ticks whose rows quiet_job left to complete_rows
         times_s = [i * dt for i in range(ticks + 1)] if block and quiet_possible else None
-        if block and controller.needs_acceleration:  # m periods per call, then the m ticks they start
-            plant.start_blocks(divergence_limit_m)  # from: each tick's acceleration is its period's first step's sensor
-            b, none = 0, np.empty((n, 0))
+        # With a core to spare, each call's ticks are worked in a second thread while the next call
+        # steps (qcsim.sim.overlap; shorter calls, so that a call need not wait for their commands).
+        could = plant.overlap_block(controller.needs_acceleration) if block else 0
+        overlap = could if could and overlap_mod.second_thread_wanted() else 0
+        if block:
+            plant.start_blocks(divergence_limit_m, overlap)
+        resume = None  # where the serial path takes over from the overlapped one, if it does
+        if overlap:
+            thread = ControlThread()
+            if controller.needs_acceleration:
+                resume = overlap_mod.blocks_after(plant, thread, job, ticks, overlap)
+            else:
+                resume = overlap_mod.blocks_before(plant, thread, job, ticks, overlap, rows, sums is None)
+            if resume is not None:
+                plant.end_overlap()
+        if could:
+            overlap_mod.PATHS_TAKEN["serial" if not overlap else "overlapped" if resume is None
+                                    else "overlapped, then serial"] += 1
+        if block and controller.needs_acceleration and (resume is not None or not overlap):
+            # m periods per call, then the m ticks they start from: each tick's acceleration is its
+            # period's first step's sensor
+            b, none = resume or 0, np.empty((n, 0))
             while True:
-                start, count = plant.state, min(block, ticks - b)
+                start, count = plant.state, min(block - b % block, ticks - b)
                 if count:
                     stepped, accs = plant.step_block(b, count)
                     states = np.concatenate([start[:, None], stepped[:, :-1]], axis=1)
@@ -544,11 +477,12 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                 if not job(b, states, none, accs) or not count:
                     break
                 b += count
-        elif block:  # m periods per rollout call, after the ticks whose states the call before gave
-            plant.start_blocks(divergence_limit_m)
-            b, t0, states, accs = 0, 0, plant.state[:, None], np.empty((n, 0))
+        elif block and (resume is not None or not overlap):
+            # m periods per rollout call, after the ticks whose states the call before gave
+            t0, states, accs = resume or (0, plant.state[:, None], np.empty((n, 0)))
+            b = t0 + accs.shape[1]  # the last of those ticks
             while True:
-                count = min(block, ticks - b)
+                count = min(block - b % block, ticks - b)  # a call never straddles a road block
                 if not job(t0, states, accs) or not count:
                     break
                 next_states, next_accs = plant.step_block(b, count)
@@ -561,7 +495,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                 t0, states, accs = b + 1, next_states, next_accs[:, 1:]
                 b += count
         complete_rows()
-        thread = _ControlThread() if plant.can_step_ahead and ticks > 0 and not block else None
+        if not block:
+            thread = ControlThread() if plant.can_step_ahead and ticks > 0 else None
         for i in range(first, ticks + 1 if alive.any() and not block else 0):
             overlap = thread is not None and i < ticks
             # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first;

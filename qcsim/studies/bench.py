@@ -153,7 +153,9 @@ def format_benchmark(r: dict) -> str:
         f"threads: {r['threads']['cores']} cores; BLAS "
         + ", ".join(f"{b['prefix']} {b['threads']}" for b in r["threads"]["blas"])
         + (f" (set by the user: {r['threads']['user_set']})" if r["threads"]["user_set"] else "")
-        + f"; MuJoCo rollout threads {r['threads']['rollout']}",
+        + f"; MuJoCo rollout threads {r['threads']['rollout']}"
+        + ("" if "overlap_paths" not in r["threads"] else "; one-thread runs by path: "
+           + (", ".join(f"{k} {v}" for k, v in sorted(r["threads"]["overlap_paths"].items())) or "none")),
     ]))
 
 

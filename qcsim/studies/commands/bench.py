@@ -52,6 +52,9 @@ def run(args) -> int:
 
     batch_timings = len({1, args.threads}) + 2 * args.batch_repeats - 1  # the runs and their floors
     steps = 3 * args.repeats + 1 + (batch_timings + 2 if args.batch_rigs > 0 else 0)
+    from qcsim.sim.overlap import PATHS_TAKEN
+
+    paths_before = PATHS_TAKEN.copy()
     with tqdm(total=steps, desc="bench", disable=not show_progress(), leave=False) as bar:
         result = run_benchmark(duration_s=args.duration, repeats=args.repeats, progress=bar)
         if args.batch_rigs > 0:
@@ -74,7 +77,9 @@ def run(args) -> int:
     from qcsim.sim.threads import thread_counts
 
     result["threads"] = {**thread_counts(), "rollout": {"single_run": "the calling thread (nthread 0)",
-                                                        "batch_and_vector_env": args.threads}}
+                                                        "batch_and_vector_env": args.threads},
+                         # the paths of the runs the overlapped path could serve (qcsim.sim.overlap)
+                         "overlap_paths": dict(PATHS_TAKEN - paths_before)}
     if args.json:  # the data itself, not a report: -q does not hide it
         print(json.dumps(result, indent=2))
     else:

@@ -1,0 +1,94 @@
+"""The loop's second thread: it does a tick's work (or a block's) while the loop's own thread
+steps MuJoCo, whose rollout releases Python's lock (qcsim.sim.simulation.run_loop,
+qcsim.sim.overlap)."""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+
+
+class ControlThread:
+    """A second thread that does a tick's work (its row, checks and commands) while this one steps
+    the period's physics, or a block's ticks while this one steps the next call (qcsim.sim.overlap).
+
+    MuJoCo's rollout releases Python's lock, so with the pneumatic delay (the period's force was
+    commanded l ticks ago: MujocoRigs.can_step_ahead) physics and control overlap on two cores.
+    The hand-off is two locks used as binary semaphores; the worker wakes while the physics runs,
+    so its wake-up costs the loop little. result() re-raises the job's exception, whatever it is
+    (SystemExit and GeneratorExit too). Waiting for a result is no poll: a signal interrupts the
+    lock's wait (Ctrl-C, SIGTERM as qcsim.cli turns it into KeyboardInterrupt), and close() then
+    does not wait for a job that never returns (a user's controller in an endless loop).
+    """
+
+    def __init__(self):
+        self._go, self._done = threading.Lock(), threading.Lock()
+        self._go.acquire()
+        self._done.acquire()
+        self._job = self._result = self._error = None
+        self._busy = False  # a job started and its result not yet taken
+        self._thread = threading.Thread(target=self._serve, name="qcsim-control", daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        try:
+            while True:
+                self._go.acquire()
+                job = self._job  # read once: close() may clear it meanwhile
+                if job is None:
+                    # close() sent any _Abandoned before releasing _go: one not yet raised is
+                    # dropped here, so none can go off after this function, in threading's code.
+                    _raise_in(threading.current_thread(), None)
+                    return
+                try:
+                    self._result = job()
+                except BaseException as e:  # noqa: BLE001 - handed to the loop's thread by result()
+                    self._error = e
+                self._done.release()
+        except _Abandoned:  # close() stopped it between jobs: nobody waits for it
+            return
+
+    def start(self, job) -> None:
+        self._job = job
+        self._busy = True
+        self._go.release()
+
+    def result(self):
+        self._done.acquire()
+        self._busy = False
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+        return self._result
+
+    def close(self) -> None:
+        """End the worker: at once if it is idle (joined). If the loop was interrupted while a job
+        ran, nobody waits for it: an _Abandoned raised in the worker stops the job where Python can
+        (a pure-Python endless loop ends, and no longer competes for Python's lock while the
+        process exits or a session goes on); a job that ignores it finishes, or not, on its own. The
+        worker then ends without a word."""
+        self._job = None
+        if not self._busy:
+            self._go.release()
+            self._thread.join()
+            return
+        _raise_in(self._thread, _Abandoned)  # before the worker can take _go and end (see _serve)
+        # A RuntimeError: not yet taken for the job, it is there already.
+        with contextlib.suppress(RuntimeError):
+            self._go.release()  # the worker takes it after its job, sees no job and ends
+
+
+class _Abandoned(BaseException):
+    """Raised in a control thread nobody waits for any more (ControlThread.close)."""
+
+
+def _raise_in(thread: threading.Thread, error) -> None:
+    """Have `thread` raise `error` at its next Python instruction, or drop one pending (None):
+    CPython's asynchronous exceptions; elsewhere nothing."""
+    try:
+        import ctypes
+
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident),
+                                                   None if error is None else ctypes.py_object(error))
+    except (ImportError, AttributeError):
+        pass
