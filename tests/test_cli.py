@@ -85,6 +85,10 @@ def test_bench_json(tmp_path):
         assert isinstance(result[key], float), key
     assert result["threads"]["cores"] >= 1 and result["threads"]["blas"]
     assert result["threads"]["rollout"]["batch_and_vector_env"] == 2
+    # the one-thread runs (the passive closed loop, with its recording, and Method A; one repeat each)
+    # by the path they took (qcsim.sim.overlap): which one depends on the machine, not on the bits
+    paths = result["threads"]["overlap_paths"]
+    assert set(paths) <= {"overlapped", "overlapped, then serial", "serial"} and sum(paths.values()) == 3, paths
 
 
 @pytest.mark.slow

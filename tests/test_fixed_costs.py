@@ -86,40 +86,33 @@ class _Clocks:
         self.cpu[self.current] += cpu_s
 
 
-class _Done:
-    """A control thread whose work is done: result() waits `wait_s` on the clocks."""
-
-    def __init__(self, clocks, wait_s):
-        self.clocks, self.wait_s = clocks, wait_s
-
-    def result(self):
-        self.clocks.run(self.wait_s, 0.0)
-        return "call"
-
-
-@pytest.mark.parametrize("cpu_share, wait_s, work_cpu_s, pays", [
+@pytest.mark.parametrize("loop_share, wait_s, work_cpu_s, pays", [
     (1.0, 1e-6, 40e-6, True),     # a core to spare: the work hidden behind the physics
     (0.95, 1e-6, 40e-6, True),    # a little of the wall time lost, as on a noisy virtual machine
     (0.84, 1e-6, 40e-6, False),   # the loop's thread kept off its core (measured beside a busy process)
-    (1.0, 50e-6, 40e-6, False),   # the work done late, after the physics: longer waits than the work
-    (1.0, 900e-6, 1e-3, True)])   # a slow controller: long waits, but shorter than its work
-def test_the_core_watch_keeps_the_second_thread_only_where_it_pays(monkeypatch, cpu_share, wait_s, work_cpu_s,
+    (1.0, 50e-6, 40e-6, False),   # the work done late, after the physics: the loop waited, idle
+    (1.0, 720e-6, 1e-3, True)])   # a slow controller: the loop waits, but the control thread is busy
+def test_the_core_watch_keeps_the_second_thread_only_where_it_pays(monkeypatch, loop_share, wait_s, work_cpu_s,
                                                                      pays):
+    """Each call: 300 µs of physics in the loop's thread (at `loop_share` of a core), the control
+    thread's work beside it, then the loop's wait for that work. Judged once a window, whatever
+    the number of runs the window's calls came in; the time between runs does not count."""
     from qcsim.sim import overlap
 
     monkeypatch.setattr(overlap, "_serial_until", [0.0])
     clocks = _Clocks()
     watch = overlap.CoreWatch(wall=lambda: clocks.wall, cpu=lambda: clocks.cpu[clocks.current])
-    thread = _Done(clocks, wait_s)
-    verdicts = []
-    for _ in range(2 * overlap.WINDOW_CALLS):
-        clocks.run(300e-6, 300e-6 * cpu_share)  # the call's physics here
-        clocks.current = "control"  # the work, timed by the other thread's clock
-        watch.timed(lambda: clocks.run(0.0, work_cpu_s))()
-        clocks.current = "loop"
-        assert watch.result(thread) == "call"
-        verdicts.append(watch.keeps_core())
-    window = overlap.WINDOW_CALLS
+    verdicts, window = [], overlap.WINDOW_CALLS
+    for run_calls in (window // 2, window - window // 2, window):  # three runs: two windows
+        with watch.watching():
+            for _ in range(run_calls):
+                clocks.run(300e-6, 300e-6 * loop_share)  # the call's physics here
+                clocks.current = "control"  # the work, timed by the other thread's clock
+                watch.timed(lambda: clocks.run(0.0, work_cpu_s))()
+                clocks.current = "loop"
+                clocks.run(wait_s, 0.0)  # result(): waiting for the work
+                verdicts.append(watch.keeps_core())
+        clocks.run(1.0, 0.0)  # between runs, idle: not counted
     assert all(verdicts[:window - 1]) and all(verdicts[window:2 * window - 1])  # judged once a window
     assert verdicts[window - 1] is verdicts[-1] is pays
     assert overlap.second_thread_wanted() is (pays and threads.available_cores() >= 2)  # a retry waits if not

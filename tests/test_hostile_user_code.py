@@ -518,3 +518,36 @@ def test_reproduce_names_a_users_controller_that_failed_and_exits_1(monkeypatch,
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["qcsim: controller Bad DIVERGED on the sine road at t = 1.500 s: the controller x.py:Bad raised "
                    "RuntimeError: boom"]
+
+
+def test_close_stops_a_job_among_several_rigs_controllers_that_never_return():
+    """The job of a batch's tick calls each rig's controller in turn, each call guarded so that a
+    failure ends only its rig's run; the stop that close() sends must end the whole job, not be
+    taken for the first rig's failure before the second's endless loop starts."""
+    from qcsim.sim.control_thread import ControlThread
+    from qcsim.sim.simulation import PerRigControllers
+
+    class Endless:
+        signal_names = ()
+
+        def reset(self):
+            pass
+
+        def __call__(self, measurement):
+            while True:
+                pass
+
+        def signals(self):
+            return ()
+
+    controllers = PerRigControllers([Endless(), Endless(), Endless()])
+    thread = ControlThread()
+    thread.start(lambda: controllers.command(0.0, np.zeros((3, 6)), np.zeros(3), np.ones(3, dtype=bool)))
+    time.sleep(0.05)  # inside the first rig's controller
+    closer = threading.Thread(target=thread.close)
+    closer.start()
+    closer.join(timeout=10)  # deadlines for a hang, not speeds
+    assert not closer.is_alive()
+    thread._thread.join(timeout=5)
+    assert not thread._thread.is_alive()
+    assert not controllers.errors  # stopped, not failed

@@ -24,6 +24,7 @@ def path(request, monkeypatch):
     from qcsim.sim import overlap
 
     monkeypatch.setattr(overlap, "_serial_until", [0.0])
+    monkeypatch.setattr(overlap, "_watches", threading.local())  # each test's runs on a watch of their own
     monkeypatch.setattr(overlap, "second_thread_wanted", lambda: request.param != "serial")
     if request.param == "overlapped":
         monkeypatch.setattr(overlap.CoreWatch, "keeps_core", lambda self: True)
@@ -357,3 +358,76 @@ def test_blocks_the_quick_check_refuses_give_the_bits_of_the_quiet_path():
         assert "NaN" in got[0].trajectory.diverged_reason and not got[1].trajectory.diverged
         for result, ref in zip(got, reference, strict=True):
             _same(result, ref)
+
+
+class _Overflows:
+    """A user's controller whose np.exp overflows at its 30th tick (tick 29), commanding 0 N."""
+
+    signal_names = ()
+    uses_acceleration = False
+
+    def __init__(self, plant):
+        self.calls = 0
+
+    def reset(self):
+        self.calls = 0
+
+    def __call__(self, measurement):
+        self.calls += 1
+        return min(float(np.exp(1000.0 if self.calls == 30 else 0.0)), 0.0)
+
+    def signals(self):
+        return ()
+
+
+def test_the_callers_numpy_error_settings_hold_on_every_path():
+    """np.errstate is the caller's wherever the ticks are worked (each job runs in a copy of the
+    caller's context): an overflow that the caller made an error ends the run at its tick."""
+    import qcsim
+
+    config = qcsim.config({"run": {"duration_s": 1.0, "transient_s": 0.5}}, controller=_Overflows)
+    with np.errstate(over="raise"):
+        result = run(config)
+    assert result.trajectory.diverged_at_s == 0.29 and "FloatingPointError" in result.trajectory.diverged_reason
+    with np.errstate(over="ignore"):
+        assert not run(config).trajectory.diverged
+
+
+class _Interrupts:
+    """Ctrl-C from inside a user's controller at its 50th tick, then 0.3 s in C code (sleep), where
+    Python cannot stop it."""
+
+    signal_names = ()
+    uses_acceleration = False
+
+    def __init__(self, plant):
+        self.calls = 0
+
+    def reset(self):
+        self.calls = 0
+
+    def __call__(self, measurement):
+        import _thread
+        import time
+
+        self.calls += 1
+        if self.calls == 50:
+            _thread.interrupt_main()
+            time.sleep(0.3)
+        return 0.0
+
+    def signals(self):
+        return ()
+
+
+def test_rigs_reused_after_an_interrupted_run_give_the_runs_bits():
+    """An interrupted run's controller may still be running (in the control thread, in C code):
+    the rigs' next reset waits for it, so it cannot write into the next run."""
+    import qcsim
+
+    interrupted = qcsim.config({"run": {"duration_s": 2.0, "transient_s": 0.5}}, controller=_Interrupts)
+    again = [_config("A", 2.0), _config("B", 2.0, road={"kind": "sine", "amplitude_m": 2e-3})][:1]
+    plant = simulators.MujocoRigs(None, [again[0].make_road()], models=[build_model(again[0].rig)])
+    with pytest.raises(KeyboardInterrupt):
+        run_configs([interrupted], plant)
+    _same(run_configs(again, plant)[0], _in_turn(again)[0])

@@ -40,6 +40,9 @@ def keep_engine_warnings() -> None:
     if mujoco.get_mju_user_warning() is not _keep_warning:
         mujoco.set_mju_user_warning(_keep_warning)
 
+# How long a reset waits for the control thread of an interrupted run that is still busy (s).
+OUTLIVED_WAIT_S = 5.0
+
 # The vibrator force is generated this many control periods at a time (10 s at Δt = 0.01 s), by
 # single runs and batches alike (so both compute the same bits), which bounds its memory.
 ROAD_BLOCK_PERIODS = 1000
@@ -129,6 +132,7 @@ class MujocoRigs:
         self._stepped = False  # step_ahead has stepped this tick's period
         self._trace_ticks = None  # trace_physics: the ticks whose physics steps' S1 is kept
         self._applied = None
+        self._outlived_by = None  # outlived_by: an interrupted run's control thread, still busy
         self._block = self._block_size()
 
     def trace_physics(self, span_s: tuple[float, float]) -> None:
@@ -164,8 +168,22 @@ class MujocoRigs:
     def params(self):
         return self.params_list[0]
 
+    def outlived_by(self, worker) -> None:
+        """A run on these rigs was interrupted while its control thread `worker` was still busy (a
+        user's controller in C code, or ignoring the interruption): it may still write into these
+        rigs' arrays, so the next reset waits for it (OUTLIVED_WAIT_S), and refuses to go on if it
+        has not ended."""
+        self._outlived_by = worker
+
     def reset(self, n_periods: int) -> None:
         """Back to rest at t = 0, for a run of `n_periods` control periods (road forces come per block)."""
+        worker, self._outlived_by = self._outlived_by, None
+        if worker is not None:
+            worker.join(OUTLIVED_WAIT_S)
+            if worker.is_alive():
+                self._outlived_by = worker
+                raise RuntimeError("the rigs' last run was interrupted while its controller was still running, and "
+                                   f"it still is after {OUTLIVED_WAIT_S:g} s: a new run needs new rigs (MujocoRigs)")
         self.ticks, self.tick = n_periods, 0
         self.state = np.empty((self.n, self._nstate))
         for k, m in enumerate(self.models):

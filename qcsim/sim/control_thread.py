@@ -5,6 +5,8 @@ qcsim.sim.overlap)."""
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import functools
 import threading
 
 
@@ -19,6 +21,10 @@ class ControlThread:
     (SystemExit and GeneratorExit too). Waiting for a result is no poll: a signal interrupts the
     lock's wait (Ctrl-C, SIGTERM as qcsim.cli turns it into KeyboardInterrupt), and close() then
     does not wait for a job that never returns (a user's controller in an endless loop).
+
+    Each job runs in a copy of the context of the thread that started it (contextvars): numpy's
+    error settings (np.seterr, np.errstate), decimal's context and the like are the caller's, as
+    they are on the serial path.
     """
 
     def __init__(self):
@@ -49,7 +55,7 @@ class ControlThread:
             return
 
     def start(self, job) -> None:
-        self._job = job
+        self._job = functools.partial(contextvars.copy_context().run, job)
         self._busy = True
         self._go.release()
 
@@ -61,25 +67,30 @@ class ControlThread:
             raise error
         return self._result
 
-    def close(self) -> None:
-        """End the worker: at once if it is idle (joined). If the loop was interrupted while a job
-        ran, nobody waits for it: an _Abandoned raised in the worker stops the job where Python can
-        (a pure-Python endless loop ends, and no longer competes for Python's lock while the
-        process exits or a session goes on); a job that ignores it finishes, or not, on its own. The
-        worker then ends without a word."""
+    def close(self) -> threading.Thread | None:
+        """End the worker: at once if it is idle (joined; returns None). If the loop was interrupted
+        while a job ran, nobody waits for it: an _Abandoned raised in the worker stops the job where
+        Python can (a pure-Python endless loop ends, and no longer competes for Python's lock while
+        the process exits or a session goes on; qcsim's handlers of a user's code pass it on, as
+        they pass on Ctrl-C); a job that ignores it, or sits in C code, finishes, or not, on its own.
+        The worker then ends without a word. Returns that worker's thread: its job may still write
+        into what it was given (MujocoRigs.outlived_by)."""
         self._job = None
         if not self._busy:
             self._go.release()
             self._thread.join()
-            return
+            return None
         _raise_in(self._thread, _Abandoned)  # before the worker can take _go and end (see _serve)
         # A RuntimeError: not yet taken for the job, it is there already.
         with contextlib.suppress(RuntimeError):
             self._go.release()  # the worker takes it after its job, sees no job and ends
+        return self._thread
 
 
-class _Abandoned(BaseException):
-    """Raised in a control thread nobody waits for any more (ControlThread.close)."""
+class _Abandoned(KeyboardInterrupt):
+    """Raised in a control thread nobody waits for any more (ControlThread.close): an interruption,
+    so that every handler that lets Ctrl-C through a user's code (PerRigControllers, the plug-in
+    loaders) lets it through too, and the job stops at once, not at its next rig's controller."""
 
 
 def _raise_in(thread: threading.Thread, error) -> None:

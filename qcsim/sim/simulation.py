@@ -318,7 +318,9 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
     acceleration the m periods are stepped first, then the m ticks they start from, each with its
     period's first-step sensor. Else (valve lag, pole friction), where the plant can step ahead
     (MujocoRigs.can_step_ahead), the tick's work runs in a second thread while the plant steps the
-    period (_ControlThread). Every path gives the same bits (tests/test_per_tick.py).
+    period (qcsim.sim.control_thread.ControlThread); on the block path, with a core to spare, each
+    call's ticks are worked there while the next call steps (qcsim.sim.overlap). Every path gives
+    the same bits (tests/test_per_tick.py).
 
     plant: MujocoRigs or ScipyPlant; controller: an object with reset(), command(t, measured (N, 6),
     w_true (N,), alive (N,)) -> u (N,), signals (N, k), signal_names, needs_acceleration (the
@@ -451,19 +453,20 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
         overlap = could if could and overlap_mod.second_thread_wanted() else 0
         if block:
             plant.start_blocks(divergence_limit_m, overlap)
-        resume = None  # where the serial path takes over from the overlapped one, if it does
+        serial, resume = bool(block), None  # the serial block path runs, from `resume` (None: the start)
         if overlap:
             thread = ControlThread()
             if controller.needs_acceleration:
-                resume = overlap_mod.blocks_after(plant, thread, job, ticks, overlap)
+                switched, resume = overlap_mod.blocks_after(plant, thread, job, ticks, overlap)
             else:
-                resume = overlap_mod.blocks_before(plant, thread, job, ticks, overlap, rows, sums is None)
-            if resume is not None:
+                switched, resume = overlap_mod.blocks_before(plant, thread, job, ticks, overlap, rows, sums is None)
+            serial = resume is not None
+            if serial:
                 plant.end_overlap()
         if could:
-            overlap_mod.PATHS_TAKEN["serial" if not overlap else "overlapped" if resume is None
-                                    else "overlapped, then serial"] += 1
-        if block and controller.needs_acceleration and (resume is not None or not overlap):
+            overlap_mod.PATHS_TAKEN["serial" if not overlap else "overlapped, then serial" if switched
+                                    else "overlapped"] += 1
+        if serial and controller.needs_acceleration:
             # m periods per call, then the m ticks they start from: each tick's acceleration is its
             # period's first step's sensor
             b, none = resume or 0, np.empty((n, 0))
@@ -477,7 +480,7 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
                 if not job(b, states, none, accs) or not count:
                     break
                 b += count
-        elif block and (resume is not None or not overlap):
+        elif serial:
             # m periods per rollout call, after the ticks whose states the call before gave
             t0, states, accs = resume or (0, plant.state[:, None], np.empty((n, 0)))
             b = t0 + accs.shape[1]  # the last of those ticks
@@ -498,13 +501,13 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
         if not block:
             thread = ControlThread() if plant.can_step_ahead and ticks > 0 else None
         for i in range(first, ticks + 1 if alive.any() and not block else 0):
-            overlap = thread is not None and i < ticks
+            beside = thread is not None and i < ticks
             # An acceleration comes from a forward pass on the rollout's MjData: sampled here, first;
             # a sample without one the other thread takes itself.
-            sample = (None if overlap and not controller.needs_acceleration
+            sample = (None if beside and not controller.needs_acceleration
                       else plant.sample(controller.needs_acceleration))
             engine = plant.failures()  # after the sample's forward pass, before this period's rollout
-            if overlap:  # this period's physics here, the tick's work there
+            if beside:  # this period's physics here, the tick's work there
                 # Run within this period (result() below waits for it): this period's values, bound.
                 thread.start(lambda i=i, engine=engine, sample=sample: tick(i, engine, sample))
                 plant.step_ahead()
@@ -519,8 +522,8 @@ def run_loop(plant, controller, *, ticks: int, noise: Noise, sums=None,
             if sums is not None:
                 sums.add(ticks, rows[:, 0], alive)
     finally:
-        if thread is not None:
-            thread.close()
+        if thread is not None and (worker := thread.close()) is not None and hasattr(plant, "outlived_by"):
+            plant.outlived_by(worker)
         plant.close()
     return {"rows": rows, "u_cmd": u_cmd, "extra": extra, "last": last, "diverged_at": diverged_at,
             "reasons": reasons}
