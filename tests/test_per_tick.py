@@ -102,25 +102,38 @@ def test_runs_that_end_within_a_block_end_at_the_tick_of_tick_by_tick():
         assert "MuJoCo warning" in result.trajectory.diverged_reason
 
 
-class _Noting:
-    """Method C in a user's controller that does not read the acceleration, noting its thread."""
+class _UsersPassive:
+    """A user's controller that does not read the acceleration, counting its calls: `at(calls)`
+    commands (0 N)."""
 
     signal_names = ()
     uses_acceleration = False
-    threads: list = []
 
     def __init__(self, plant):
-        pass
+        self.calls = 0
 
     def reset(self):
-        pass
+        self.calls = 0
 
     def __call__(self, measurement):
-        _Noting.threads.append(threading.current_thread().name)
+        self.calls += 1
+        return self.at(self.calls)
+
+    def at(self, calls):
         return 0.0
 
     def signals(self):
         return ()
+
+
+class _Noting(_UsersPassive):
+    """Method C, noting the thread of each call."""
+
+    threads: list = []
+
+    def at(self, calls):
+        _Noting.threads.append(threading.current_thread().name)
+        return 0.0
 
 
 def test_a_users_controller_runs_where_its_path_puts_it(path):
@@ -360,24 +373,11 @@ def test_blocks_the_quick_check_refuses_give_the_bits_of_the_quiet_path():
             _same(result, ref)
 
 
-class _Overflows:
-    """A user's controller whose np.exp overflows at its 30th tick (tick 29), commanding 0 N."""
+class _Overflows(_UsersPassive):
+    """np.exp overflows at the 30th call (tick 29); 0 N throughout."""
 
-    signal_names = ()
-    uses_acceleration = False
-
-    def __init__(self, plant):
-        self.calls = 0
-
-    def reset(self):
-        self.calls = 0
-
-    def __call__(self, measurement):
-        self.calls += 1
-        return min(float(np.exp(1000.0 if self.calls == 30 else 0.0)), 0.0)
-
-    def signals(self):
-        return ()
+    def at(self, calls):
+        return min(float(np.exp(1000.0 if calls == 30 else 0.0)), 0.0)
 
 
 def test_the_callers_numpy_error_settings_hold_on_every_path():
@@ -393,31 +393,18 @@ def test_the_callers_numpy_error_settings_hold_on_every_path():
         assert not run(config).trajectory.diverged
 
 
-class _Interrupts:
-    """Ctrl-C from inside a user's controller at its 50th tick, then 0.3 s in C code (sleep), where
-    Python cannot stop it."""
+class _Interrupts(_UsersPassive):
+    """Ctrl-C from inside the controller at its 50th call, then 0.3 s in C code (sleep), where Python
+    cannot stop it."""
 
-    signal_names = ()
-    uses_acceleration = False
-
-    def __init__(self, plant):
-        self.calls = 0
-
-    def reset(self):
-        self.calls = 0
-
-    def __call__(self, measurement):
+    def at(self, calls):
         import _thread
         import time
 
-        self.calls += 1
-        if self.calls == 50:
+        if calls == 50:
             _thread.interrupt_main()
             time.sleep(0.3)
         return 0.0
-
-    def signals(self):
-        return ()
 
 
 def test_rigs_reused_after_an_interrupted_run_give_the_runs_bits():
@@ -426,7 +413,7 @@ def test_rigs_reused_after_an_interrupted_run_give_the_runs_bits():
     import qcsim
 
     interrupted = qcsim.config({"run": {"duration_s": 2.0, "transient_s": 0.5}}, controller=_Interrupts)
-    again = [_config("A", 2.0), _config("B", 2.0, road={"kind": "sine", "amplitude_m": 2e-3})][:1]
+    again = [_config("A", 2.0)]
     plant = simulators.MujocoRigs(None, [again[0].make_road()], models=[build_model(again[0].rig)])
     with pytest.raises(KeyboardInterrupt):
         run_configs([interrupted], plant)

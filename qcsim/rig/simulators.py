@@ -280,15 +280,17 @@ class MujocoRigs:
         self._call_arrays(self.block, 1)
 
     def _call_arrays(self, m: int, sets: int) -> None:
-        """`sets` sets of a call's arrays for m periods, taking turns: its controls, its outputs, and
-        step_block's views of them."""
+        """`sets` sets of a call's arrays for m periods (`_new_call`), taking turns."""
+        self._call_periods, self._calls, self._turn = m, [self._new_call(m) for _ in range(sets)], 0
+
+    def _new_call(self, m: int) -> tuple:
+        """A call's arrays for m periods, C-contiguous (rollout without checks needs them): its
+        controls, its outputs, and step_block's views of them."""
         n, steps = self.n, self.steps
-        self._call_periods, self._calls, self._turn = m, [], 0
-        for _ in range(sets):
-            control = np.zeros((n, m * steps, self._control.shape[2]))
-            out_state = np.empty((n, m * steps, self._nstate))
-            out_sensor = np.empty((n, m * steps, self._out_sensor.shape[2]))
-            self._calls.append((control, out_state, out_sensor, self._views(control, out_state, out_sensor, m)))
+        control = np.zeros((n, m * steps, self._control.shape[2]))
+        out_state = np.empty((n, m * steps, self._nstate))
+        out_sensor = np.empty((n, m * steps, self._out_sensor.shape[2]))
+        return control, out_state, out_sensor, self._views(control, out_state, out_sensor, m)
 
     def enter(self, tick: int, u_command_N) -> None:
         """The commands (N,) of `tick` (block path): the delay line's push, applied l periods on."""
@@ -324,18 +326,15 @@ class MujocoRigs:
         (the road's vibrator force at every step, each period's pneumatic force held over its
         steps). It reads the forces of those periods only: with the overlapped block path, the other
         thread prepares a call while this one runs the call before."""
-        steps, n = self.steps, self.n
+        steps = self.steps
         offset = first % ROAD_BLOCK_PERIODS
         if offset == 0:  # the next road block, as _step
             self._fill_road_block(first)
         if count == self._call_periods:
             call = self._calls[self._turn]
             self._turn = (self._turn + 1) % len(self._calls)
-        else:  # a shorter last block: C-contiguous arrays of its size (rollout without checks needs them)
-            control = np.zeros((n, count * steps, self._control.shape[2]))
-            out_state = np.empty((n, count * steps, self._nstate))
-            out_sensor = np.empty((n, count * steps, self._out_sensor.shape[2]))
-            call = (control, out_state, out_sensor, self._views(control, out_state, out_sensor, count))
+        else:  # a shorter call (the last, or the serial path's first after the overlapped one's)
+            call = self._new_call(count)
         vibrator, pneumatic = call[3][:2]
         vibrator[...] = self._forces[:, offset * steps:(offset + count) * steps]
         pneumatic[...] = self.forces(first, count)[:, :, None]  # each period's force held over its steps
