@@ -115,10 +115,11 @@ def test_the_core_watch_keeps_the_second_thread_only_where_it_pays(monkeypatch, 
         clocks.run(1.0, 0.0)  # between runs, idle: not counted
     assert all(verdicts[:window - 1]) and all(verdicts[window:2 * window - 1])  # judged once a window
     assert verdicts[window - 1] is verdicts[-1] is pays
-    assert overlap.second_thread_wanted() is (pays and threads.available_cores() >= 2)  # a retry waits if not
+    possible = overlap._THREAD_CLOCK and threads.available_cores() >= 2
+    assert overlap.second_thread_wanted() is (pays and possible)  # a retry waits if not
     if not pays:
         monkeypatch.setattr(overlap, "_serial_until", [0.0])  # RETRY_AFTER_S later
-        assert overlap.second_thread_wanted() is (threads.available_cores() >= 2)
+        assert overlap.second_thread_wanted() is possible
 
 
 def test_cached_design_is_bit_identical_read_only_and_keyed_by_value():

@@ -116,7 +116,7 @@ class CoreWatch:
         return paying
 
 
-def blocks_before(plant, thread, job, ticks: int, block: int, rows, keep_rows: bool):
+def blocks_before(plant, thread, job, ticks: int, block: int, rows, keep_rows: bool) -> tuple[bool, tuple | None]:
     """The overlapped block path for a controller that does not read the acceleration: beside the
     call of periods b … b + m − 1, the control thread writes the call before's accelerations into
     the rows, works the ticks that call gave (b − m + 1 … b: job), then prepares the next call.
@@ -160,7 +160,7 @@ def blocks_before(plant, thread, job, ticks: int, block: int, rows, keep_rows: b
     return False, None
 
 
-def blocks_after(plant, thread, job, ticks: int, block: int) -> int | None:
+def blocks_after(plant, thread, job, ticks: int, block: int) -> tuple[bool, int | None]:
     """`blocks_before` for a controller that reads the acceleration (each tick's is its period's
     first step's sensor): beside the call of periods b … b + m − 1, the control thread works the
     ticks of the call before (b − m … b − 1: job, with their accelerations), then prepares the next
