@@ -163,3 +163,30 @@ def test_random_road_fft_path_equals_the_direct_sum():
         np.testing.assert_allclose(road(t)[some], direct, rtol=0, atol=1e-12 * np.max(np.abs(direct)))
     irregular = np.sort(np.random.default_rng(0).uniform(0, 10, 500))
     assert road._on_fft_grid(irregular) is None
+
+
+def test_random_road_fft_path_only_on_the_grid_it_sums():
+    """harmonic_sum gives the road at t0 + jP/m: a grid that is that one to a few ulps takes it, however
+    late and fine (a 1e-5 s step 3000 s in: the whole-number test on P/step was once absolute and sent
+    it to the direct sum, ~100× slower); a grid wobbling by 5e-10 of its step, or with a step 2e-12
+    off P/m, gets the direct sum's values, bit for bit (the FFT path would have moved them by ~1e-9
+    of the RMS, silently). Tolerance of the late grid: the direct sum's own rounding of 2πft at
+    t = 3000 s, ~1e-11 of the peak."""
+    from qcsim.rig.roads import _fade
+
+    road = RandomRoad(rms_m=1e-3, seed=5)
+
+    def direct(t):
+        return road._multisine(t) * _fade(t, road.fade_in_s)
+
+    late = (np.arange(3000 * 10 ** 5, 3000 * 10 ** 5 + 200_000) + 0.5) * 1e-5
+    assert road._on_fft_grid(late) is not None
+    some = np.arange(0, len(late), 997)
+    np.testing.assert_allclose(road(late)[some], direct(late[some]), rtol=0, atol=1e-10 * road.rms_m)
+    t = (np.arange(4000) + 0.5) * 5e-4
+    wobbling = t + np.random.default_rng(1).uniform(-1, 1, len(t)) * 5e-4 * 5e-10
+    for near in (wobbling, t * (1 + 2e-12)):
+        assert road._on_fft_grid(near) is None
+        np.testing.assert_array_equal(road(near), direct(near))
+    for bad in (np.where(np.arange(len(t)) == 99, np.nan, t), np.full(len(t), 1.0), t[::-1], t * 1e-320):
+        assert road._on_fft_grid(bad) is None

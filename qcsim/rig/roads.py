@@ -168,6 +168,9 @@ class SineRoad(_Faded):
 # a point's value never depends on how many points follow it (a 15 s run's road is a 25 s run's,
 # bit for bit); a default road block (1000 periods of 20 steps) is one chunk.
 CHUNK_POINTS = 20_000
+# RandomRoad's FFT path: how far (ulps of the grid's largest time) a time may sit from t0 + jP/m. The
+# rig's grids, (j + ½)h and jΔt, are within 2: each side of the comparison rounds once or twice.
+GRID_ULPS = 4
 # Its chunk plans are kept for up to this many points (components + chunk): at the default 21 000,
 # about 1 MB a plan; eight plans at the limit, 34 MB.
 PLAN_CACHE_POINTS = 1 << 17
@@ -274,7 +277,7 @@ class RandomRoad(_Multisine):
         return (fast if fast is not None else self._multisine(t)) * _fade(t, self.fade_in_s)
 
     def _on_fft_grid(self, t):
-        """The same sum by harmonic_sum when t is a uniform grid whose step divides the period.
+        """The same sum by harmonic_sum when t is the grid t_j = t0 + jP/m for a whole m, to its rounding.
 
         The components are the harmonics k/P of the period P, so on t_j = t0 + jΔt with P = MΔt
         w_j = Re Σ_k c_k e^{2πi kj/M}, c_k = a_k e^{i(2π k t0/P + φ_k)}: exact to rounding
@@ -282,13 +285,19 @@ class RandomRoad(_Multisine):
         """
         if t.ndim != 1 or len(t) < 64:
             return None
-        step = (t[-1] - t[0]) / (len(t) - 1)
-        m = self.period_s / step if step > 0 else 0.0
-        if step <= 0 or abs(m - round(m)) > 1e-6 or not np.allclose(np.diff(t), step, rtol=1e-9, atol=1e-12):
+        step = float((t[-1] - t[0]) / (len(t) - 1))  # a Python float: no overflow warnings below
+        if not 0 < step < math.inf:
             return None
-        m = int(round(m))
-        if m >= 2 ** 53:  # a step of 1e-14 s at the default period: beyond exact integer phases
+        per_period = self.period_s / step
+        if not 0.5 <= per_period < 2 ** 53:  # 2⁵³: a step of 1e-14 s at the default period, beyond exact integer phases
             return None
+        m = round(per_period)
+        # The sum below is the road at t0 + jP/m: t must be that grid to its own rounding (a few ulps
+        # of its largest time), or the direct sum answers. A grid merely close to uniform, or a step
+        # slightly off P/m, would move every value by up to 2πf·|Δt| without a word.
+        grid = t[0] + np.arange(len(t)) * (self.period_s / m)
+        if not np.max(np.abs(t - grid)) <= GRID_ULPS * np.finfo(float).eps * max(abs(t[0]), abs(t[-1])):
+            return None  # (NaN anywhere fails this too)
         k = np.arange(1, len(self._freqs) + 1)
         coeffs = np.zeros(len(k) + 1, dtype=complex)  # c_0 = 0: the road has no mean
         coeffs[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
