@@ -76,7 +76,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from qcsim.errors import QcsimInputError, one_line, require_finite, require_seed
 from qcsim.rig.equations import cost_integrand
-from qcsim.rig.model import build_model
+from qcsim.rig.model import build_models
 from qcsim.rig.simulators import COL, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.batch import check_batchable
 from qcsim.sim.config import RunConfig, config_from
@@ -126,7 +126,7 @@ class _Rigs:
         weights = [c.control.weights for c in configs]
         self.weights = dataclasses.replace(weights[0], **{f.name: np.array([getattr(w, f.name) for w in weights])
                                                           for f in dataclasses.fields(weights[0])})
-        self.settings_models = self.models = [build_model(c.rig) for c in configs]
+        self.settings_models = self.models = build_models([c.rig for c in configs])
         self.plant = None
         self.running = False  # an episode is under way: step() may be called
 
@@ -134,7 +134,7 @@ class _Rigs:
         """A new episode on `roads`; rigs: each rig's RigParameters this episode (None: the settings')."""
         if self.plant is not None:
             self.plant.close()
-        self.models = self.settings_models if rigs is None else [build_model(r) for r in rigs]
+        self.models = self.settings_models if rigs is None else build_models(rigs)
         self.plant = MujocoRigs(None, roads, nthread=self.nthread, models=self.models)
         self.plant.reset(self.ticks)
         self.noise = Noise([c.noise for c in self.configs], min(ROAD_BLOCK_PERIODS, self.ticks + 1))  # as run_configs

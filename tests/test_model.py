@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from qcsim.rig.equations import suspension_force
-from qcsim.rig.model import MODEL_DIR, build_model, read_parameters, spring_preloads_m
+from qcsim.rig.model import MODEL_DIR, build_model, build_models, read_parameters, spring_preloads_m
 from qcsim.rig.params import RigParameters
 from qcsim.rig.simulators import MujocoPlant
 from qcsim.rig.roads import SineRoad
@@ -114,3 +114,25 @@ def test_a_parsed_rig_file_is_reused_until_it_changes(tmp_path):
     stat = xml.stat()
     os.utime(xml, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # a new version even within the clock's tick
     assert rig_geometry(build_model(params, xml_path=xml)).heights_m[0] == 0.8
+
+
+def test_equal_rigs_share_one_compiled_model_and_its_bits():
+    """build_models compiles each distinct rig once (a batch's, a vector environment's): equal rigs
+    share the model, a rig one ulp of m1 away gets its own, and a batch stepping the shared model
+    (run_batch builds its models so) gives each rig the bits of its run alone."""
+    from qcsim.sim.batch import run_batch
+    from qcsim.sim.config import build_config
+
+    p = RigParameters.default()
+    near = p.replace(m1_kg=float(np.nextafter(p.m1_kg, np.inf)))
+    models = build_models([p, near, p.replace()])
+    assert models[0] is models[2] and models[1] is not models[0]
+    assert models[1].body_mass[1] == near.m1_kg != models[0].body_mass[1]
+    configs = [build_config({"run": {"method": method, "duration_s": 0.5, "transient_s": 0.1},
+                             "rig": {"m1_kg": m1}})
+               for method, m1 in (("A", p.m1_kg), ("A", near.m1_kg), ("C", p.m1_kg))]
+    together = run_batch(configs)
+    for config, shared in zip(configs, together, strict=True):
+        alone = run_batch([config])[0].trajectory.columns
+        for name, column in alone.items():
+            np.testing.assert_array_equal(shared.trajectory.columns[name], column, err_msg=name)

@@ -105,6 +105,22 @@ def build_model(params: RigParameters | None = None, *,
         raise QcsimInputError("rig", "these parameters", f"a rig MuJoCo can compile ({e})") from None
 
 
+def build_models(rigs, *, xml_path: str | pathlib.Path = RIG_XML) -> list[mujoco.MjModel]:
+    """build_model for each of `rigs` (RigParameters), each distinct rig (its exact repr: every field
+    to its last bit) compiled once: equal rigs share one MjModel. qcsim never writes to a compiled
+    model, and rollout reads one model for many rigs as it reads one each; a sweep of controllers
+    on one rig, or a vector environment of identical rigs, then compiles the rig once (0.6 ms a
+    compile, against a few µs)."""
+    compiled: dict[str, mujoco.MjModel] = {}
+    models = []
+    for params in rigs:
+        key = repr(params)
+        if key not in compiled:
+            compiled[key] = build_model(params, xml_path=xml_path)
+        models.append(compiled[key])
+    return models
+
+
 def _element(finder, name):
     element = finder(name)
     if element is None:

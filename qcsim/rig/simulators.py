@@ -18,7 +18,7 @@ from mujoco import rollout as mj_rollout
 from qcsim.controllers.delay import DelayLine
 from qcsim.rig import analytic
 from qcsim.errors import QcsimInputError
-from qcsim.rig.model import RIG_XML, build_model, read_parameters
+from qcsim.rig.model import RIG_XML, build_model, build_models, read_parameters
 from qcsim.rig.params import RigParameters
 from qcsim.rig.roads import shareable
 
@@ -94,7 +94,7 @@ class MujocoRigs:
         # step_ahead: step each period while the tick's work is done (`step_ahead()`, where
         # can_step_ahead); False does each tick in turn, the same bits (the tests compare them).
         self._may_step_ahead = bool(step_ahead)
-        self.models = list(models) if models is not None else [build_model(p) for p in params]
+        self.models = list(models) if models is not None else build_models(params)
         self.params_list = [read_parameters(m) for m in self.models]
         self.roads = list(roads)
         self.n = len(self.models)

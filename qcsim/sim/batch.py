@@ -38,7 +38,7 @@ from qcsim.sim.config import RunConfig
 from qcsim.errors import QcsimInputError
 from qcsim.sim.design import cached_pipeline_arrays, plant_description, stability_report
 from qcsim.sim.results import RunResult
-from qcsim.rig.model import build_model, rig_geometry
+from qcsim.rig.model import build_model, build_models, rig_geometry
 from qcsim.rig.simulators import PLANT_COLUMNS, ROAD_BLOCK_PERIODS, MujocoRigs
 from qcsim.sim.threads import single_blas_thread
 from qcsim.sim.simulation import DIVERGENCE_LIMIT_M, Noise, PerRigControllers, Trajectory, run_loop, trajectory_of
@@ -199,7 +199,7 @@ def _run_groups(configs, nthread, stability, record, physics_span_s) -> list[Run
     for members in groups.values():
         group = [configs[k] for k in members]
         plant = MujocoRigs(None, [c.make_road() for c in group], nthread=nthread,
-                           models=[build_model(c.rig) for c in group], open_loop=all(_passive(c) for c in group))
+                           models=build_models([c.rig for c in group]), open_loop=all(_passive(c) for c in group))
         if physics_span_s is not None:
             plant.trace_physics(physics_span_s)
         for k, result in zip(members, run_configs(group, plant, stability=stability, record=record), strict=True):

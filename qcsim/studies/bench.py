@@ -283,9 +283,9 @@ def run_env_benchmark(*, rigs: int = 32, duration_s: float = 5.0, nthread: int =
 
 def _env_floor(configs, steps: int, nthread: int) -> float:
     """Raw rollout of the vector environment's rigs, its steps, its threads, the road forces."""
-    from qcsim.rig.model import build_model
+    from qcsim.rig.model import build_models
 
-    models = [build_model(c.rig) for c in configs]
+    models = build_models([c.rig for c in configs])
     p = configs[0].rig
     nstep = steps * p.steps_per_control
     forces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(nstep) + 0.5) * p.timestep_s)
@@ -328,9 +328,9 @@ def _method_a_rigs(rigs: int, duration_s: float) -> list:
 
 def _batch_floor(configs, duration_s: float, nthread: int) -> float:
     """Raw rollout of the same rigs, steps, road forces and threads."""
-    from qcsim.rig.model import build_model
+    from qcsim.rig.model import build_models
 
-    models = [build_model(c.rig) for c in configs]
+    models = build_models([c.rig for c in configs])
     p = configs[0].rig
     steps = round(duration_s / p.timestep_s)
     forces = np.stack([c.rig.K_support_N_per_m * c.make_road()((np.arange(steps) + 0.5) * p.timestep_s)
