@@ -551,3 +551,50 @@ def test_close_stops_a_job_among_several_rigs_controllers_that_never_return():
     thread._thread.join(timeout=5)
     assert not thread._thread.is_alive()
     assert not controllers.errors  # stopped, not failed
+
+
+def test_profilers_and_debuggers_still_work_after_control_threads_closed():
+    """A closed control thread must leave no asynchronous exception flagged with nobody to take it:
+    on Python 3.11 such a flag made every later profiled or traced call (cProfile, pdb, coverage)
+    hang, after any run that had used the control thread. Closed idle, closed mid-job in Python,
+    closed mid-job in C (a sleep) and by a whole run; then a profiled and a traced call, in a
+    subprocess with a deadline (a hang fails the test instead of stalling the suite)."""
+    script = textwrap.dedent("""
+        import cProfile, sys, time
+        from qcsim.controllers import PassiveController
+        from qcsim.rig.params import RigParameters
+        from qcsim.rig.roads import SineRoad
+        from qcsim.rig.simulators import MujocoPlant
+        from qcsim.sim.control_thread import ControlThread
+        from qcsim.sim.simulation import simulate
+
+        def endless():
+            while True:
+                pass
+
+        idle = ControlThread()
+        idle.close()
+        for job in (endless, lambda: time.sleep(0.2)):
+            busy = ControlThread()
+            busy.start(job)
+            time.sleep(0.05)
+            busy.close()  # while the job runs, as after Ctrl-C
+            busy._thread.join(timeout=10)
+        simulate(MujocoPlant(RigParameters.default(), SineRoad(amplitude_m=2e-3, frequency_hz=4.0)),
+                 PassiveController(), duration_s=0.5)
+
+        def f():
+            return 1
+
+        profile = cProfile.Profile()
+        profile.enable()
+        f()
+        profile.disable()
+        sys.settrace(lambda *args: None)
+        f()
+        sys.settrace(None)
+        print("returned")
+    """)
+    # a deadline for a hang, not a speed
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "returned", proc.stderr

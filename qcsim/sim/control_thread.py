@@ -42,9 +42,9 @@ class ControlThread:
                 self._go.acquire()
                 job = self._job  # read once: close() may clear it meanwhile
                 if job is None:
-                    # close() sent any _Abandoned before releasing _go: one not yet raised is
-                    # dropped here, so none can go off after this function, in threading's code.
-                    _raise_in(threading.current_thread(), None)
+                    # close() sent any _Abandoned before releasing _go: one not yet raised goes off
+                    # here, so none can go off after this function, in threading's code.
+                    _take_pending()
                     return
                 try:
                     self._result = job()
@@ -94,12 +94,27 @@ class _Abandoned(KeyboardInterrupt):
 
 
 def _raise_in(thread: threading.Thread, error) -> None:
-    """Have `thread` raise `error` at its next Python instruction, or drop one pending (None):
-    CPython's asynchronous exceptions; elsewhere nothing."""
+    """Have `thread` raise `error` at its next Python instruction: CPython's asynchronous exceptions;
+    elsewhere nothing. The thread must take it (`_take_pending`): CPython flags the whole interpreter
+    until it is raised, and dropping it (SetAsyncExc with NULL) raises that flag again with nothing
+    to take it, for good. On Python 3.11 every profiled or traced call (cProfile, pdb, coverage)
+    then hung, once a run had closed its control thread."""
     try:
         import ctypes
 
-        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident),
-                                                   None if error is None else ctypes.py_object(error))
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident), ctypes.py_object(error))
     except (ImportError, AttributeError):
         pass
+
+
+def _take_pending() -> None:
+    """Let an _Abandoned sent to this thread and not yet raised go off now, and drop it: a Python
+    call checks for one on entry."""
+    try:  # noqa: SIM105 - not contextlib.suppress: its __enter__, a Python call, would take it outside
+        _checkpoint()
+    except _Abandoned:
+        pass
+
+
+def _checkpoint() -> None:
+    """A Python frame to enter (`_take_pending`)."""
