@@ -343,6 +343,33 @@ def test_close_stops_a_job_that_never_returns_and_does_not_wait_for_it():
     assert not thread._thread.is_alive()
 
 
+def test_a_second_ctrl_c_inside_close_still_ends_the_worker(monkeypatch):
+    """Ctrl-C arriving inside close(), just after the stop went to a worker whose job had finished:
+    the worker must still be freed, take the stop and end (it once waited for good, the stop untaken,
+    so that the interpreter stayed flagged: see the profiler test below). And the stop goes to a
+    worker before its job is cleared, so one just given its job cannot find none, end, and take
+    the stop in threading's own code."""
+    from qcsim.sim import control_thread
+
+    seen = []
+    real = control_thread._raise_in
+
+    def stop_then_ctrl_c(thread, error):
+        seen.append(worker._job is not None)
+        real(thread, error)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(control_thread, "_raise_in", stop_then_ctrl_c)
+    worker = control_thread.ControlThread()
+    worker.start(lambda: 1)
+    time.sleep(0.05)  # the job is done, its result not taken: the worker waits for its next one
+    with pytest.raises(KeyboardInterrupt):
+        worker.close()
+    worker._thread.join(timeout=5)  # a deadline for a hang, not a speed
+    assert not worker._thread.is_alive() and seen == [True]
+    assert worker.close() is None  # a second close sends nothing
+
+
 def test_an_edited_file_runs_its_new_code_and_a_registered_factory_stays(tmp_path):
     from qcsim.sim import plugins
 

@@ -165,13 +165,14 @@ def test_random_road_fft_path_equals_the_direct_sum():
     assert road._on_fft_grid(irregular) is None
 
 
-def test_random_road_fft_path_only_on_the_grid_it_sums():
-    """harmonic_sum gives the road at t0 + jP/m: a grid that is that one to a few ulps takes it, however
-    late and fine (a 1e-5 s step 3000 s in: the whole-number test on P/step was once absolute and sent
-    it to the direct sum, ~100× slower); a grid wobbling by 5e-10 of its step, or with a step 2e-12
-    off P/m, gets the direct sum's values, bit for bit (the FFT path would have moved them by ~1e-9
-    of the RMS, silently). Tolerance of the late grid: the direct sum's own rounding of 2πft at
-    t = 3000 s, ~1e-11 of the peak."""
+def test_random_road_fft_path_only_on_or_near_the_grid_it_sums():
+    """harmonic_sum gives the road at g_j = t0 + jP/m. A grid that is that one to a few ulps takes it
+    as it is, however late and fine (a 1e-5 s step 3000 s in: the whole-number test on P/step was
+    once absolute and sent it to the direct sum, ~100× slower). A grid near it (wobbling by 5e-10 of
+    its step, a step 2e-12 off, a step written as a rounded decimal) takes it with the first-order
+    correction w'(g)(t − g): the FFT path once gave such grids values ~1e-9 of the RMS off, silently.
+    Farther grids, and a step of 2P (m would be 0), get the direct sum, bit for bit. Tolerances: the
+    direct sum's own rounding of 2πft, ~1e-13 of the RMS at t of tens of seconds and ~1e-11 at 3000 s."""
     from qcsim.rig.roads import _fade
 
     road = RandomRoad(rms_m=1e-3, seed=5)
@@ -185,8 +186,14 @@ def test_random_road_fft_path_only_on_the_grid_it_sums():
     np.testing.assert_allclose(road(late)[some], direct(late[some]), rtol=0, atol=1e-10 * road.rms_m)
     t = (np.arange(4000) + 0.5) * 5e-4
     wobbling = t + np.random.default_rng(1).uniform(-1, 1, len(t)) * 5e-4 * 5e-10
-    for near in (wobbling, t * (1 + 2e-12)):
-        assert road._on_fft_grid(near) is None
-        np.testing.assert_array_equal(road(near), direct(near))
+    rounded = (np.arange(60_000) + 0.5) * 0.000333333333333  # P/h = 600000.0000006
+    for near in (wobbling, t * (1 + 2e-12), rounded):
+        assert road._on_fft_grid(near) is not None
+        some = np.arange(0, len(near), max(1, len(near) // 500))
+        np.testing.assert_allclose(road(near)[some], direct(near[some]), rtol=0, atol=1e-12 * road.rms_m)
+    shaky = t + np.random.default_rng(2).uniform(-1, 1, len(t)) * 1e-7
+    for far in (t * (1 + 1e-6), shaky, np.arange(64) * 2 * road.period_s):
+        assert road._on_fft_grid(far) is None
+        np.testing.assert_array_equal(road(far), direct(far))
     for bad in (np.where(np.arange(len(t)) == 99, np.nan, t), np.full(len(t), 1.0), t[::-1], t * 1e-320):
         assert road._on_fft_grid(bad) is None

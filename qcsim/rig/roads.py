@@ -171,6 +171,8 @@ CHUNK_POINTS = 20_000
 # RandomRoad's FFT path: how far (ulps of the grid's largest time) a time may sit from t0 + jP/m. The
 # rig's grids, (j + ½)h and jΔt, are within 2: each side of the comparison rounds once or twice.
 GRID_ULPS = 4
+# Beyond that, and up to 2πf_max·|t − g| = NEAR_GRID, a first-order correction (RandomRoad._on_fft_grid)
+NEAR_GRID = 1e-8
 # Its chunk plans are kept for up to this many points (components + chunk): at the default 21 000,
 # about 1 MB a plan; eight plans at the limit, 34 MB.
 PLAN_CACHE_POINTS = 1 << 17
@@ -277,11 +279,14 @@ class RandomRoad(_Multisine):
         return (fast if fast is not None else self._multisine(t)) * _fade(t, self.fade_in_s)
 
     def _on_fft_grid(self, t):
-        """The same sum by harmonic_sum when t is the grid t_j = t0 + jP/m for a whole m, to its rounding.
+        """The same sum by harmonic_sum when t is, or is near, the grid g_j = t0 + jP/m for a whole m.
 
-        The components are the harmonics k/P of the period P, so on t_j = t0 + jΔt with P = MΔt
+        The components are the harmonics k/P of the period P, so on g_j = t0 + jΔt with P = MΔt
         w_j = Re Σ_k c_k e^{2πi kj/M}, c_k = a_k e^{i(2π k t0/P + φ_k)}: exact to rounding
         (~1e-15 of the RMS), and O((n + N) log(n + N)) for n points and N components instead of O(n·N).
+        Where t is that grid only to within 2πf_max·|t − g| <= NEAR_GRID (a step written as a rounded
+        decimal, a wobble), the value is w(g) + w'(g)(t − g), w' by a second such sum: the dropped
+        second-order term is below 5e-17 of each component's amplitude. Farther: None (the direct sum).
         """
         if t.ndim != 1 or len(t) < 64:
             return None
@@ -289,19 +294,25 @@ class RandomRoad(_Multisine):
         if not 0 < step < math.inf:
             return None
         per_period = self.period_s / step
-        if not 0.5 <= per_period < 2 ** 53:  # 2⁵³: a step of 1e-14 s at the default period, beyond exact integer phases
+        if not 0.5 < per_period < 2 ** 53:  # 2⁵³: a step of 1e-14 s at the default period, beyond exact integer phases
             return None
         m = round(per_period)
-        # The sum below is the road at t0 + jP/m: t must be that grid to its own rounding (a few ulps
-        # of its largest time), or the direct sum answers. A grid merely close to uniform, or a step
-        # slightly off P/m, would move every value by up to 2πf·|Δt| without a word.
         grid = t[0] + np.arange(len(t)) * (self.period_s / m)
-        if not np.max(np.abs(t - grid)) <= GRID_ULPS * np.finfo(float).eps * max(abs(t[0]), abs(t[-1])):
-            return None  # (NaN anywhere fails this too)
+        offset = t - grid
+        worst = float(np.max(np.abs(offset)))
+        # t is the grid to its own rounding (a few ulps of its largest time: the rig's grids), or
+        # near enough for the first-order correction, or not (NaN anywhere fails both)
+        exact = worst <= GRID_ULPS * np.finfo(float).eps * max(abs(t[0]), abs(t[-1]))
+        if not (exact or worst * 2 * np.pi * self._freqs[-1] <= NEAR_GRID):
+            return None
         k = np.arange(1, len(self._freqs) + 1)
         coeffs = np.zeros(len(k) + 1, dtype=complex)  # c_0 = 0: the road has no mean
         coeffs[k] = self._amps * np.exp(1j * (2 * np.pi * k * t[0] / self.period_s + self._phases))
-        return harmonic_sum(coeffs, m, len(t))
+        on_grid = harmonic_sum(coeffs, m, len(t))
+        if exact:
+            return on_grid
+        slope = harmonic_sum(coeffs * (2j * np.pi * np.arange(len(k) + 1) / self.period_s), m, len(t))
+        return on_grid + slope * offset
 
     def describe(self) -> dict:
         return {**super().describe(),

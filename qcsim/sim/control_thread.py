@@ -4,7 +4,6 @@ qcsim.sim.overlap)."""
 
 from __future__ import annotations
 
-import contextlib
 import contextvars
 import functools
 import threading
@@ -28,16 +27,19 @@ class ControlThread:
     """
 
     def __init__(self):
-        self._go, self._done = threading.Lock(), threading.Lock()
-        self._go.acquire()
-        self._done.acquire()
+        self._go, self._done, ready = threading.Lock(), threading.Lock(), threading.Lock()
+        for lock in (self._go, self._done, ready):
+            lock.acquire()
         self._job = self._result = self._error = None
         self._busy = False  # a job started and its result not yet taken
-        self._thread = threading.Thread(target=self._serve, name="qcsim-control", daemon=True)
+        self._closed = False
+        self._thread = threading.Thread(target=self._serve, args=(ready,), name="qcsim-control", daemon=True)
         self._thread.start()
+        ready.acquire()  # the worker is inside _serve's try: a stop from close() goes off there, not in threading's
 
-    def _serve(self) -> None:
+    def _serve(self, ready) -> None:
         try:
+            ready.release()
             while True:
                 self._go.acquire()
                 job = self._job  # read once: close() may clear it meanwhile
@@ -75,15 +77,24 @@ class ControlThread:
         they pass on Ctrl-C); a job that ignores it, or sits in C code, finishes, or not, on its own.
         The worker then ends without a word. Returns that worker's thread: its job may still write
         into what it was given (MujocoRigs.outlived_by)."""
-        self._job = None
+        if self._closed:  # once: a second stop could reach a worker that took the first
+            return self._thread if self._busy and self._thread.is_alive() else None
+        self._closed = True
         if not self._busy:
+            self._job = None
             self._go.release()
             self._thread.join()
             return None
-        _raise_in(self._thread, _Abandoned)  # before the worker can take _go and end (see _serve)
-        # A RuntimeError: not yet taken for the job, it is there already.
-        with contextlib.suppress(RuntimeError):
-            self._go.release()  # the worker takes it after its job, sees no job and ends
+        try:
+            # The stop first: a worker just given its job by start() may not have read it yet, and
+            # must not find no job, end, and take the stop in threading's code.
+            _raise_in(self._thread, _Abandoned)
+        finally:  # a second Ctrl-C here still frees the worker, which then takes the stop
+            self._job = None
+            try:  # noqa: SIM105 - no Python call (contextlib.suppress's) between the stop and the release
+                self._go.release()  # the worker takes it after its job, sees no job and ends
+            except RuntimeError:  # not yet taken for the job: it is there already
+                pass
         return self._thread
 
 
@@ -98,7 +109,8 @@ def _raise_in(thread: threading.Thread, error) -> None:
     elsewhere nothing. The thread must take it (`_take_pending`): CPython flags the whole interpreter
     until it is raised, and dropping it (SetAsyncExc with NULL) raises that flag again with nothing
     to take it, for good. On Python 3.11 every profiled or traced call (cProfile, pdb, coverage)
-    then hung, once a run had closed its control thread."""
+    then hung, once a run had closed its control thread. While an abandoned job sits in C code the
+    flag stands, so on 3.11 a profiled call waits until that C call returns."""
     try:
         import ctypes
 
