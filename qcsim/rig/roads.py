@@ -169,7 +169,9 @@ class SineRoad(_Faded):
 # bit for bit); a default road block (1000 periods of 20 steps) is one chunk.
 CHUNK_POINTS = 20_000
 # RandomRoad's FFT path: how far (ulps of the grid's largest time) a time may sit from t0 + jP/m. The
-# rig's grids, (j + ½)h and jΔt, are within 2: each side of the comparison rounds once or twice.
+# rig's grids, (j + ½)h and jΔt, are within 2 at the usual steps (each side of the comparison rounds
+# once or twice), 3.3 at worst over steps of 1e-6 to 1e-2 s and periods to 1e4 s; a grid beyond it
+# takes the first-order correction below, not the direct sum.
 GRID_ULPS = 4
 # Beyond that, and up to 2πf_max·|t − g| = NEAR_GRID, a first-order correction (RandomRoad._on_fft_grid)
 NEAR_GRID = 1e-8
